@@ -1,0 +1,54 @@
+# Benchtop RBLA rig of the paper's §6, as run by `plant_emulator` and `mode_controller`.
+# Every value is the paper's prototype value or a documented estimate (see README, "Rig model").
+# test/test_config.py checks that these equal the defaults declared in rbla_ros/params.py.
+/**:
+  ros__parameters:
+    # Gear train: a pair of identical gears (R_A = 1), a 16T axle sprocket driving a 14/16/18T
+    # cassette through a bicycle derailleur: R_B = 14/16, 16/16, 18/16.
+    ratio_a: 1.0
+    sprocket_ratios: [0.875, 1.0, 1.125]
+    spring_ratio: 1.0            # the spool sits on the differential carrier
+    wind_direction: -1           # the strap winds when R_B < R_A: the prototype brakes in 0.875
+    brake_gear: 0
+    idle_gear: 1
+    launch_gear: 2
+    # Store: an extension spring (0.36, 0.72 or 1.44 N/mm) on a 900 mm strap, spool r_d = 184 mm.
+    spring_stiffness_n_per_mm: 0.36
+    spool_radius_m: 0.184
+    strap_length_m: 0.9
+    # Derailleur: a shift completes after half an axle turn and at least 20 ms (estimate).
+    shift_travel_rad: 3.141592653589793
+    shift_time_s: 0.02
+
+plant_emulator:
+  ros__parameters:
+    drag_torque_nm: 0.73         # measured idle drag, §6
+    inertia_kg_m2: 0.15          # estimate: handle, axle, gears, countershafts
+    operator_max_accel_rad_s2: 40.0
+    rate_hz: 1000.0
+    publish_rate_hz: 1000.0
+    demand_rate_hz: 100.0
+    max_catchup_steps: 100
+    wait_for_controller: false
+    # Scripted operator: spin the handle up to 2 rev/s, brake, hold in idle, then let go.
+    profile.phase_names: [spin_up, brake, hold, launch]
+    profile.drive: [speed, speed, speed, torque]
+    profile.value: [12.566370614359172, 12.566370614359172, 12.566370614359172, 0.0]
+    profile.demand: [0.0, -2.0, 0.0, 2.0]
+    profile.duration_s: [1.0, 7.0, 1.0, 5.0]
+    profile.loop: false
+    diagnostics_period_s: 1.0
+
+mode_controller:
+  ros__parameters:
+    spring_angle_max_rad: 4.8    # strap limit is 0.9 / 0.184 = 4.891 rad
+    spring_angle_empty_rad: 0.0
+    charge_margin_rad: 0.05
+    refill_hysteresis_rad: 0.2
+    empty_hysteresis_rad: 0.1
+    demand_enter: 0.5
+    demand_exit: 0.2
+    min_dwell_s: 0.1
+    min_brake_speed_rad_s: 0.5
+    stale_timeout_s: 0.015        # idle within 15 ms of the last sample (requirement: 20 ms)
+    diagnostics_period_s: 1.0

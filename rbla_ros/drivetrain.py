@@ -1,0 +1,144 @@
+"""Ratio kinematics of the RBLA: fixed drive R_A, variable drive R_B, differential and spring ratio.
+
+Sign convention (one definition, used everywhere)
+--------------------------------------------------
+The differential carrier turns by theta_D = (theta_A - theta_B) / 2 with theta_A = R_A * theta_w and
+theta_B = R_B * theta_w (the paper's §3, with the counter-rotation of countershaft A folded into the
+difference).  The spring coordinate theta_s is R_s * theta_D measured in the direction that *winds*
+(charges) the spring.  Which direction of carrier rotation winds the spring is a property of how
+the spring is attached, so it is configuration, not code:
+
+* ``wind_direction = +1``: the spring winds when R_B > R_A.  This is the paper's §3 convention
+  (R_BB > R_A brakes, R_BL < R_A launches), and Eq. (3) in the form
+  d(theta_s)/d(theta_w) = R_s (R_B - R_A) / 2.
+* ``wind_direction = -1``: the spring winds when R_B < R_A.  This is the §6 benchtop prototype,
+  whose strap is wound on the spool the other way: it brakes in the 14-tooth sprocket
+  (R_BB = 0.875 < R_A = 1.0) and launches in the 18-tooth one (R_BL = 1.125).
+
+So, for every gear, ``spring_rate(gear) = wind_direction * R_s * (R_B - R_A) / 2`` is the spring
+angle gained per radian of forward axle rotation: positive in the brake gear, zero in idle and
+negative in the launch gear.  By virtual work the spring torque tau_s puts
+``-spring_rate * tau_s`` on the axle, which is Eq. (4)'s ``R_s (R_A - R_B) k theta_s / 2`` term.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import enum
+import math
+
+from rbla_ros.errors import ConfigError
+
+#: Two ratios closer than this are the same sprocket (the idle gear must equal R_A).
+RATIO_TOLERANCE = 1e-9
+
+
+class Mode(enum.Enum):
+    """The three operating modes of §2."""
+
+    BRAKE = 'brake'
+    IDLE = 'idle'
+    LAUNCH = 'launch'
+
+
+@dataclass(frozen=True)
+class Transmission:
+    """The gear train between axle and spring.
+
+    Attributes:
+        ratio_a: R_A, the fixed countershaft-A ratio [-].
+        sprocket_ratios: R_B of each selectable gear, indexed by the gear number [-].
+        spring_ratio: R_s = theta_s / theta_D [-]; 1.0 on the rig, whose spool sits on the carrier.
+        wind_direction: +1 or -1, see the module docstring.
+        brake_gear: index of the gear used for regenerative braking (RB).
+        idle_gear: index of the gear whose ratio equals R_A.
+        launch_gear: index of the gear used for launch assist (LA).
+    """
+
+    ratio_a: float
+    sprocket_ratios: tuple[float, ...]
+    spring_ratio: float
+    wind_direction: int
+    brake_gear: int
+    idle_gear: int
+    launch_gear: int
+
+    def __post_init__(self) -> None:
+        """Check the ratios and the gear roles against each other.
+
+        Raises:
+            ConfigError: naming the first parameter that is wrong.
+        """
+        _positive_finite('ratio_a', self.ratio_a)
+        _positive_finite('spring_ratio', self.spring_ratio)
+        if self.wind_direction not in (-1, 1):
+            raise ConfigError('wind_direction', f'must be +1 or -1, got {self.wind_direction}')
+        if not self.sprocket_ratios:
+            raise ConfigError('sprocket_ratios', 'must list at least the idle gear')
+        if len(self.sprocket_ratios) > 255:
+            raise ConfigError('sprocket_ratios', 'more than 255 gears do not fit a UInt8 index')
+        for ratio in self.sprocket_ratios:
+            _positive_finite('sprocket_ratios', ratio)
+        for name in ('brake_gear', 'idle_gear', 'launch_gear'):
+            index = getattr(self, name)
+            if not 0 <= index < len(self.sprocket_ratios):
+                raise ConfigError(
+                    name, f'{index} is not an index into sprocket_ratios '
+                    f'(0..{len(self.sprocket_ratios) - 1})')
+        if not any(abs(r - self.ratio_a) <= RATIO_TOLERANCE for r in self.sprocket_ratios):
+            raise ConfigError(
+                'sprocket_ratios',
+                f'{list(self.sprocket_ratios)} does not contain R_A = {self.ratio_a}, '
+                'so no gear can hold the spring (idle)')
+        if abs(self.sprocket_ratios[self.idle_gear] - self.ratio_a) > RATIO_TOLERANCE:
+            raise ConfigError(
+                'idle_gear', f'gear {self.idle_gear} has R_B = '
+                f'{self.sprocket_ratios[self.idle_gear]}, not R_A = {self.ratio_a}')
+        if self.spring_rate(self.brake_gear) <= 0.0:
+            raise ConfigError(
+                'brake_gear', f'gear {self.brake_gear} (R_B = '
+                f'{self.sprocket_ratios[self.brake_gear]}) unwinds the spring with '
+                f'wind_direction = {self.wind_direction} and R_A = {self.ratio_a}; '
+                'braking needs R_B > R_A for +1 and R_B < R_A for -1')
+        if self.spring_rate(self.launch_gear) >= 0.0:
+            raise ConfigError(
+                'launch_gear', f'gear {self.launch_gear} (R_B = '
+                f'{self.sprocket_ratios[self.launch_gear]}) winds the spring with '
+                f'wind_direction = {self.wind_direction} and R_A = {self.ratio_a}; '
+                'launching needs R_B < R_A for +1 and R_B > R_A for -1')
+
+    @property
+    def gear_count(self) -> int:
+        """Number of selectable gears."""
+        return len(self.sprocket_ratios)
+
+    def ratio(self, gear: int) -> float:
+        """R_B of ``gear``."""
+        return self.sprocket_ratios[gear]
+
+    def spring_rate(self, gear: int) -> float:
+        """Spring angle gained per radian of forward axle rotation in ``gear`` [rad/rad]."""
+        return self.wind_direction * self.spring_ratio * (self.sprocket_ratios[gear]
+                                                          - self.ratio_a) / 2.0
+
+    def gear_for(self, mode: Mode) -> int:
+        """The gear index that realises ``mode``."""
+        if mode is Mode.BRAKE:
+            return self.brake_gear
+        if mode is Mode.LAUNCH:
+            return self.launch_gear
+        return self.idle_gear
+
+    def mode_of(self, gear: int) -> Mode:
+        """The mode a gear puts the RBLA in, judged from its spring rate."""
+        rate = self.spring_rate(gear)
+        if rate > 0.0:
+            return Mode.BRAKE
+        if rate < 0.0:
+            return Mode.LAUNCH
+        return Mode.IDLE
+
+
+def _positive_finite(name: str, value: float) -> None:
+    if not math.isfinite(value) or value <= 0.0:
+        raise ConfigError(name, f'must be a finite number > 0, got {value}')

@@ -1,0 +1,134 @@
+"""What every rbla_ros node shares: environment defaults, parameters from the spec table, QoS."""
+
+from __future__ import annotations
+
+import array
+from collections.abc import Callable
+import os
+import sys
+from typing import TypeVar
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from rbla_ros.errors import ConfigError
+from rbla_ros.params import ParamSpec, ParamValue
+
+#: High-rate plant state (joint_states, demand).  Reliable: the logger, the energy accounting and
+#: bag regression need every sample; depth 10 absorbs a short subscriber stall at 1 kHz.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+#: Latched state (derailleur/gear, derailleur/engaged, rbla/mode): a late joiner gets the last value.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: /diagnostics, as diagnostic_updater publishes it.
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+NodeT = TypeVar('NodeT', bound=Node)
+
+
+def prepare_environment() -> None:
+    """Apply the project's environment defaults before rclpy starts.
+
+    * ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to ``LOCALHOST`` so that an emulator run never
+      multicasts on the machine's network.  Set it yourself (e.g. ``SUBNET``) for a multi-host rig.
+    * In a pip venv nothing sets ``AMENT_PREFIX_PATH``; the venv prefix, where the interface
+      packages and this package's share directory live, is appended so ``ament_index_python``
+      finds them.
+    """
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    index = os.path.join(sys.prefix, 'share', 'ament_index')
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    if os.path.isdir(index) and sys.prefix not in prefixes:
+        prefixes.append(sys.prefix)
+        os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes)
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The rclpy descriptor of one spec: description with unit, range, read-only flag."""
+    desc = ParameterDescriptor(description=f'{spec.description} [{spec.unit}]',
+                               read_only=spec.read_only)
+    if spec.low is not None and spec.high is not None:
+        if isinstance(spec.default, bool):
+            pass
+        elif isinstance(spec.default, int):
+            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                               step=0)]
+        elif isinstance(spec.default, float):
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                            to_value=float(spec.high), step=0.0)]
+    return desc
+
+
+def plain(value: object) -> ParamValue:
+    """A parameter value as plain Python (rclpy returns arrays as ``array.array``)."""
+    if isinstance(value, array.array):
+        return list(value)
+    if isinstance(value, (list, tuple)):
+        return list(value)
+    return value  # type: ignore[return-value]
+
+
+def declare_all(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, ParamValue]:
+    """Declare every spec on ``node`` and return the values in force.
+
+    Raises:
+        ConfigError: if an override is out of range or of the wrong type; the message names it.
+    """
+    values: dict[str, ParamValue] = {}
+    for spec in specs:
+        try:
+            param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        except ParameterException as err:
+            raise ConfigError(spec.name, str(err)) from err
+        except TypeError as err:  # an override of another type than the default
+            raise ConfigError(spec.name, f'wrong type: {err}') from err
+        values[spec.name] = plain(param.value)
+    return values
+
+
+def status(node: Node, level: bytes, message: str,
+           values: dict[str, object]) -> DiagnosticArray:
+    """A one-status DiagnosticArray named after the node, stamped with the node clock."""
+    msg = DiagnosticArray()
+    msg.header.stamp = node.get_clock().now().to_msg()
+    item = DiagnosticStatus(level=level, name=f'rbla_ros: {node.get_fully_qualified_name()}',
+                            message=message, hardware_id='rbla')
+    item.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    msg.status = [item]
+    return msg
+
+
+def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
+    """The Jazzy main() idiom, plus a clear refusal for invalid parameters.
+
+    Returns:
+        0 after a clean shutdown (SIGINT or SIGTERM), 2 if the parameters were refused.
+    """
+    prepare_environment()
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except ConfigError as err:
+        print(f'[rbla_ros] invalid parameter {err}', file=sys.stderr, flush=True)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,164 @@
+"""mode_controller: chooses the derailleur gear with the core RB / idle / LA policy."""
+
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String, UInt8
+
+from rbla_ros.drivetrain import Mode
+from rbla_ros.errors import ConfigError
+from rbla_ros.nodes.common import (DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, declare_all, plain,
+                                   run, status)
+from rbla_ros.params import CONTROLLER_PARAMS, ParamValue, build_policy, build_transmission
+from rbla_ros.policy import FAULT_REASONS, Decision, ModePolicy, PolicyInput, Reason
+
+
+class ModeController(Node):
+    """Feeds joint_states and demand to :class:`rbla_ros.policy.ModePolicy`, publishes the gear.
+
+    Edges: a joint_states message without the ``axle`` and ``spring`` joints is counted and
+    ignored; one with non-finite values is counted and sends the derailleur to idle at once.
+    A watchdog timer with period ``stale_timeout_s`` is re-armed by every valid sample, so it
+    fires only when the stream has been silent for the whole timeout: the derailleur goes to idle
+    ``stale_timeout_s`` after the last sample, at no cost while samples keep coming.
+    """
+
+    def __init__(self) -> None:
+        super().__init__('mode_controller')
+        self._values: dict[str, ParamValue] = declare_all(self, CONTROLLER_PARAMS)
+        self._transmission = build_transmission(self._values)
+        self._policy = ModePolicy(build_policy(self._values))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._demand = 0.0
+        self._spring = math.nan
+        self._speed = math.nan
+        self._sample_ns: int | None = None
+        self._valid = True
+        self._index: tuple[int, int] | None = None
+        self._names: list[str] = []
+        self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
+        self._counts = {'samples': 0, 'non_finite': 0, 'malformed': 0, 'stale_events': 0,
+                        'mode_changes': 0, 'bad_demand': 0}
+
+        self._gear_pub = self.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
+        self._mode_pub = self.create_publisher(String, 'rbla/mode', LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
+        self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS)
+        self._watchdog = self.create_timer(self._policy.config.stale_timeout_s, self._decide)
+        self.create_timer(float(self._values['diagnostics_period_s']),  # type: ignore[arg-type]
+                          self._publish_diagnostics)
+        self._publish_mode(Mode.IDLE)
+        cfg = self._policy.config
+        self.get_logger().info(f'mode controller: charge stops at {cfg.full_threshold_rad:.4g} '
+                               f'rad (limit {cfg.spring_angle_max_rad:.4g} rad), stale after '
+                               f'{cfg.stale_timeout_s * 1e3:g} ms')
+
+    # -- parameters -----------------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        candidate = dict(self._values)
+        for param in params:
+            candidate[param.name] = plain(param.value)
+        try:
+            policy = build_policy(candidate)
+        except ConfigError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self._values = candidate
+        if policy.stale_timeout_s != self._policy.config.stale_timeout_s:
+            self.destroy_timer(self._watchdog)
+            self._watchdog = self.create_timer(policy.stale_timeout_s, self._decide)
+        self._policy.reconfigure(policy)
+        return SetParametersResult(successful=True)
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        if msg.name != self._names:
+            self._names = list(msg.name)
+            try:
+                self._index = (self._names.index('axle'), self._names.index('spring'))
+            except ValueError:
+                self._index = None
+        now_ns = self.get_clock().now().nanoseconds
+        axle, spring = self._index or (-1, -1)
+        if (self._index is None or len(msg.position) <= spring
+                or len(msg.velocity) <= axle):
+            self._counts['malformed'] += 1
+            return
+        speed = msg.velocity[axle]
+        angle = msg.position[spring]
+        if not (math.isfinite(speed) and math.isfinite(angle)):
+            self._counts['non_finite'] += 1
+            self._valid = False
+        else:
+            self._counts['samples'] += 1
+            self._valid = True
+            self._speed = speed
+            self._spring = angle
+            self._sample_ns = now_ns
+            self._watchdog.reset()
+        self._decide(now_ns)
+
+    def _on_demand(self, msg: Float64) -> None:
+        if not math.isfinite(msg.data):
+            self._counts['bad_demand'] += 1
+        self._demand = msg.data
+
+    # -- decisions ------------------------------------------------------------------------
+
+    def _decide(self, now_ns: int | None = None) -> None:
+        if now_ns is None:
+            now_ns = self.get_clock().now().nanoseconds
+        previous = self._decision
+        self._decision = self._policy.decide(PolicyInput(
+            now_ns=now_ns, demand=self._demand, spring_angle_rad=self._spring,
+            axle_speed_rad_s=self._speed, sample_time_ns=self._sample_ns,
+            sample_valid=self._valid))
+        if self._decision.changed:
+            self._counts['mode_changes'] += 1
+            self._publish_mode(self._decision.mode)
+        entered_fault = (self._decision.reason in FAULT_REASONS
+                         and self._decision.reason is not previous.reason)
+        if entered_fault:
+            if self._decision.reason is Reason.STALE:
+                self._counts['stale_events'] += 1
+            self.get_logger().warning(f'derailleur to idle: {self._decision.reason.value}')
+            self._publish_diagnostics()
+
+    def _publish_mode(self, mode: Mode) -> None:
+        self._gear_pub.publish(UInt8(data=self._transmission.gear_for(mode)))
+        self._mode_pub.publish(String(data=mode.value))
+
+    def _publish_diagnostics(self) -> None:
+        decision = self._decision
+        fault = decision.reason in FAULT_REASONS
+        level = DiagnosticStatus.WARN if fault else DiagnosticStatus.OK
+        age = ('none' if self._sample_ns is None else
+               f'{(self.get_clock().now().nanoseconds - self._sample_ns) * 1e-6:.2f}')
+        values: dict[str, object] = {
+            'mode': decision.mode.value,
+            'reason': decision.reason.value,
+            'gear': self._transmission.gear_for(decision.mode),
+            'sample_age_ms': age,
+            'spring_angle_rad': f'{self._spring:.5f}',
+            'full_threshold_rad': f'{self._policy.config.full_threshold_rad:.5f}',
+        }
+        values.update(self._counts)
+        self._diag_pub.publish(status(self, level, decision.reason.value, values))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run rbla_ros mode_controller``."""
+    return run(ModeController, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

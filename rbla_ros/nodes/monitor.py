@@ -1,0 +1,77 @@
+"""A recording node: joint_states and gear topics into arrays, for the demo and the tests."""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String, UInt8
+
+from rbla_ros.analysis import RigRecording
+from rbla_ros.nodes.common import LATCHED_QOS, STATE_QOS
+
+
+class RigMonitor(Node):
+    """Subscribes to a rig graph and keeps everything it hears.
+
+    Gear events are stored as (receive time [s] on the node clock, value).
+    """
+
+    def __init__(self, name: str = 'rig_monitor', *, namespace: str = '', **kwargs: object) -> None:
+        super().__init__(name, namespace=namespace, **kwargs)  # type: ignore[arg-type]
+        self.rows: list[tuple[float, ...]] = []
+        self.gear_commands: list[tuple[float, int]] = []
+        self.engaged: list[tuple[float, int]] = []
+        self.modes: list[tuple[float, str]] = []
+        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self.create_subscription(UInt8, 'derailleur/gear', self._on_gear, LATCHED_QOS)
+        self.create_subscription(UInt8, 'derailleur/engaged', self._on_engaged, LATCHED_QOS)
+        self.create_subscription(String, 'rbla/mode', self._on_mode, LATCHED_QOS)
+
+    def reset(self) -> None:
+        """Forget everything recorded so far."""
+        self.rows.clear()
+        self.gear_commands.clear()
+        self.engaged.clear()
+        self.modes.clear()
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            axle = msg.name.index('axle')
+            spring = msg.name.index('spring')
+            handle = msg.name.index('handle')
+        except ValueError:
+            return
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.rows.append((stamp, msg.position[axle], msg.velocity[axle], msg.position[spring],
+                          msg.velocity[spring], msg.effort[handle], msg.effort[axle]))
+
+    def _on_gear(self, msg: UInt8) -> None:
+        self.gear_commands.append((self._now_s(), int(msg.data)))
+
+    def _on_engaged(self, msg: UInt8) -> None:
+        self.engaged.append((self._now_s(), int(msg.data)))
+
+    def _on_mode(self, msg: String) -> None:
+        self.modes.append((self._now_s(), msg.data))
+
+    @property
+    def last_stamp_s(self) -> float | None:
+        """Stamp of the newest joint_states sample."""
+        return self.rows[-1][0] if self.rows else None
+
+    def recording(self) -> RigRecording:
+        """The joint-state samples as a :class:`RigRecording`.
+
+        Raises:
+            ValueError: if nothing was recorded.
+        """
+        if not self.rows:
+            raise ValueError('no joint_states sample was received')
+        data = np.asarray(self.rows, dtype=np.float64)
+        return RigRecording(t_s=data[:, 0], axle_angle=data[:, 1], axle_speed=data[:, 2],
+                            spring_angle=data[:, 3], spring_speed=data[:, 4],
+                            handle_torque=data[:, 5], axle_torque=data[:, 6])

@@ -1,0 +1,86 @@
+"""Start rbla_ros nodes as separate OS processes, as ``ros2 run`` would, without launch."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+from types import TracebackType
+
+#: Executable name -> module, the same mapping as setup.py's console_scripts.
+EXECUTABLES = {
+    'plant_emulator': 'rbla_ros.nodes.plant_emulator',
+    'mode_controller': 'rbla_ros.nodes.mode_controller',
+}
+
+
+def node_command(executable: str, *, params_file: str | None = None,
+                 overrides: dict[str, object] | None = None,
+                 remaps: dict[str, str] | None = None) -> list[str]:
+    """The argv that runs ``executable`` with this interpreter and ``--ros-args``."""
+    argv = [sys.executable, '-m', EXECUTABLES[executable], '--ros-args']
+    if params_file:
+        argv += ['--params-file', params_file]
+    for name, value in (overrides or {}).items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        argv += ['-p', f'{name}:={text}']
+    for old, new in (remaps or {}).items():
+        argv += ['-r', f'{old}:={new}']
+    return argv
+
+
+class NodeProcess:
+    """A node in its own process; stdout and stderr go to ``log_path``.
+
+    ``close()`` sends SIGINT, waits, and escalates to SIGKILL after ``timeout_s``; it is
+    idempotent.  The exit code is in ``returncode``.
+    """
+
+    def __init__(self, argv: list[str], *, log_path: Path, env: dict[str, str] | None = None,
+                 timeout_s: float = 10.0) -> None:
+        self.argv = argv
+        self.log_path = log_path
+        self.timeout_s = timeout_s
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(log_path, 'wb')  # noqa: SIM115 - closed in close()
+        full_env = dict(os.environ)
+        full_env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        full_env.update(env or {})
+        self.process = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                        env=full_env)
+        self.returncode: int | None = None
+
+    def alive(self) -> bool:
+        """True while the process runs."""
+        return self.process.poll() is None
+
+    def send(self, sig: signal.Signals) -> None:
+        """Deliver ``sig`` if the process still runs."""
+        if self.alive():
+            self.process.send_signal(sig)
+
+    def close(self, sig: signal.Signals = signal.SIGINT) -> int:
+        """Stop the process with ``sig`` (SIGKILL after the timeout); return its exit code."""
+        if self.returncode is None:
+            self.send(sig)
+            try:
+                self.returncode = self.process.wait(self.timeout_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.returncode = self.process.wait()
+            self._log.close()
+        return self.returncode
+
+    def log(self) -> str:
+        """What the process printed so far."""
+        self._log.flush()
+        return self.log_path.read_text(encoding='utf-8', errors='replace')
+
+    def __enter__(self) -> NodeProcess:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()

@@ -1,0 +1,174 @@
+"""rig_demo: the benchtop HIL demo: plant and controller as two processes over real DDS.
+
+For each spring, ``plant_emulator`` and ``mode_controller`` run as separate processes.  The rig
+is cranked in the brake gear until the controller stops at the spring limit, held in idle, then
+let go in the launch gear until the spring is empty.  A monitor node records joint_states and the
+gear topics; the demo prints the energy summary and writes the Fig. 10 plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+import os
+from pathlib import Path
+import sys
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+from rbla_ros.analysis import RigSummary, TorqueLine, brake_torque_line, summarize
+from rbla_ros.errors import ConfigError
+from rbla_ros.nodes.common import prepare_environment
+from rbla_ros.nodes.monitor import RigMonitor
+from rbla_ros.nodes.processes import NodeProcess, node_command
+from rbla_ros.params import PLANT_PARAMS, build_profile, build_rig, load_params_file
+from rbla_ros.paths import config_file
+
+#: The three springs of the §6 tests [N/mm].
+PAPER_SPRINGS = (0.36, 0.72, 1.44)
+#: Seconds allowed for discovery and start-up before the profile must be running.
+STARTUP_TIMEOUT_S = 30.0
+
+
+@dataclass(frozen=True)
+class SpringRun:
+    """What one spring's run produced."""
+
+    stiffness_n_per_mm: float
+    summary: RigSummary
+    line: TorqueLine
+    predicted_slope: float
+    gear_events: list[tuple[float, int]]
+    engaged_events: list[tuple[float, int]]
+    samples: int
+
+
+def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
+               context: Context, monitor: RigMonitor, executor: SingleThreadedExecutor,
+               extra: dict[str, object] | None = None) -> SpringRun:
+    """Run the brake-hold-launch profile once with one spring and analyse it.
+
+    Raises:
+        RuntimeError: if a node fails to start or exits early, with its log.
+    """
+    overrides: dict[str, object] = {'spring_stiffness_n_per_mm': stiffness}
+    overrides.update(extra or {})
+    plant_values = load_params_file(params_file, 'plant_emulator', PLANT_PARAMS)
+    plant_values.update(overrides)  # type: ignore[arg-type]
+    config = build_rig(plant_values)
+    duration = build_profile(plant_values).duration_s
+    monitor.reset()
+    tag = f'k{stiffness:g}'.replace('.', 'p')
+    controller = NodeProcess(node_command('mode_controller', params_file=params_file,
+                                          overrides=overrides),
+                             log_path=out_dir / f'{tag}_mode_controller.log')
+    plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
+                                     overrides={**overrides, 'wait_for_controller': True}),
+                        log_path=out_dir / f'{tag}_plant_emulator.log')
+    try:
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        first = None
+        while context.ok():
+            executor.spin_once(timeout_sec=0.05)
+            for proc in (controller, plant):
+                if not proc.alive():
+                    raise RuntimeError(f'{proc.argv[2]} exited early:\n{proc.log()}')
+            stamp = monitor.last_stamp_s
+            if stamp is not None and first is None:
+                first = monitor.rows[0][0]
+            if first is None and time.monotonic() > deadline:
+                raise RuntimeError('no joint_states within '
+                                   f'{STARTUP_TIMEOUT_S:g} s:\n{plant.log()}')
+            if first is not None and stamp is not None and stamp - first >= duration + 0.25:
+                break
+    finally:
+        codes = (plant.close(), controller.close())
+    if any(codes):
+        raise RuntimeError(f'a node exited with {codes}:\n{plant.log()}\n{controller.log()}')
+    rec = monitor.recording()
+    g = config.transmission.spring_rate(config.transmission.brake_gear)
+    return SpringRun(stiffness, summarize(rec, config), brake_torque_line(rec),
+                     config.spring.torsional_stiffness_nm_per_rad * g * g,
+                     list(monitor.gear_commands), list(monitor.engaged), len(rec.t_s))
+
+
+def print_run(run: SpringRun, t0: float) -> None:
+    """The per-spring summary."""
+    s = run.summary
+    print(f'\n=== spring k = {run.stiffness_n_per_mm:g} N/mm  ({run.samples} joint_states samples)')
+    print(f'  operator work while braking   {s.operator_work_brake_j:9.2f} J')
+    print(f'  energy stored (1/2 k x^2)     {s.stored_j:9.2f} J   at spool angle '
+          f'{s.peak_spring_angle_rad:.3f} rad')
+    print(f'  spring energy released        {s.released_j:9.2f} J   '
+          f'({100 * s.spring_efficiency:.1f}% of stored)')
+    print(f'  axle kinetic-energy gain      {s.kinetic_gain_j:9.2f} J')
+    print(f'  drag work during launch       {s.drag_work_launch_j:9.2f} J   '
+          f'(balance error {100 * s.balance_error:+.3f}%)')
+    print(f'  round-trip efficiency w/ drag {100 * s.round_trip:9.1f} %   '
+          '(axle KE gained in launch / operator work in brake)')
+    print(f'  Fig. 10 slope                 {run.line.slope_nm_per_rad:9.5f} N·m/rad '
+          f'(Eq. 5: {run.predicted_slope:.5f}), offset {run.line.offset_nm:.3f} N·m')
+    names = {0: 'brake', 1: 'idle', 2: 'launch'}
+    commanded = ', '.join(f'{t - t0:.3f} s {names.get(g, g)}' for t, g in run.gear_events)
+    engaged = ', '.join(f'{t - t0:.3f} s {names.get(g, g)}' for t, g in run.engaged_events)
+    print(f'  gear commanded: {commanded}')
+    print(f'  gear engaged:   {engaged}')
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run rbla_ros rig_demo``."""
+    parser = argparse.ArgumentParser(prog='rig_demo', description=__doc__.splitlines()[0])
+    parser.add_argument('--params-file', default=None,
+                        help='ROS 2 params file (default: the installed config/rig.yaml)')
+    parser.add_argument('--springs', default=','.join(str(k) for k in PAPER_SPRINGS),
+                        help='comma-separated spring stiffnesses [N/mm] (default: %(default)s)')
+    parser.add_argument('--out', default='out/rig_demo', help='output folder for logs and plot')
+    args = parser.parse_args(argv)
+    prepare_environment()
+    try:
+        params_file = args.params_file or str(config_file('rig.yaml'))
+        springs = [float(k) for k in args.springs.split(',') if k.strip()]
+    except (ConfigError, ValueError) as err:
+        print(f'rig_demo: {err}', file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f'rig_demo: params {params_file}, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, '
+          f'discovery {os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
+    context = Context()
+    rclpy.init(context=context)
+    monitor = RigMonitor(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(monitor)
+    runs = []
+    try:
+        for k in springs:
+            print(f'running spring k = {k:g} N/mm ...', flush=True)
+            t0 = time.time()
+            run = run_spring(k, params_file=params_file, out_dir=out, context=context,
+                             monitor=monitor, executor=executor)
+            print_run(run, run.gear_events[0][0] if run.gear_events else t0)
+            runs.append(run)
+    except (RuntimeError, ValueError, ConfigError) as err:
+        print(f'rig_demo: {err}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        executor.shutdown()
+        monitor.destroy_node()
+        rclpy.try_shutdown(context=context)
+    from rbla_ros.plots import fig10
+
+    drag = build_rig(load_params_file(params_file, 'plant_emulator', PLANT_PARAMS)).drag_torque_nm
+    png = fig10([(f'k = {r.stiffness_n_per_mm:g} N/mm', r.line, r.predicted_slope, drag)
+                 for r in runs], out / 'fig10_brake_torque.png')
+    print(f'\nplot: {png}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

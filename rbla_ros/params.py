@@ -1,0 +1,307 @@
+"""Every node parameter in one table, and the builders from flat values to core objects.
+
+The table is pure data: the nodes turn each :class:`ParamSpec` into an rclpy
+``ParameterDescriptor`` with its range, the README's parameter table is checked against it, and
+``config/rig.yaml`` is checked to hold the same defaults.  Ranges here are the per-parameter
+bounds rclpy enforces by itself; the builders add the checks that involve several parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+import math
+from typing import Union
+
+from rbla_ros.drivetrain import Transmission
+from rbla_ros.errors import ConfigError
+from rbla_ros.policy import PolicyConfig
+from rbla_ros.rig import OperatorProfile, RigConfig
+from rbla_ros.springs import StrapSpring
+
+ParamValue = Union[bool, int, float, str, list[float], list[int], list[str]]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter.
+
+    Attributes:
+        name: the ROS parameter name.
+        default: its default (also its type).
+        unit: unit shown in the description, '-' for none.
+        description: what it is.
+        low, high: inclusive range for numbers (None: unbounded).
+        read_only: True if it can only be set at start-up.
+    """
+
+    name: str
+    default: ParamValue
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = True
+
+
+def _spec(name: str, default: ParamValue, unit: str, description: str, low: float | None = None,
+          high: float | None = None, *, read_only: bool = True) -> ParamSpec:
+    return ParamSpec(name, default, unit, description, low, high, read_only)
+
+
+#: Parameters describing the rig hardware; both nodes declare them (``/**`` in rig.yaml).
+RIG_HARDWARE = (
+    _spec('ratio_a', 1.0, '-', 'R_A, fixed countershaft-A ratio', 0.01, 100.0),
+    _spec('sprocket_ratios', [0.875, 1.0, 1.125], '-',
+          'R_B of each derailleur gear, indexed by gear number (16T axle sprocket / 14-16-18T '
+          'cassette)'),
+    _spec('spring_ratio', 1.0, '-', 'R_s = theta_s / theta_D (1: spool on the carrier)',
+          0.01, 100.0),
+    _spec('wind_direction', -1, '-',
+          '+1: spring winds when R_B > R_A (paper §3); -1: when R_B < R_A (prototype §6)',
+          -1, 1),
+    _spec('brake_gear', 0, '-', 'gear index used for regenerative braking', 0, 254),
+    _spec('idle_gear', 1, '-', 'gear index whose ratio equals R_A', 0, 254),
+    _spec('launch_gear', 2, '-', 'gear index used for launch assist', 0, 254),
+    _spec('spring_stiffness_n_per_mm', 0.36, 'N/mm',
+          'extension spring stiffness k (0.36, 0.72 or 1.44 on the rig)', 1e-6, 1e6),
+    _spec('spool_radius_m', 0.184, 'm', 'spool radius r_d', 1e-4, 10.0),
+    _spec('strap_length_m', 0.9, 'm', 'strap length that can be wound', 1e-4, 100.0),
+    _spec('shift_travel_rad', math.pi, 'rad', 'axle rotation a derailleur shift needs',
+          0.0, 100.0),
+    _spec('shift_time_s', 0.02, 's', 'minimum time a shift takes', 0.0, 10.0),
+)
+
+#: Parameters only the plant emulator declares.
+PLANT_ONLY = (
+    _spec('drag_torque_nm', 0.73, 'N·m', 'baseline mechanism drag at the axle', 0.0, 1000.0),
+    _spec('inertia_kg_m2', 0.15, 'kg·m^2', 'lumped axle inertia (estimate)', 1e-6, 1000.0),
+    _spec('operator_max_accel_rad_s2', 40.0, 'rad/s^2',
+          'fastest the operator changes handle speed', 1e-3, 1e5),
+    _spec('rate_hz', 1000.0, 'Hz', 'model step rate', 1.0, 20000.0),
+    _spec('publish_rate_hz', 1000.0, 'Hz', 'joint_states rate; must divide rate_hz',
+          1.0, 20000.0),
+    _spec('demand_rate_hz', 100.0, 'Hz', 'demand rate; must divide rate_hz', 1.0, 20000.0),
+    _spec('max_catchup_steps', 100, '-',
+          'most model steps run in one tick to catch up with the clock', 1, 100000),
+    _spec('wait_for_controller', False, '-',
+          'hold the profile at t=0 until a derailleur/gear publisher is seen'),
+    _spec('profile.phase_names', ['spin_up', 'brake', 'hold', 'launch'], '-',
+          'operator phase names'),
+    _spec('profile.drive', ['speed', 'speed', 'speed', 'torque'], '-',
+          "per phase: 'speed' (value = handle speed) or 'torque' (value = handle torque)"),
+    _spec('profile.value', [4.0 * math.pi, 4.0 * math.pi, 4.0 * math.pi, 0.0], 'rad/s | N·m',
+          'per phase: handle speed or handle torque'),
+    _spec('profile.demand', [0.0, -2.0, 0.0, 2.0], 'rad/s^2',
+          'per phase: requested axle acceleration (< 0 brake, > 0 launch)'),
+    _spec('profile.duration_s', [1.0, 7.0, 1.0, 5.0], 's', 'per phase: duration'),
+    _spec('profile.loop', False, '-', 'repeat the profile instead of releasing the handle'),
+    _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
+)
+
+#: Parameters only the mode controller declares.  These may change at run time.
+CONTROLLER_ONLY = (
+    _spec('spring_angle_max_rad', 4.8, 'rad',
+          'charge limit of the spring angle; must not exceed strap_length_m / spool_radius_m',
+          1e-6, 1e4, read_only=False),
+    _spec('spring_angle_empty_rad', 0.0, 'rad', 'spring angle counted as empty', 0.0, 1e4,
+          read_only=False),
+    _spec('charge_margin_rad', 0.05, 'rad',
+          'extra margin below the limit, on top of the shift look-ahead', 0.0, 1e4,
+          read_only=False),
+    _spec('refill_hysteresis_rad', 0.2, 'rad', 'drop below full before charging resumes',
+          0.0, 1e4, read_only=False),
+    _spec('empty_hysteresis_rad', 0.1, 'rad', 'rise above empty before launching resumes',
+          0.0, 1e4, read_only=False),
+    _spec('demand_enter', 0.5, 'demand units', '|demand| that starts RB or LA', 1e-9, 1e6,
+          read_only=False),
+    _spec('demand_exit', 0.2, 'demand units', '|demand| below which RB or LA ends', 0.0, 1e6,
+          read_only=False),
+    _spec('min_dwell_s', 0.1, 's', 'shortest stay in a mode for demand-driven changes',
+          0.0, 60.0, read_only=False),
+    _spec('min_brake_speed_rad_s', 0.5, 'rad/s', 'slowest forward axle speed for RB',
+          0.0, 1e4, read_only=False),
+    _spec('stale_timeout_s', 0.015, 's',
+          'joint_states silence after which the derailleur goes to idle', 1e-4, 10.0,
+          read_only=False),
+    _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
+)
+
+PLANT_PARAMS = RIG_HARDWARE + PLANT_ONLY
+CONTROLLER_PARAMS = RIG_HARDWARE + CONTROLLER_ONLY
+
+
+def build_transmission(v: Mapping[str, ParamValue]) -> Transmission:
+    """Transmission from parameter values.
+
+    Raises:
+        ConfigError: naming the offending parameter.
+    """
+    return Transmission(
+        ratio_a=_float(v, 'ratio_a'),
+        sprocket_ratios=tuple(float(x) for x in _list(v, 'sprocket_ratios')),
+        spring_ratio=_float(v, 'spring_ratio'),
+        wind_direction=_int(v, 'wind_direction'),
+        brake_gear=_int(v, 'brake_gear'),
+        idle_gear=_int(v, 'idle_gear'),
+        launch_gear=_int(v, 'launch_gear'),
+    )
+
+
+def build_spring(v: Mapping[str, ParamValue]) -> StrapSpring:
+    """The rig's strap spring from parameter values.
+
+    Raises:
+        ConfigError: naming the offending parameter.
+    """
+    return StrapSpring(stiffness_n_per_m=_float(v, 'spring_stiffness_n_per_mm') * 1000.0,
+                       spool_radius_m=_float(v, 'spool_radius_m'),
+                       strap_length_m=_float(v, 'strap_length_m'))
+
+
+def build_rig(v: Mapping[str, ParamValue]) -> RigConfig:
+    """RigConfig from parameter values.
+
+    Raises:
+        ConfigError: naming the offending parameter.
+    """
+    return RigConfig(transmission=build_transmission(v), spring=build_spring(v),
+                     drag_torque_nm=_float(v, 'drag_torque_nm'),
+                     inertia_kg_m2=_float(v, 'inertia_kg_m2'),
+                     shift_travel_rad=_float(v, 'shift_travel_rad'),
+                     shift_time_s=_float(v, 'shift_time_s'),
+                     operator_max_accel_rad_s2=_float(v, 'operator_max_accel_rad_s2'))
+
+
+def build_profile(v: Mapping[str, ParamValue]) -> OperatorProfile:
+    """The scripted operator from the ``profile.*`` parameters.
+
+    Raises:
+        ProfileError: naming the offending parameter.
+    """
+    return OperatorProfile.from_lists(
+        names=[str(x) for x in _list(v, 'profile.phase_names')],
+        drives=[str(x) for x in _list(v, 'profile.drive')],
+        values=[float(x) for x in _list(v, 'profile.value')],
+        demands=[float(x) for x in _list(v, 'profile.demand')],
+        durations=[float(x) for x in _list(v, 'profile.duration_s')],
+        loop=bool(v['profile.loop']))
+
+
+def check_plant_rates(v: Mapping[str, ParamValue]) -> int:
+    """Check the plant's rates against each other; return the publish divider.
+
+    Raises:
+        ConfigError: if a publish rate does not divide the step rate.
+    """
+    rate = _float(v, 'rate_hz')
+    divider = 1
+    for name in ('publish_rate_hz', 'demand_rate_hz'):
+        sub = _float(v, name)
+        ratio = rate / sub
+        if sub > rate or abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(name, f'{sub} Hz does not divide rate_hz = {rate} Hz')
+        if name == 'publish_rate_hz':
+            divider = int(round(ratio))
+    return divider
+
+
+def build_policy(v: Mapping[str, ParamValue]) -> PolicyConfig:
+    """PolicyConfig from the controller's parameter values.
+
+    The charge look-ahead is the spring angle the brake gear still winds while a shift to idle
+    completes: ``shift_travel_rad * spring_rate(brake_gear)``, plus ``charge_margin_rad``.  The
+    discharge look-ahead is the same for the launch gear.
+
+    Raises:
+        ConfigError: naming the offending parameter, including a charge limit beyond the strap.
+    """
+    trans = build_transmission(v)
+    spring = build_spring(v)
+    limit = _float(v, 'spring_angle_max_rad')
+    if limit > spring.wound_limit_rad:
+        raise ConfigError('spring_angle_max_rad',
+                          f'{limit} rad is past the strap limit strap_length_m / spool_radius_m '
+                          f'= {spring.wound_limit_rad:.4g} rad')
+    travel = _float(v, 'shift_travel_rad')
+    margin = _float(v, 'charge_margin_rad')
+    return PolicyConfig(
+        spring_angle_max_rad=limit,
+        spring_angle_empty_rad=_float(v, 'spring_angle_empty_rad'),
+        charge_lookahead_rad=travel * trans.spring_rate(trans.brake_gear) + margin,
+        discharge_lookahead_rad=travel * -trans.spring_rate(trans.launch_gear),
+        refill_hysteresis_rad=_float(v, 'refill_hysteresis_rad'),
+        empty_hysteresis_rad=_float(v, 'empty_hysteresis_rad'),
+        demand_enter=_float(v, 'demand_enter'),
+        demand_exit=_float(v, 'demand_exit'),
+        min_dwell_s=_float(v, 'min_dwell_s'),
+        min_brake_speed_rad_s=_float(v, 'min_brake_speed_rad_s'),
+        stale_timeout_s=_float(v, 'stale_timeout_s'),
+    )
+
+
+def defaults(specs: tuple[ParamSpec, ...]) -> dict[str, ParamValue]:
+    """The default value of each parameter in ``specs``."""
+    return {s.name: s.default for s in specs}
+
+
+def _float(v: Mapping[str, ParamValue], name: str) -> float:
+    value = v[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(name, f'must be a number, got {value!r}')
+    return float(value)
+
+
+def _int(v: Mapping[str, ParamValue], name: str) -> int:
+    value = v[name]
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(name, f'must be an integer, got {value!r}')
+    return value
+
+
+def _list(v: Mapping[str, ParamValue], name: str) -> list[float] | list[int] | list[str]:
+    value = v[name]
+    if not isinstance(value, list):
+        raise ConfigError(name, f'must be a list, got {value!r}')
+    return value
+
+
+def load_params_file(path: str, node_name: str,
+                     specs: tuple[ParamSpec, ...]) -> dict[str, ParamValue]:
+    """The values a node named ``node_name`` gets from a ROS 2 params file, over the defaults.
+
+    Sections apply as rcl applies them: ``/**`` first, then the node's own name (with or
+    without a leading slash).
+
+    Raises:
+        ConfigError: if the file cannot be read, or the node's own section names a parameter
+            that ``specs`` lacks (``/**`` may hold other nodes' parameters and is not checked).
+    """
+    import yaml  # only this helper needs it
+
+    try:
+        with open(path, encoding='utf-8') as handle:
+            doc = yaml.safe_load(handle) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError('params_file', f'cannot read {path}: {err}') from err
+    known = {s.name for s in specs}
+    values = defaults(specs)
+    for section in ('/**', node_name, '/' + node_name):
+        params = (doc.get(section) or {}).get('ros__parameters') or {}
+        for name, value in _flatten(params).items():
+            if name in known:
+                values[name] = value
+            elif section != '/**':
+                raise ConfigError(name, f'is not a parameter of {node_name} (in {path})')
+    return values
+
+
+def _flatten(tree: Mapping[str, object], prefix: str = '') -> dict[str, ParamValue]:
+    out: dict[str, ParamValue] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, name + '.'))
+        else:
+            out[name] = value  # type: ignore[assignment]
+    return out

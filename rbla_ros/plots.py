@@ -1,0 +1,39 @@
+"""PNG plots (matplotlib, headless Agg backend), kept out of the numeric core."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+
+from rbla_ros.analysis import TorqueLine  # noqa: E402
+
+
+def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> Path:
+    """Axle torque against axle angle in the brake gear, one curve per spring, as in Fig. 10.
+
+    Args:
+        lines: (label, measured line, predicted slope [N·m/rad], drag [N·m]) per spring.
+        path: the PNG to write.
+    """
+    fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120)
+    for label, line, slope, drag in lines:
+        every = max(1, len(line.angle_rad) // 40)
+        shown = ax.plot(line.angle_rad[::every], line.torque_nm[::every], 'o', ms=3.5,
+                        label=f'{label} (emulated over DDS)')
+        ax.plot(line.angle_rad, drag + slope * line.angle_rad, ls='-', lw=1.0,
+                color=shown[0].get_color(), label=f'{label}: {drag:g} + {slope:.4f}·θ (Eq. 5)')
+    ax.set_xlabel('axle angle since brake engaged θ_w [rad]')
+    ax.set_ylabel('handle torque [N·m]')
+    ax.set_title('RB mode braking torque on the benchtop rig (cf. paper Fig. 10)')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,44 @@
+"""ament_python packaging for rbla_ros; works with colcon and with a plain pip install."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'rbla_ros'
+
+# Pinned ROS 2 Jazzy wheels for a pip venv (a full ROS install provides these itself).
+ROS_WHEELS = [
+    'ros-jazzy-rclpy[fastrtps]==7.1.6',
+    'ros-jazzy-common-interfaces==5.3.6',
+]
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={PACKAGE: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', [os.path.join('resource', PACKAGE)]),
+        (os.path.join('share', PACKAGE), ['package.xml']),
+        (os.path.join('share', PACKAGE, 'config'), sorted(glob('config/*'))),
+    ],
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib'],
+    extras_require={
+        'venv': ROS_WHEELS + ['numpy==2.4.6', 'matplotlib==3.11.2', 'pyyaml==6.0.4'],
+        'test': ['pytest==9.2.0', 'ruff==0.17.7', 'mypy==2.4.1',
+                 'colcon-common-extensions==0.3.0'],
+    },
+    zip_safe=True,
+    maintainer='rbla_ros maintainers',
+    maintainer_email='maintainers@users.noreply.rblaros.example',
+    description='RBLA plant emulator, mode controller and tools for ROS 2 Jazzy',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'plant_emulator = rbla_ros.nodes.plant_emulator:main',
+            'mode_controller = rbla_ros.nodes.mode_controller:main',
+            'rig_demo = rbla_ros.nodes.rig_demo:main',
+        ],
+    },
+)
