@@ -79,17 +79,17 @@ class Transmission:
             raise ConfigError('sprocket_ratios', 'more than 255 gears do not fit a UInt8 index')
         for ratio in self.sprocket_ratios:
             _positive_finite('sprocket_ratios', ratio)
+        if not any(abs(r - self.ratio_a) <= RATIO_TOLERANCE for r in self.sprocket_ratios):
+            raise ConfigError(
+                'sprocket_ratios',
+                f'{list(self.sprocket_ratios)} does not contain R_A = {self.ratio_a}, '
+                'so no gear can hold the spring (idle)')
         for name in ('brake_gear', 'idle_gear', 'launch_gear'):
             index = getattr(self, name)
             if not 0 <= index < len(self.sprocket_ratios):
                 raise ConfigError(
                     name, f'{index} is not an index into sprocket_ratios '
                     f'(0..{len(self.sprocket_ratios) - 1})')
-        if not any(abs(r - self.ratio_a) <= RATIO_TOLERANCE for r in self.sprocket_ratios):
-            raise ConfigError(
-                'sprocket_ratios',
-                f'{list(self.sprocket_ratios)} does not contain R_A = {self.ratio_a}, '
-                'so no gear can hold the spring (idle)')
         if abs(self.sprocket_ratios[self.idle_gear] - self.ratio_a) > RATIO_TOLERANCE:
             raise ConfigError(
                 'idle_gear', f'gear {self.idle_gear} has R_B = '

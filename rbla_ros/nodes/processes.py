@@ -7,6 +7,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import tempfile
 from types import TracebackType
 
 #: Executable name -> module, the same mapping as setup.py's console_scripts.
@@ -17,15 +18,27 @@ EXECUTABLES = {
 
 
 def node_command(executable: str, *, params_file: str | None = None,
-                 overrides: dict[str, object] | None = None,
+                 overrides: dict[str, object] | None = None, scratch_dir: Path | None = None,
                  remaps: dict[str, str] | None = None) -> list[str]:
-    """The argv that runs ``executable`` with this interpreter and ``--ros-args``."""
+    """The argv that runs ``executable`` with this interpreter and ``--ros-args``.
+
+    ``overrides`` go into a second params file, ``<scratch_dir>/<executable>.overrides.yaml``,
+    under the node's own name.  A plain ``-p name:=value`` would not do: rcl ranks it with the
+    ``/**`` wildcard, below the node-specific section of ``params_file``.  Later params files
+    win at equal rank, so the overrides file comes last.
+    """
     argv = [sys.executable, '-m', EXECUTABLES[executable], '--ros-args']
     if params_file:
         argv += ['--params-file', params_file]
-    for name, value in (overrides or {}).items():
-        text = str(value).lower() if isinstance(value, bool) else str(value)
-        argv += ['-p', f'{name}:={text}']
+    if overrides:
+        import yaml
+
+        folder = scratch_dir if scratch_dir is not None else Path(tempfile.mkdtemp())
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f'{executable}.overrides.yaml'
+        path.write_text(yaml.safe_dump({executable: {'ros__parameters': overrides}}),
+                        encoding='utf-8')
+        argv += ['--params-file', str(path)]
     for old, new in (remaps or {}).items():
         argv += ['-r', f'{old}:={new}']
     return argv
@@ -75,7 +88,8 @@ class NodeProcess:
 
     def log(self) -> str:
         """What the process printed so far."""
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(encoding='utf-8', errors='replace')
 
     def __enter__(self) -> NodeProcess:

@@ -19,7 +19,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from rbla_ros.analysis import RigSummary, TorqueLine, brake_torque_line, summarize
+from rbla_ros.analysis import (RigRecording, RigSummary, TorqueLine, brake_torque_line,
+                               summarize)
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import prepare_environment
 from rbla_ros.nodes.monitor import RigMonitor
@@ -44,6 +45,7 @@ class SpringRun:
     gear_events: list[tuple[float, int]]
     engaged_events: list[tuple[float, int]]
     samples: int
+    recording: RigRecording
 
 
 def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
@@ -63,10 +65,11 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     monitor.reset()
     tag = f'k{stiffness:g}'.replace('.', 'p')
     controller = NodeProcess(node_command('mode_controller', params_file=params_file,
-                                          overrides=overrides),
+                                          overrides=overrides, scratch_dir=out_dir / tag),
                              log_path=out_dir / f'{tag}_mode_controller.log')
     plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
-                                     overrides={**overrides, 'wait_for_controller': True}),
+                                     overrides={**overrides, 'wait_for_controller': True},
+                                     scratch_dir=out_dir / tag),
                         log_path=out_dir / f'{tag}_plant_emulator.log')
     try:
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
@@ -92,7 +95,7 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     g = config.transmission.spring_rate(config.transmission.brake_gear)
     return SpringRun(stiffness, summarize(rec, config), brake_torque_line(rec),
                      config.spring.torsional_stiffness_nm_per_rad * g * g,
-                     list(monitor.gear_commands), list(monitor.engaged), len(rec.t_s))
+                     list(monitor.gear_commands), list(monitor.engaged), len(rec.t_s), rec)
 
 
 def print_run(run: SpringRun, t0: float) -> None:

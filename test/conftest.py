@@ -1,0 +1,50 @@
+"""Test-wide ROS settings: localhost-only discovery, a per-run domain, the source tree first."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+import os
+from pathlib import Path
+import sys
+import time
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RIG_YAML = str(ROOT / 'config' / 'rig.yaml')
+
+# Every ROS process of the suite (this one and the nodes it starts) stays on loopback and in a
+# domain of its own, so parallel runs on one machine do not cross-talk.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get(
+    'RBLA_TEST_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+os.environ['PYTHONPATH'] = os.pathsep.join(
+    [str(ROOT)] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p])
+sys.path.insert(0, str(ROOT))
+
+
+@pytest.fixture()
+def ros() -> Iterator[object]:
+    """A fresh rclpy context with an executor: ``(context, executor)``."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        yield context, executor
+    finally:
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor: object, predicate: Callable[[], bool], timeout_s: float) -> bool:
+    """Spin ``executor`` until ``predicate()`` or the timeout; return the predicate's value."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.01)  # type: ignore[attr-defined]
+    return predicate()
