@@ -1,4 +1,4 @@
-"""rbla_ros: a ROS 2 emulator and controller for a mechanical regenerative brake and launch assist."""
+"""rbla_ros: ROS 2 emulator and controller for a mechanical regenerative brake, launch assist."""
 
 from __future__ import annotations
 

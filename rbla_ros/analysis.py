@@ -37,6 +37,7 @@ class RigRecording:
         spring_angle: [rad].  spring_speed: [rad/s].
         handle_torque: operator torque [N·m].
         axle_torque: torque of the RBLA, drag included, on the axle [N·m].
+
     """
 
     t_s: FloatArray
@@ -80,6 +81,7 @@ class RigSummary:
         round_trip: kinetic_gain / operator_work_brake: how much of the braking work came back
             as axle motion, drag included [-].
         spring_efficiency: released / stored [-].
+
     """
 
     operator_work_brake_j: float
@@ -112,6 +114,7 @@ def span(found: list[Window], what: str) -> Window:
 
     Raises:
         ValueError: if there is no window.
+
     """
     if not found:
         raise ValueError(f'the recording has no {what}-gear sample')
@@ -127,6 +130,7 @@ def summarize(rec: RigRecording, config: RigConfig) -> RigSummary:
 
     Raises:
         ValueError: if the recording has no brake or no launch window.
+
     """
     spring = config.spring
     modes = rec.modes()
@@ -140,7 +144,8 @@ def summarize(rec: RigRecording, config: RigConfig) -> RigSummary:
     peak = float(np.max(rec.spring_angle))
     stored = spring.energy(peak)
     i, j = max(launch.first - 1, 0), launch.last
-    released = spring.energy(float(rec.spring_angle[i])) - spring.energy(float(rec.spring_angle[j]))
+    released = (spring.energy(float(rec.spring_angle[i]))
+                - spring.energy(float(rec.spring_angle[j])))
     inertia = config.inertia_kg_m2
     gain = 0.5 * inertia * (float(rec.axle_speed[j]) ** 2 - float(rec.axle_speed[i]) ** 2)
     drag = config.drag_torque_nm * abs(float(rec.axle_angle[j] - rec.axle_angle[i]))
@@ -171,6 +176,7 @@ def brake_torque_line(rec: RigRecording, *, min_speed_fraction: float = 0.99) ->
 
     Raises:
         ValueError: if the recording has no brake window.
+
     """
     modes = rec.modes()
     win = span(windows(modes, 1), 'brake')

@@ -62,6 +62,7 @@ class LaunchResponse:
         r_w: wheel radius [m].
         j: effective inertia at the axle [kg·m^2].
         grade_rad: road grade psi [rad] (uphill positive).
+
     """
 
     ra: float
@@ -79,6 +80,7 @@ class LaunchResponse:
 
         Raises:
             ConfigError: if R_A equals R_B, or a mass, radius or stiffness is not positive.
+
         """
         if self.ra == self.rb:
             raise ConfigError('rb', 'R_B equals R_A: the spring is not coupled to the axle')
@@ -150,6 +152,7 @@ def torsion_spring_stiffness(d_s: float, d_coil: float, n_a: float, modulus_pa: 
 
     Raises:
         ConfigError: if any argument is not positive.
+
     """
     for name, value in (('d_s', d_s), ('D_s', d_coil), ('N_a', n_a), ('E', modulus_pa)):
         if not value > 0.0:
@@ -167,6 +170,7 @@ def stress_factor(c: float) -> float:
 
     Raises:
         ConfigError: if C <= 1, where the formula has no meaning.
+
     """
     if not c > 1.0:
         raise ConfigError('C', f'spring index must be > 1, got {c}')
@@ -213,6 +217,7 @@ class InertiaInputs:
         d_s1: carrier storage-gear diameter [m]; d_s2 = d_s1 / R_s.
         width: gear and sheave width w_g [m] (25 mm in the paper).
         density: steel density rho [kg/m^3] (8050 in the paper).
+
     """
 
     j_w: float
@@ -234,6 +239,7 @@ def effective_inertia_paper(inp: InertiaInputs, ra: float, rb: float, rs: float)
 
     Raises:
         ConfigError: if R_B equals R_A, where the printed form is singular.
+
     """
     if ra == rb:
         raise ConfigError('rb', 'Eq. (32) is singular at R_B = R_A (idle)')

@@ -1,12 +1,12 @@
-"""Ratio kinematics of the RBLA: fixed drive R_A, variable drive R_B, differential and spring ratio.
+"""Ratio kinematics of the RBLA: fixed drive R_A, variable drive R_B, differential, spring ratio.
 
 Sign convention (one definition, used everywhere)
 --------------------------------------------------
-The differential carrier turns by theta_D = (theta_A - theta_B) / 2 with theta_A = R_A * theta_w and
-theta_B = R_B * theta_w (the paper's §3, with the counter-rotation of countershaft A folded into the
-difference).  The spring coordinate theta_s is R_s * theta_D measured in the direction that *winds*
-(charges) the spring.  Which direction of carrier rotation winds the spring is a property of how
-the spring is attached, so it is configuration, not code:
+The differential carrier turns by theta_D = (theta_A - theta_B) / 2 with theta_A = R_A theta_w and
+theta_B = R_B theta_w (the paper's §3, with the counter-rotation of countershaft A folded into
+the difference).  The spring coordinate theta_s is R_s * theta_D, measured in the direction
+that *winds* (charges) the spring.  Which direction of carrier rotation winds the spring is a
+property of how the spring is attached, so it is configuration, not code:
 
 * ``wind_direction = +1``: the spring winds when R_B > R_A.  This is the paper's §3 convention
   (R_BB > R_A brakes, R_BL < R_A launches), and Eq. (3) in the form
@@ -53,6 +53,7 @@ class Transmission:
         brake_gear: index of the gear used for regenerative braking (RB).
         idle_gear: index of the gear whose ratio equals R_A.
         launch_gear: index of the gear used for launch assist (LA).
+
     """
 
     ratio_a: float
@@ -68,6 +69,7 @@ class Transmission:
 
         Raises:
             ConfigError: naming the first parameter that is wrong.
+
         """
         _positive_finite('ratio_a', self.ratio_a)
         _positive_finite('spring_ratio', self.spring_ratio)

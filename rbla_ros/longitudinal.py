@@ -30,6 +30,7 @@ class LongitudinalModel:
         drag_area_cd: C_D * S [m^2]; 0 switches aerodynamic drag off.
         air_density: rho_a [kg/m^3].
         grade_rad: psi [rad], uphill positive.
+
     """
 
     ra: float
@@ -48,6 +49,7 @@ class LongitudinalModel:
 
         Raises:
             ConfigError: naming the parameter.
+
         """
         for name in ('rs', 'k_theta', 'm_c', 'r_w', 'air_density'):
             if not getattr(self, name) > 0.0:
@@ -111,6 +113,7 @@ def integrate(model: LongitudinalModel, theta_s0: float, *, t_end: float, dt: fl
 
     Raises:
         ConfigError: if ``dt`` or ``t_end`` is not positive.
+
     """
     if not dt > 0.0:
         raise ConfigError('dt', f'must be > 0, got {dt}')

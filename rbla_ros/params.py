@@ -33,6 +33,7 @@ class ParamSpec:
         description: what it is.
         low, high: inclusive range for numbers (None: unbounded).
         read_only: True if it can only be set at start-up.
+
     """
 
     name: str
@@ -136,6 +137,7 @@ def build_transmission(v: Mapping[str, ParamValue]) -> Transmission:
 
     Raises:
         ConfigError: naming the offending parameter.
+
     """
     return Transmission(
         ratio_a=_float(v, 'ratio_a'),
@@ -153,6 +155,7 @@ def build_spring(v: Mapping[str, ParamValue]) -> StrapSpring:
 
     Raises:
         ConfigError: naming the offending parameter.
+
     """
     return StrapSpring(stiffness_n_per_m=_float(v, 'spring_stiffness_n_per_mm') * 1000.0,
                        spool_radius_m=_float(v, 'spool_radius_m'),
@@ -164,6 +167,7 @@ def build_rig(v: Mapping[str, ParamValue]) -> RigConfig:
 
     Raises:
         ConfigError: naming the offending parameter.
+
     """
     return RigConfig(transmission=build_transmission(v), spring=build_spring(v),
                      drag_torque_nm=_float(v, 'drag_torque_nm'),
@@ -178,6 +182,7 @@ def build_profile(v: Mapping[str, ParamValue]) -> OperatorProfile:
 
     Raises:
         ProfileError: naming the offending parameter.
+
     """
     return OperatorProfile.from_lists(
         names=[str(x) for x in _list(v, 'profile.phase_names')],
@@ -193,6 +198,7 @@ def check_plant_rates(v: Mapping[str, ParamValue]) -> int:
 
     Raises:
         ConfigError: if a publish rate does not divide the step rate.
+
     """
     rate = _float(v, 'rate_hz')
     divider = 1
@@ -215,6 +221,7 @@ def build_policy(v: Mapping[str, ParamValue]) -> PolicyConfig:
 
     Raises:
         ConfigError: naming the offending parameter, including a charge limit beyond the strap.
+
     """
     trans = build_transmission(v)
     spring = build_spring(v)
@@ -276,6 +283,7 @@ def load_params_file(path: str, node_name: str,
     Raises:
         ConfigError: if the file cannot be read, or the node's own section names a parameter
             that ``specs`` lacks (``/**`` may hold other nodes' parameters and is not checked).
+
     """
     import yaml  # only this helper needs it
 

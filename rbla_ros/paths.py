@@ -16,11 +16,11 @@ def config_file(name: str) -> Path:
 
     Raises:
         ConfigError: if no copy exists.
+
     """
     candidates: list[Path] = []
     try:
-        from ament_index_python.packages import (PackageNotFoundError,
-                                                 get_package_share_directory)
+        from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
         try:
             candidates.append(Path(get_package_share_directory('rbla_ros')) / 'config' / name)
         except PackageNotFoundError:

@@ -19,6 +19,7 @@ def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> 
     Args:
         lines: (label, measured line, predicted slope [N·m/rad], drag [N·m]) per spring.
         path: the PNG to write.
+
     """
     fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120)
     for label, line, slope, drag in lines:

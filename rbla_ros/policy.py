@@ -45,6 +45,7 @@ class PolicyConfig:
         min_dwell_s: shortest stay in a mode for demand-driven changes [s].
         min_brake_speed_rad_s: slowest forward axle speed at which RB is used [rad/s].
         stale_timeout_s: oldest sensor sample that is still acted on [s].
+
     """
 
     spring_angle_max_rad: float
@@ -64,6 +65,7 @@ class PolicyConfig:
 
         Raises:
             ConfigError: naming the parameter.
+
         """
         for name in ('charge_lookahead_rad', 'discharge_lookahead_rad', 'refill_hysteresis_rad',
                      'empty_hysteresis_rad', 'demand_exit', 'min_dwell_s',
@@ -107,6 +109,7 @@ class PolicyInput:
         axle_speed_rad_s: axle speed, forward positive [rad/s].
         sample_time_ns: when the last valid sensor sample arrived [ns]; None if none has.
         sample_valid: False if the latest sample carried non-finite values.
+
     """
 
     now_ns: int

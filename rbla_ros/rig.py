@@ -61,6 +61,7 @@ class RigConfig:
         shift_travel_rad: axle rotation a shift needs [rad].
         shift_time_s: minimum time a shift takes [s].
         operator_max_accel_rad_s2: how fast the operator reaches a prescribed speed [rad/s^2].
+
     """
 
     transmission: Transmission
@@ -76,6 +77,7 @@ class RigConfig:
 
         Raises:
             ConfigError: naming the parameter.
+
         """
         _check('drag_torque_nm', self.drag_torque_nm, minimum=0.0)
         _check('inertia_kg_m2', self.inertia_kg_m2, minimum=0.0, strict=True)
@@ -153,6 +155,7 @@ class RigModel:
 
         Raises:
             ConfigError: ``gear`` is not an index into the sprocket list.
+
         """
         self._check_gear(gear)
         self.derailleur.request(gear)
@@ -293,6 +296,7 @@ class OperatorPhase:
         value: handle speed [rad/s] or handle torque [N·m].
         demand: requested axle acceleration [rad/s^2]; < 0 asks to brake, > 0 to launch.
         duration_s: length of the phase [s].
+
     """
 
     name: str
@@ -321,6 +325,7 @@ class OperatorProfile:
 
         Raises:
             ProfileError: naming the ``profile.*`` parameter that is wrong.
+
         """
         count = len(names)
         for key, items in (('profile.drive', drives), ('profile.value', values),

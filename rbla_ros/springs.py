@@ -1,4 +1,4 @@
-"""Energy-storage springs seen from the spring coordinate theta_s: torque, energy and hard limits."""
+"""Energy-storage springs seen from the spring coordinate theta_s: torque, energy, hard limits."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ class TorsionSpring:
         stiffness_nm_per_rad: k_theta [N·m/rad].
         max_angle_rad: the deflection at which the spring is fully wound [rad]; the design
             limit theta_smax.  The spring itself is linear on both sides of zero.
+
     """
 
     stiffness_nm_per_rad: float
@@ -26,6 +27,7 @@ class TorsionSpring:
 
         Raises:
             ConfigError: naming the parameter.
+
         """
         _positive('spring_stiffness_nm_per_rad', self.stiffness_nm_per_rad)
         if not self.max_angle_rad > 0.0:
@@ -64,6 +66,7 @@ class StrapSpring:
         stiffness_n_per_m: k of the extension spring [N/m] (0.36, 0.72 or 1.44 N/mm on the rig).
         spool_radius_m: r_d [m] (0.184 m).
         strap_length_m: length of strap that can be wound [m] (0.900 m).
+
     """
 
     stiffness_n_per_m: float
@@ -75,6 +78,7 @@ class StrapSpring:
 
         Raises:
             ConfigError: naming the parameter.
+
         """
         _positive('spring_stiffness_n_per_mm', self.stiffness_n_per_m)
         _positive('spool_radius_m', self.spool_radius_m)
@@ -82,7 +86,7 @@ class StrapSpring:
 
     @property
     def torsional_stiffness_nm_per_rad(self) -> float:
-        """k * r_d^2: the spool torque per radian of winding while the strap is taut [N·m/rad]."""
+        """K * r_d^2: the spool torque per radian of winding while the strap is taut [N·m/rad]."""
         return self.stiffness_n_per_m * self.spool_radius_m * self.spool_radius_m
 
     @property

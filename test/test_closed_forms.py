@@ -9,7 +9,7 @@ import pytest
 
 from rbla_ros import design
 from rbla_ros.errors import ConfigError
-from rbla_ros.longitudinal import LongitudinalModel, integrate
+from rbla_ros.longitudinal import integrate, LongitudinalModel
 
 # The paper's Fig. 4 case (§4): R_A = 1, R_BL = 0.4, R_s = 1, k = 4.5 N·m/deg, theta_s0 = 240 deg,
 # m_c = 1150 kg, a 62 cm wheel *diameter* (r_w = 0.31 m), J = 0.

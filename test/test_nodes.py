@@ -13,7 +13,7 @@ from conftest import RIG_YAML, spin_until
 import numpy as np
 import pytest
 
-from rbla_ros.nodes.processes import NodeProcess, node_command
+from rbla_ros.nodes.processes import node_command, NodeProcess
 
 K_SPRING = 0.72e3          # N/m
 R_D, DRAG, INERTIA = 0.184, 0.73, 0.15

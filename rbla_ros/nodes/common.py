@@ -11,6 +11,7 @@ from typing import TypeVar
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -25,7 +26,7 @@ STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 
-#: Latched state (derailleur/gear, derailleur/engaged, rbla/mode): a late joiner gets the last value.
+#: Latched state (derailleur/gear, derailleur/engaged, rbla/mode): late joiners get the last value.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -85,6 +86,7 @@ def declare_all(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, ParamValu
 
     Raises:
         ConfigError: if an override is out of range or of the wrong type; the message names it.
+
     """
     values: dict[str, ParamValue] = {}
     for spec in specs:
@@ -115,6 +117,7 @@ def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
 
     Returns:
         0 after a clean shutdown (SIGINT or SIGTERM), 2 if the parameters were refused.
+
     """
     prepare_environment()
     rclpy.init(args=args)
@@ -127,6 +130,11 @@ def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # A signal can shut the context down while spin() builds its wait set; rclpy then
+        # raises RCLError instead of ExternalShutdownException.  Anything else is a real error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

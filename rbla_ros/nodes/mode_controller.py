@@ -13,10 +13,17 @@ from std_msgs.msg import Float64, String, UInt8
 
 from rbla_ros.drivetrain import Mode
 from rbla_ros.errors import ConfigError
-from rbla_ros.nodes.common import (DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, declare_all, plain,
-                                   run, status)
-from rbla_ros.params import CONTROLLER_PARAMS, ParamValue, build_policy, build_transmission
-from rbla_ros.policy import FAULT_REASONS, Decision, ModePolicy, PolicyInput, Reason
+from rbla_ros.nodes.common import (
+    declare_all,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    plain,
+    run,
+    STATE_QOS,
+    status,
+)
+from rbla_ros.params import build_policy, build_transmission, CONTROLLER_PARAMS, ParamValue
+from rbla_ros.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
 
 
 class ModeController(Node):

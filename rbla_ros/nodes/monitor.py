@@ -17,7 +17,8 @@ class RigMonitor(Node):
     Gear events are stored as (receive time [s] on the node clock, value).
     """
 
-    def __init__(self, name: str = 'rig_monitor', *, namespace: str = '', **kwargs: object) -> None:
+    def __init__(self, name: str = 'rig_monitor', *, namespace: str = '',
+                 **kwargs: object) -> None:
         super().__init__(name, namespace=namespace, **kwargs)  # type: ignore[arg-type]
         self.rows: list[tuple[float, ...]] = []
         self.gear_commands: list[tuple[float, int]] = []
@@ -68,6 +69,7 @@ class RigMonitor(Node):
 
         Raises:
             ValueError: if nothing was recorded.
+
         """
         if not self.rows:
             raise ValueError('no joint_states sample was received')

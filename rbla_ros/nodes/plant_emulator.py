@@ -9,9 +9,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, UInt8
 
 from rbla_ros.errors import ConfigError
-from rbla_ros.nodes.common import (DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, declare_all, run,
-                                   status)
-from rbla_ros.params import PLANT_PARAMS, build_profile, build_rig, check_plant_rates
+from rbla_ros.nodes.common import declare_all, DIAGNOSTICS_QOS, LATCHED_QOS, run, STATE_QOS, status
+from rbla_ros.params import build_profile, build_rig, check_plant_rates, PLANT_PARAMS
 from rbla_ros.rig import RigModel
 
 #: Joint names in joint_states, in order.

@@ -19,13 +19,12 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from rbla_ros.analysis import (RigRecording, RigSummary, TorqueLine, brake_torque_line,
-                               summarize)
+from rbla_ros.analysis import brake_torque_line, RigRecording, RigSummary, summarize, TorqueLine
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import prepare_environment
 from rbla_ros.nodes.monitor import RigMonitor
-from rbla_ros.nodes.processes import NodeProcess, node_command
-from rbla_ros.params import PLANT_PARAMS, build_profile, build_rig, load_params_file
+from rbla_ros.nodes.processes import node_command, NodeProcess
+from rbla_ros.params import build_profile, build_rig, load_params_file, PLANT_PARAMS
 from rbla_ros.paths import config_file
 
 #: The three springs of the §6 tests [N/mm].
@@ -55,6 +54,7 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
 
     Raises:
         RuntimeError: if a node fails to start or exits early, with its log.
+
     """
     overrides: dict[str, object] = {'spring_stiffness_n_per_mm': stiffness}
     overrides.update(extra or {})
@@ -101,7 +101,8 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
 def print_run(run: SpringRun, t0: float) -> None:
     """The per-spring summary."""
     s = run.summary
-    print(f'\n=== spring k = {run.stiffness_n_per_mm:g} N/mm  ({run.samples} joint_states samples)')
+    print(f'\n=== spring k = {run.stiffness_n_per_mm:g} N/mm  '
+          f'({run.samples} joint_states samples)')
     print(f'  operator work while braking   {s.operator_work_brake_j:9.2f} J')
     print(f'  energy stored (1/2 k x^2)     {s.stored_j:9.2f} J   at spool angle '
           f'{s.peak_spring_angle_rad:.3f} rad')
