@@ -86,7 +86,7 @@ PLANT_ONLY = (
     _spec('max_catchup_steps', 100, '-',
           'most model steps run in one tick to catch up with the clock', 1, 100000),
     _spec('wait_for_controller', False, '-',
-          'hold the profile at t=0 until a derailleur/gear publisher is seen'),
+          'hold the profile at t=0 until the first derailleur/gear command arrives'),
     _spec('profile.phase_names', ['spin_up', 'brake', 'hold', 'launch'], '-',
           'operator phase names'),
     _spec('profile.drive', ['speed', 'speed', 'speed', 'torque'], '-',
