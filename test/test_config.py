@@ -9,8 +9,14 @@ from conftest import RIG_YAML, ROOT
 import pytest
 
 from rbla_ros.errors import ConfigError
-from rbla_ros.params import (CONTROLLER_PARAMS, PLANT_PARAMS, build_policy, build_rig,
-                             defaults, load_params_file)
+from rbla_ros.params import (
+    build_policy,
+    build_rig,
+    CONTROLLER_PARAMS,
+    defaults,
+    load_params_file,
+    PLANT_PARAMS,
+)
 
 
 @pytest.mark.parametrize(('node', 'specs'), [('plant_emulator', PLANT_PARAMS),
