@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from rbla_ros.errors import ConfigError
+from rbla_ros.errors import check_number, ConfigError
 
 #: Standard gravity [m/s^2].
 GRAVITY = 9.80665
@@ -85,10 +85,8 @@ class LaunchResponse:
         if self.ra == self.rb:
             raise ConfigError('rb', 'R_B equals R_A: the spring is not coupled to the axle')
         for name in ('rs', 'k_theta', 'm_c', 'r_w'):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError(name, f'must be > 0, got {getattr(self, name)}')
-        if self.j < 0.0:
-            raise ConfigError('j', f'must be >= 0, got {self.j}')
+            check_number(name, getattr(self, name), minimum=0.0)
+        check_number('j', self.j, minimum=0.0, strict=False)
 
     @property
     def delta_r(self) -> float:
@@ -155,8 +153,7 @@ def torsion_spring_stiffness(d_s: float, d_coil: float, n_a: float, modulus_pa: 
 
     """
     for name, value in (('d_s', d_s), ('D_s', d_coil), ('N_a', n_a), ('E', modulus_pa)):
-        if not value > 0.0:
-            raise ConfigError(name, f'must be > 0, got {value}')
+        check_number(name, value, minimum=0.0)
     return d_s ** 4 * modulus_pa / (64.0 * d_coil * n_a)
 
 

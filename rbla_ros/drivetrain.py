@@ -25,9 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import enum
-import math
 
-from rbla_ros.errors import ConfigError
+from rbla_ros.errors import check_number, ConfigError
 
 #: Two ratios closer than this are the same sprocket (the idle gear must equal R_A).
 RATIO_TOLERANCE = 1e-9
@@ -71,8 +70,8 @@ class Transmission:
             ConfigError: naming the first parameter that is wrong.
 
         """
-        _positive_finite('ratio_a', self.ratio_a)
-        _positive_finite('spring_ratio', self.spring_ratio)
+        check_number('ratio_a', self.ratio_a, minimum=0.0)
+        check_number('spring_ratio', self.spring_ratio, minimum=0.0)
         if self.wind_direction not in (-1, 1):
             raise ConfigError('wind_direction', f'must be +1 or -1, got {self.wind_direction}')
         if not self.sprocket_ratios:
@@ -80,7 +79,7 @@ class Transmission:
         if len(self.sprocket_ratios) > 255:
             raise ConfigError('sprocket_ratios', 'more than 255 gears do not fit a UInt8 index')
         for ratio in self.sprocket_ratios:
-            _positive_finite('sprocket_ratios', ratio)
+            check_number('sprocket_ratios', ratio, minimum=0.0)
         if not any(abs(r - self.ratio_a) <= RATIO_TOLERANCE for r in self.sprocket_ratios):
             raise ConfigError(
                 'sprocket_ratios',
@@ -140,7 +139,3 @@ class Transmission:
             return Mode.LAUNCH
         return Mode.IDLE
 
-
-def _positive_finite(name: str, value: float) -> None:
-    if not math.isfinite(value) or value <= 0.0:
-        raise ConfigError(name, f'must be a finite number > 0, got {value}')

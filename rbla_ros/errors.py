@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 
 class RblaError(Exception):
     """Base class of every error that rbla_ros raises on purpose."""
@@ -22,3 +24,16 @@ class ConfigError(RblaError, ValueError):
 
 class ProfileError(ConfigError):
     """The scripted operator profile is malformed."""
+
+
+def check_number(name: str, value: float, *, minimum: float, strict: bool = True) -> None:
+    """Require a finite ``value`` above ``minimum`` (or at least it, with ``strict=False``).
+
+    Raises:
+        ConfigError: naming ``name``, the bound and the value.
+
+    """
+    ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
+    if not ok:
+        relation = '>' if strict else '>='
+        raise ConfigError(name, f'must be a finite number {relation} {minimum:g}, got {value}')

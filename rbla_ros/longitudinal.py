@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rbla_ros.design import GRAVITY
-from rbla_ros.errors import ConfigError
+from rbla_ros.errors import check_number
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -52,11 +52,9 @@ class LongitudinalModel:
 
         """
         for name in ('rs', 'k_theta', 'm_c', 'r_w', 'air_density'):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError(name, f'must be > 0, got {getattr(self, name)}')
+            check_number(name, getattr(self, name), minimum=0.0)
         for name in ('j', 'drag_area_cd'):
-            if not getattr(self, name) >= 0.0:
-                raise ConfigError(name, f'must be >= 0, got {getattr(self, name)}')
+            check_number(name, getattr(self, name), minimum=0.0, strict=False)
 
     @property
     def stiffness(self) -> float:
@@ -115,10 +113,8 @@ def integrate(model: LongitudinalModel, theta_s0: float, *, t_end: float, dt: fl
         ConfigError: if ``dt`` or ``t_end`` is not positive.
 
     """
-    if not dt > 0.0:
-        raise ConfigError('dt', f'must be > 0, got {dt}')
-    if not t_end > 0.0:
-        raise ConfigError('t_end', f'must be > 0, got {t_end}')
+    check_number('dt', dt, minimum=0.0)
+    check_number('t_end', t_end, minimum=0.0)
     n = int(math.ceil(t_end / dt - 1e-9))
     t = np.zeros(n + 1)
     x = np.zeros(n + 1)

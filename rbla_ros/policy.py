@@ -26,7 +26,7 @@ import enum
 import math
 
 from rbla_ros.drivetrain import Mode
-from rbla_ros.errors import ConfigError
+from rbla_ros.errors import check_number, ConfigError
 
 
 @dataclass(frozen=True)
@@ -70,13 +70,9 @@ class PolicyConfig:
         for name in ('charge_lookahead_rad', 'discharge_lookahead_rad', 'refill_hysteresis_rad',
                      'empty_hysteresis_rad', 'demand_exit', 'min_dwell_s',
                      'min_brake_speed_rad_s', 'spring_angle_empty_rad'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ConfigError(name, f'must be a finite number >= 0, got {value}')
+            check_number(name, getattr(self, name), minimum=0.0, strict=False)
         for name in ('spring_angle_max_rad', 'demand_enter', 'stale_timeout_s'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(name, f'must be a finite number > 0, got {value}')
+            check_number(name, getattr(self, name), minimum=0.0)
         if self.demand_exit > self.demand_enter:
             raise ConfigError('demand_exit', f'{self.demand_exit} exceeds demand_enter = '
                               f'{self.demand_enter}; the hysteresis band would be inverted')

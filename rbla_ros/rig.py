@@ -35,7 +35,7 @@ import enum
 import math
 
 from rbla_ros.drivetrain import Transmission
-from rbla_ros.errors import ConfigError, ProfileError
+from rbla_ros.errors import check_number, ConfigError, ProfileError
 from rbla_ros.springs import StrapSpring
 
 #: Axle speeds below this are "at rest" for static friction [rad/s].
@@ -79,12 +79,11 @@ class RigConfig:
             ConfigError: naming the parameter.
 
         """
-        _check('drag_torque_nm', self.drag_torque_nm, minimum=0.0)
-        _check('inertia_kg_m2', self.inertia_kg_m2, minimum=0.0, strict=True)
-        _check('shift_travel_rad', self.shift_travel_rad, minimum=0.0)
-        _check('shift_time_s', self.shift_time_s, minimum=0.0)
-        _check('operator_max_accel_rad_s2', self.operator_max_accel_rad_s2, minimum=0.0,
-               strict=True)
+        check_number('drag_torque_nm', self.drag_torque_nm, minimum=0.0, strict=False)
+        check_number('inertia_kg_m2', self.inertia_kg_m2, minimum=0.0)
+        check_number('shift_travel_rad', self.shift_travel_rad, minimum=0.0, strict=False)
+        check_number('shift_time_s', self.shift_time_s, minimum=0.0, strict=False)
+        check_number('operator_max_accel_rad_s2', self.operator_max_accel_rad_s2, minimum=0.0)
 
 
 class Derailleur:
@@ -368,9 +367,3 @@ class OperatorProfile:
                 return i, phase
         return len(self.phases), RELEASED
 
-
-def _check(name: str, value: float, *, minimum: float, strict: bool = False) -> None:
-    ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
-    if not ok:
-        relation = '>' if strict else '>='
-        raise ConfigError(name, f'must be a finite number {relation} {minimum}, got {value}')

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from rbla_ros.errors import ConfigError
+from rbla_ros.errors import check_number, ConfigError
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,7 @@ class TorsionSpring:
             ConfigError: naming the parameter.
 
         """
-        _positive('spring_stiffness_nm_per_rad', self.stiffness_nm_per_rad)
+        check_number('spring_stiffness_nm_per_rad', self.stiffness_nm_per_rad, minimum=0.0)
         if not self.max_angle_rad > 0.0:
             raise ConfigError('spring_angle_max_rad', f'must be > 0, got {self.max_angle_rad}')
 
@@ -80,9 +80,9 @@ class StrapSpring:
             ConfigError: naming the parameter.
 
         """
-        _positive('spring_stiffness_n_per_mm', self.stiffness_n_per_m)
-        _positive('spool_radius_m', self.spool_radius_m)
-        _positive('strap_length_m', self.strap_length_m)
+        check_number('spring_stiffness_n_per_mm', self.stiffness_n_per_m, minimum=0.0)
+        check_number('spool_radius_m', self.spool_radius_m, minimum=0.0)
+        check_number('strap_length_m', self.strap_length_m, minimum=0.0)
 
     @property
     def torsional_stiffness_nm_per_rad(self) -> float:
@@ -107,7 +107,3 @@ class StrapSpring:
         x = self.extension_m(theta_rad)
         return 0.5 * self.stiffness_n_per_m * x * x
 
-
-def _positive(name: str, value: float) -> None:
-    if not math.isfinite(value) or value <= 0.0:
-        raise ConfigError(name, f'must be a finite number > 0, got {value}')
