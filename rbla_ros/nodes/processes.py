@@ -18,8 +18,8 @@ EXECUTABLES = {
 
 
 def node_command(executable: str, *, params_file: str | None = None,
-                 overrides: dict[str, object] | None = None, scratch_dir: Path | None = None,
-                 remaps: dict[str, str] | None = None) -> list[str]:
+                 overrides: dict[str, object] | None = None,
+                 scratch_dir: Path | None = None) -> list[str]:
     """The argv that runs ``executable`` with this interpreter and ``--ros-args``.
 
     ``overrides`` go into a second params file, ``<scratch_dir>/<executable>.overrides.yaml``,
@@ -39,8 +39,6 @@ def node_command(executable: str, *, params_file: str | None = None,
         path.write_text(yaml.safe_dump({executable: {'ros__parameters': overrides}}),
                         encoding='utf-8')
         argv += ['--params-file', str(path)]
-    for old, new in (remaps or {}).items():
-        argv += ['-r', f'{old}:={new}']
     return argv
 
 

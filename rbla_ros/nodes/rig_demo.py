@@ -38,6 +38,7 @@ class SpringRun:
     """What one spring's run produced."""
 
     stiffness_n_per_mm: float
+    drag_nm: float
     summary: RigSummary
     line: TorqueLine
     predicted_slope: float
@@ -93,7 +94,8 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
         raise RuntimeError(f'a node exited with {codes}:\n{plant.log()}\n{controller.log()}')
     rec = monitor.recording()
     g = config.transmission.spring_rate(config.transmission.brake_gear)
-    return SpringRun(stiffness, summarize(rec, config), brake_torque_line(rec),
+    return SpringRun(stiffness, config.drag_torque_nm, summarize(rec, config),
+                     brake_torque_line(rec),
                      config.spring.torsional_stiffness_nm_per_rad * g * g,
                      list(monitor.gear_commands), list(monitor.engaged), len(rec.t_s), rec)
 
@@ -167,8 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown(context=context)
     from rbla_ros.plots import fig10
 
-    drag = build_rig(load_params_file(params_file, 'plant_emulator', PLANT_PARAMS)).drag_torque_nm
-    png = fig10([(f'k = {r.stiffness_n_per_mm:g} N/mm', r.line, r.predicted_slope, drag)
+    png = fig10([(f'k = {r.stiffness_n_per_mm:g} N/mm', r.line, r.predicted_slope, r.drag_nm)
                  for r in runs], out / 'fig10_brake_torque.png')
     print(f'\nplot: {png}')
     return 0
