@@ -17,7 +17,7 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={PACKAGE: ['py.typed']},
+    package_data={PACKAGE: ['py.typed', 'data/*.csv']},
     data_files=[
         ('share/ament_index/resource_index/packages', [os.path.join('resource', PACKAGE)]),
         (os.path.join('share', PACKAGE), ['package.xml']),
@@ -39,6 +39,7 @@ setup(
             'plant_emulator = rbla_ros.nodes.plant_emulator:main',
             'mode_controller = rbla_ros.nodes.mode_controller:main',
             'rig_demo = rbla_ros.nodes.rig_demo:main',
+            'sedan_demo = rbla_ros.nodes.sedan_demo:main',
         ],
     },
 )

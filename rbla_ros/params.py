@@ -13,11 +13,14 @@ from dataclasses import dataclass
 import math
 from typing import Union
 
+from rbla_ros import design
+from rbla_ros.cycle import DriveCycle, load_cycle
 from rbla_ros.drivetrain import Transmission
 from rbla_ros.errors import ConfigError
 from rbla_ros.policy import PolicyConfig
 from rbla_ros.rig import OperatorProfile, RigConfig
-from rbla_ros.springs import StrapSpring
+from rbla_ros.springs import StrapSpring, TorsionSpring
+from rbla_ros.vehicle import VehicleConfig
 
 ParamValue = Union[bool, int, float, str, list[float], list[int], list[str]]
 
@@ -50,11 +53,15 @@ def _spec(name: str, default: ParamValue, unit: str, description: str, low: floa
     return ParamSpec(name, default, unit, description, low, high, read_only)
 
 
-#: Parameters describing the rig hardware; both nodes declare them (``/**`` in rig.yaml).
-RIG_HARDWARE = (
+#: The model a node runs: ``rig`` (the §6 benchtop prototype) or ``sedan`` (§5, Table 1).
+MODEL = _spec('model', 'rig', '-', "plant model: 'rig' (benchtop §6) or 'sedan' (Table 1 on the "
+              'EPA city cycle)')
+
+#: The gear train, shared by both models and both nodes (``/**`` in the YAML files).
+GEARING = (
     _spec('ratio_a', 1.0, '-', 'R_A, fixed countershaft-A ratio', 0.01, 100.0),
     _spec('sprocket_ratios', [0.875, 1.0, 1.125], '-',
-          'R_B of each derailleur gear, indexed by gear number (16T axle sprocket / 14-16-18T '
+          'R_B of each gear, indexed by gear number (rig: 16T axle sprocket / 14-16-18T '
           'cassette)'),
     _spec('spring_ratio', 1.0, '-', 'R_s = theta_s / theta_D (1: spool on the carrier)',
           0.01, 100.0),
@@ -64,29 +71,68 @@ RIG_HARDWARE = (
     _spec('brake_gear', 0, '-', 'gear index used for regenerative braking', 0, 254),
     _spec('idle_gear', 1, '-', 'gear index whose ratio equals R_A', 0, 254),
     _spec('launch_gear', 2, '-', 'gear index used for launch assist', 0, 254),
+    _spec('shift_travel_rad', math.pi, 'rad', 'axle rotation a ratio change needs', 0.0, 100.0),
+    _spec('shift_time_s', 0.02, 's', 'minimum time a ratio change takes', 0.0, 10.0),
+)
+
+#: The lockstep control period, shared: the plant steps it between answers, and the controller
+#: adds it to its look-ahead because it cannot act inside it.
+SHARED_LOOP = (
+    _spec('control_period_s', 0.01, 's', 'lockstep: model time between controller answers',
+          1e-4, 10.0),
+)
+
+#: The rig's store, for both nodes.
+RIG_STORE = (
     _spec('spring_stiffness_n_per_mm', 0.36, 'N/mm',
           'extension spring stiffness k (0.36, 0.72 or 1.44 on the rig)', 1e-6, 1e6),
     _spec('spool_radius_m', 0.184, 'm', 'spool radius r_d', 1e-4, 10.0),
     _spec('strap_length_m', 0.9, 'm', 'strap length that can be wound', 1e-4, 100.0),
-    _spec('shift_travel_rad', math.pi, 'rad', 'axle rotation a derailleur shift needs',
-          0.0, 100.0),
-    _spec('shift_time_s', 0.02, 's', 'minimum time a shift takes', 0.0, 10.0),
 )
 
-#: Parameters only the plant emulator declares.
-PLANT_ONLY = (
+#: The sedan's spring and running gear, for both nodes (Table 1 values as defaults).
+SEDAN_HARDWARE = (
+    _spec('spring_wire_diameter_m', 0.0174, 'm', 'd_s, spring wire diameter', 1e-4, 1.0),
+    _spec('spring_coil_diameter_m', 0.202, 'm', 'D_s, mean coil diameter', 1e-3, 10.0),
+    _spec('spring_active_coils', 53.0, '-', 'N_a, active coils', 1.0, 10000.0),
+    _spec('spring_modulus_pa', 196.5e9, 'Pa',
+          "E of the wire (ASTM A228 music wire, d > 3 mm: 28.5 Mpsi, Shigley's Table 10-5)",
+          1e6, 1e13),
+    _spec('spring_angle_limit_rad', 18.8, 'rad', "theta_smax, the spring's hard limit",
+          1e-3, 1e4),
+    _spec('spring_stress_limit_pa', 1030e6, 'Pa',
+          'endurance limit sigma at theta_smax (§5: 1030 MPa for A228)', 1e6, 1e12),
+    _spec('vehicle_mass_kg', 1150.0, 'kg', 'm_c', 1.0, 1e6),
+    _spec('wheel_radius_m', 0.31, 'm', 'r_w (a 62 cm wheel diameter, §4)', 0.01, 10.0),
+    _spec('wheel_inertia_kg_m2', 3.6, 'kg·m^2', 'J_w, all four wheels (estimate: 4 x 0.9)',
+          0.0, 1e4),
+    _spec('carrier_inertia_kg_m2', 0.05, 'kg·m^2', 'J_D, differential carrier (estimate)',
+          0.0, 1e4),
+    _spec('gear_a1_diameter_m', 0.1, 'm', 'd_A1, fixed-ratio input gear (estimate)',
+          1e-3, 10.0),
+    _spec('gear_b1_diameter_m', 0.1, 'm', 'd_B1, variable-ratio input sheave (estimate)',
+          1e-3, 10.0),
+    _spec('gear_s1_diameter_m', 0.1, 'm', 'd_s1, carrier storage gear (estimate)', 1e-3, 10.0),
+    _spec('gear_width_m', 0.025, 'm', 'w_g, gear and sheave width (§5)', 1e-3, 1.0),
+    _spec('steel_density_kg_m3', 8050.0, 'kg/m^3', 'rho of the gears (§5)', 1.0, 1e5),
+)
+
+#: Vehicle road load and the cycle, plant only.
+SEDAN_ROAD = (
+    _spec('drag_enabled', False, '-', 'add the aerodynamic drag of Eq. (2) (paper: off)'),
+    _spec('drag_coefficient', 0.3, '-', 'C_D', 0.0, 5.0),
+    _spec('frontal_area_m2', 2.2, 'm^2', 'S', 0.0, 100.0),
+    _spec('air_density_kg_m3', 1.225, 'kg/m^3', 'rho_a', 0.01, 10.0),
+    _spec('grade_rad', 0.0, 'rad', 'road grade psi of Eq. (1) (paper: 0)', -0.5, 0.5),
+    _spec('cycle_file', '', '-', "time_s,speed_mph CSV; '' for the packaged EPA UDDS"),
+)
+
+#: The rig's operator and mechanics, plant only.
+RIG_PLANT = (
     _spec('drag_torque_nm', 0.73, 'N·m', 'baseline mechanism drag at the axle', 0.0, 1000.0),
     _spec('inertia_kg_m2', 0.15, 'kg·m^2', 'lumped axle inertia (estimate)', 1e-6, 1000.0),
     _spec('operator_max_accel_rad_s2', 40.0, 'rad/s^2',
           'fastest the operator changes handle speed', 1e-3, 1e5),
-    _spec('rate_hz', 1000.0, 'Hz', 'model step rate', 1.0, 20000.0),
-    _spec('publish_rate_hz', 1000.0, 'Hz', 'joint_states rate; must divide rate_hz',
-          1.0, 20000.0),
-    _spec('demand_rate_hz', 100.0, 'Hz', 'demand rate; must divide rate_hz', 1.0, 20000.0),
-    _spec('max_catchup_steps', 100, '-',
-          'most model steps run in one tick to catch up with the clock', 1, 100000),
-    _spec('wait_for_controller', False, '-',
-          'hold the profile at t=0 until the first derailleur/gear command arrives'),
     _spec('profile.phase_names', ['spin_up', 'brake', 'hold', 'launch'], '-',
           'operator phase names'),
     _spec('profile.drive', ['speed', 'speed', 'speed', 'torque'], '-',
@@ -97,13 +143,33 @@ PLANT_ONLY = (
           'per phase: requested axle acceleration (< 0 brake, > 0 launch)'),
     _spec('profile.duration_s', [1.0, 7.0, 1.0, 5.0], 's', 'per phase: duration'),
     _spec('profile.loop', False, '-', 'repeat the profile instead of releasing the handle'),
+)
+
+#: The plant's loop, for both models.
+PLANT_LOOP = (
+    _spec('timing', 'wall', '-',
+          "'wall': real-time thread on absolute deadlines; 'lockstep': publish /clock and "
+          "step once the controller answered; 'follow': step on the node clock (/clock)"),
+    _spec('rate_hz', 1000.0, 'Hz', 'model step rate', 1.0, 20000.0),
+    _spec('publish_rate_hz', 1000.0, 'Hz', 'joint_states rate (wall, follow); must divide '
+          'rate_hz', 1.0, 20000.0),
+    _spec('demand_rate_hz', 100.0, 'Hz', 'demand rate (wall, follow); must divide rate_hz',
+          1.0, 20000.0),
+    _spec('lockstep_timeout_s', 1.0, 's',
+          'lockstep: wall time to wait for an answer before re-sending the state', 0.01, 60.0),
+    _spec('max_catchup_steps', 100, '-',
+          'most model steps run in one tick to catch up with the clock', 1, 100000),
+    _spec('realtime_priority', 0, '-',
+          'wall: SCHED_FIFO priority of the timing thread (0: normal scheduling)', 0, 99),
+    _spec('wait_for_controller', False, '-',
+          'hold the plant at t=0 until the first derailleur/gear command arrives'),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 
-#: Parameters only the mode controller declares.  These may change at run time.
+#: Parameters only the mode controller declares.  Most may change at run time.
 CONTROLLER_ONLY = (
     _spec('spring_angle_max_rad', 4.8, 'rad',
-          'charge limit of the spring angle; must not exceed strap_length_m / spool_radius_m',
+          'charge limit of the spring angle; within the strap (rig) or theta_smax (sedan)',
           1e-6, 1e4, read_only=False),
     _spec('spring_angle_empty_rad', 0.0, 'rad', 'spring angle counted as empty', 0.0, 1e4,
           read_only=False),
@@ -125,11 +191,50 @@ CONTROLLER_ONLY = (
     _spec('stale_timeout_s', 0.015, 's',
           'joint_states silence after which the derailleur goes to idle', 1e-4, 10.0,
           read_only=False),
+    _spec('limit_to_demand', False, '-',
+          'sedan: idle when the spring would brake or launch harder than the demand (§5)',
+          read_only=False),
+    _spec('lockstep', False, '-',
+          'answer every joint_states on rbla/step_ack, pairing it with its demand; decide on '
+          "the sample stamp (use with the plant's timing: lockstep)"),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 
-PLANT_PARAMS = RIG_HARDWARE + PLANT_ONLY
-CONTROLLER_PARAMS = RIG_HARDWARE + CONTROLLER_ONLY
+MODELS = ('rig', 'sedan')
+
+
+def plant_specs(model: str) -> tuple[ParamSpec, ...]:
+    """Every parameter the plant emulator declares for ``model``.
+
+    Raises:
+        ConfigError: naming ``model`` if it is unknown.
+
+    """
+    _check_model(model)
+    body = RIG_STORE + RIG_PLANT if model == 'rig' else SEDAN_HARDWARE + SEDAN_ROAD
+    return (MODEL,) + GEARING + SHARED_LOOP + body + PLANT_LOOP
+
+
+def controller_specs(model: str) -> tuple[ParamSpec, ...]:
+    """Every parameter the mode controller declares for ``model``.
+
+    Raises:
+        ConfigError: naming ``model`` if it is unknown.
+
+    """
+    _check_model(model)
+    return (MODEL,) + GEARING + SHARED_LOOP + (RIG_STORE if model == 'rig' else SEDAN_HARDWARE) \
+        + CONTROLLER_ONLY
+
+
+def _check_model(model: str) -> None:
+    if model not in MODELS:
+        raise ConfigError('model', f'{model!r} is not one of {", ".join(MODELS)}')
+
+
+#: The rig's parameter sets (the defaults above are the rig's).
+PLANT_PARAMS = plant_specs('rig')
+CONTROLLER_PARAMS = controller_specs('rig')
 
 
 def build_transmission(v: Mapping[str, ParamValue]) -> Transmission:
@@ -160,6 +265,65 @@ def build_spring(v: Mapping[str, ParamValue]) -> StrapSpring:
     return StrapSpring(stiffness_n_per_m=_float(v, 'spring_stiffness_n_per_mm') * 1000.0,
                        spool_radius_m=_float(v, 'spool_radius_m'),
                        strap_length_m=_float(v, 'strap_length_m'))
+
+
+def build_torsion_spring(v: Mapping[str, ParamValue]) -> TorsionSpring:
+    """The sedan's torsion spring from its geometry, Eq. (16), with the §5 constraints.
+
+    Raises:
+        ConfigError: naming the parameter, if the spring index C = D_s / d_s is outside
+            [4, 12] or the stress of Eq. (17) at theta_smax exceeds the limit.
+
+    """
+    d = _float(v, 'spring_wire_diameter_m')
+    coil = _float(v, 'spring_coil_diameter_m')
+    limit = _float(v, 'spring_angle_limit_rad')
+    c = design.spring_index(d, coil)
+    if not 4.0 <= c <= 12.0:
+        raise ConfigError('spring_coil_diameter_m', f'spring index C = D_s / d_s = {c:.3g} is '
+                          'outside [4, 12] (§5)')
+    k = design.torsion_spring_stiffness(d, coil, _float(v, 'spring_active_coils'),
+                                        _float(v, 'spring_modulus_pa'))
+    sigma = design.bending_stress(k, limit, d, c)
+    if sigma > _float(v, 'spring_stress_limit_pa'):
+        raise ConfigError('spring_angle_limit_rad', f'{limit} rad stresses the wire to '
+                          f'{sigma / 1e6:.0f} MPa, over spring_stress_limit_pa = '
+                          f'{_float(v, "spring_stress_limit_pa") / 1e6:.0f} MPa (Eq. 17)')
+    return TorsionSpring(k, limit)
+
+
+def build_vehicle(v: Mapping[str, ParamValue], *, cycle: DriveCycle | None = None,
+                  with_cycle: bool = True) -> VehicleConfig:
+    """VehicleConfig from parameter values; J per gear from Eq. (32), kinetic-energy form.
+
+    Args:
+        v: parameter values (the road-load ones are optional: the controller has none).
+        cycle: the drive cycle; None reads ``cycle_file`` (the packaged UDDS if empty).
+        with_cycle: False builds the vehicle without any cycle (the controller's case).
+
+    Raises:
+        ConfigError: naming the offending parameter.
+
+    """
+    trans = build_transmission(v)
+    inertia = design.InertiaInputs(
+        j_w=_float(v, 'wheel_inertia_kg_m2'), j_d=_float(v, 'carrier_inertia_kg_m2'),
+        d_a1=_float(v, 'gear_a1_diameter_m'), d_b1=_float(v, 'gear_b1_diameter_m'),
+        d_s1=_float(v, 'gear_s1_diameter_m'), width=_float(v, 'gear_width_m'),
+        density=_float(v, 'steel_density_kg_m3'))
+    j = tuple(design.effective_inertia_kinetic(inertia, trans.ratio_a, rb, trans.spring_ratio)
+              for rb in trans.sprocket_ratios)
+    drag = (_float(v, 'drag_coefficient') * _float(v, 'frontal_area_m2')
+            if bool(v.get('drag_enabled', False)) else 0.0)
+    if cycle is None and with_cycle:
+        cycle = load_cycle(str(v.get('cycle_file', '')))
+    return VehicleConfig(
+        transmission=trans, spring=build_torsion_spring(v),
+        mass_kg=_float(v, 'vehicle_mass_kg'), wheel_radius_m=_float(v, 'wheel_radius_m'),
+        inertia_by_gear=j, cycle=cycle, drag_area_cd=drag,
+        air_density=_float(v, 'air_density_kg_m3') if 'air_density_kg_m3' in v else 1.225,
+        grade_rad=_float(v, 'grade_rad') if 'grade_rad' in v else 0.0,
+        shift_travel_rad=_float(v, 'shift_travel_rad'), shift_time_s=_float(v, 'shift_time_s'))
 
 
 def build_rig(v: Mapping[str, ParamValue]) -> RigConfig:
@@ -216,7 +380,8 @@ def build_policy(v: Mapping[str, ParamValue]) -> PolicyConfig:
     """PolicyConfig from the controller's parameter values.
 
     The charge look-ahead is the spring angle the brake gear still winds while a shift to idle
-    completes: ``shift_travel_rad * spring_rate(brake_gear)``, plus ``charge_margin_rad``.  The
+    completes: ``spring_rate(brake_gear) * (shift_travel_rad + shift_time_s * |axle speed|)``,
+    plus ``charge_margin_rad``; in lockstep ``control_period_s`` adds to ``shift_time_s``.  The
     discharge look-ahead is the same for the launch gear.
 
     Raises:
@@ -224,19 +389,31 @@ def build_policy(v: Mapping[str, ParamValue]) -> PolicyConfig:
 
     """
     trans = build_transmission(v)
-    spring = build_spring(v)
     limit = _float(v, 'spring_angle_max_rad')
-    if limit > spring.wound_limit_rad:
-        raise ConfigError('spring_angle_max_rad',
-                          f'{limit} rad is past the strap limit strap_length_m / spool_radius_m '
-                          f'= {spring.wound_limit_rad:.4g} rad')
+    if v.get('model', 'rig') == 'rig':
+        hard, what = build_spring(v).wound_limit_rad, 'the strap limit strap_length_m / ' \
+            'spool_radius_m'
+        if bool(v.get('limit_to_demand', False)):
+            raise ConfigError('limit_to_demand', 'needs the sedan model (the rig controller '
+                              'does not know the rig inertia)')
+    else:
+        hard, what = _float(v, 'spring_angle_limit_rad'), 'spring_angle_limit_rad'
+    if limit > hard:
+        raise ConfigError('spring_angle_max_rad', f'{limit} rad is past {what} = {hard:.4g} rad')
     travel = _float(v, 'shift_travel_rad')
+    # In lockstep the controller acts once per control period, so that much more may pass.
+    shift_time = _float(v, 'shift_time_s') + (
+        _float(v, 'control_period_s') if bool(v.get('lockstep', False)) else 0.0)
     margin = _float(v, 'charge_margin_rad')
+    brake_rate = trans.spring_rate(trans.brake_gear)
+    launch_rate = -trans.spring_rate(trans.launch_gear)
     return PolicyConfig(
         spring_angle_max_rad=limit,
         spring_angle_empty_rad=_float(v, 'spring_angle_empty_rad'),
-        charge_lookahead_rad=travel * trans.spring_rate(trans.brake_gear) + margin,
-        discharge_lookahead_rad=travel * -trans.spring_rate(trans.launch_gear),
+        charge_lookahead_rad=travel * brake_rate + margin,
+        discharge_lookahead_rad=travel * launch_rate,
+        charge_lookahead_s=shift_time * brake_rate,
+        discharge_lookahead_s=shift_time * launch_rate,
         refill_hysteresis_rad=_float(v, 'refill_hysteresis_rad'),
         empty_hysteresis_rad=_float(v, 'empty_hysteresis_rad'),
         demand_enter=_float(v, 'demand_enter'),
@@ -295,6 +472,8 @@ def load_params_file(path: str, node_name: str,
     known = {s.name for s in specs}
     values = defaults(specs)
     for section in ('/**', node_name, '/' + node_name):
+        if not isinstance(doc.get(section) or {}, Mapping):
+            raise ConfigError('params_file', f'section {section!r} of {path} is not a mapping')
         params = (doc.get(section) or {}).get('ros__parameters') or {}
         for name, value in _flatten(params).items():
             if name in known:

@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
-from rbla_ros.analysis import TorqueLine  # noqa: E402
+from rbla_ros.analysis import RigRecording, TorqueLine  # noqa: E402
 
 
 def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> Path:
@@ -33,6 +33,29 @@ def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> 
     ax.set_title('RB mode braking torque on the benchtop rig (cf. paper Fig. 10)')
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def fig7(rec: RigRecording, wheel_radius_m: float, path: Path) -> Path:
+    """Speed, spring angle and mode over the drive cycle, as in the paper's Fig. 7."""
+    t = rec.t_s
+    modes = rec.modes()
+    fig, axes = plt.subplots(3, 1, figsize=(9.0, 6.5), dpi=110, sharex=True,
+                             gridspec_kw={'height_ratios': [2, 2, 1]})
+    axes[0].plot(t, rec.axle_speed * wheel_radius_m * 3.6, lw=0.8)
+    axes[0].set_ylabel('speed [km/h]')
+    axes[1].plot(t, rec.spring_angle, lw=0.8, color='tab:green')
+    axes[1].set_ylabel('spring angle θ_s [rad]')
+    axes[2].step(t, modes, where='post', lw=0.8, color='tab:red')
+    axes[2].set_yticks([-1, 0, 1], ['launch', 'idle', 'brake'])
+    axes[2].set_xlabel('cycle time [s]')
+    axes[0].set_title('RBLA activity over the EPA city cycle (cf. paper Fig. 7)')
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)

@@ -5,11 +5,17 @@ Rules, in priority order (the first that applies wins):
 1. Interlocks (take effect at once, regardless of dwell):
    no sensor sample yet, a non-finite input, or a sample ``stale_timeout_s`` old or older -> IDLE.
 2. Spring limits (at once): in BRAKE, a spring angle at or above
-   ``spring_angle_max_rad - charge_lookahead_rad`` -> IDLE ("full"); in LAUNCH, one at or below
-   ``spring_angle_empty_rad + discharge_lookahead_rad`` -> IDLE ("empty").  The look-aheads are the
-   spring angle still gained or lost while the derailleur completes the shift to idle, so the
-   spring never passes the configured limit.  Once full (empty), the spring must come back by
-   ``refill_hysteresis_rad`` (``empty_hysteresis_rad``) before the mode is offered again.
+   ``spring_angle_max_rad - charge_lookahead_rad - charge_lookahead_s * |axle speed|`` -> IDLE
+   ("full"); in LAUNCH, one at or below ``spring_angle_empty_rad + discharge_lookahead_rad +
+   discharge_lookahead_s * |axle speed|`` -> IDLE ("empty").  The look-aheads are the spring angle
+   still gained or lost while the shift to idle completes (its chain travel, and its duration at
+   the current speed), so the spring never passes the configured limit.  Once full (empty), the
+   spring must come back by ``refill_hysteresis_rad`` (``empty_hysteresis_rad``) before the mode is
+   offered again.
+   Demand matching (at once, when the caller supplies the spring's available acceleration): a
+   spring that would brake or launch harder than the demand -> IDLE, the paper's "shifted
+   towards idle mode before the interval is complete"; the brakes or the engine then do the
+   rest, and the mode is offered again once the demand exceeds what the spring gives.
 3. Demand (respects a minimum dwell ``min_dwell_s`` in the current mode):
    demand below ``-demand_enter`` with the axle turning forward at ``min_brake_speed_rad_s`` or
    more -> BRAKE, kept while demand stays below ``-demand_exit``; demand above ``demand_enter``
@@ -38,6 +44,8 @@ class PolicyConfig:
         spring_angle_empty_rad: at or below this the spring is empty [rad].
         charge_lookahead_rad: spring angle still gained after idle is commanded [rad].
         discharge_lookahead_rad: spring angle still lost after idle is commanded [rad].
+        charge_lookahead_s: further spring angle per unit axle speed [rad per rad/s].
+        discharge_lookahead_s: the same for launching [rad per rad/s].
         refill_hysteresis_rad: how far below full before charging resumes [rad].
         empty_hysteresis_rad: how far above empty before launching resumes [rad].
         demand_enter: |demand| that starts RB or LA [demand units].
@@ -52,6 +60,8 @@ class PolicyConfig:
     spring_angle_empty_rad: float = 0.0
     charge_lookahead_rad: float = 0.0
     discharge_lookahead_rad: float = 0.0
+    charge_lookahead_s: float = 0.0
+    discharge_lookahead_s: float = 0.0
     refill_hysteresis_rad: float = 0.2
     empty_hysteresis_rad: float = 0.1
     demand_enter: float = 0.5
@@ -67,7 +77,8 @@ class PolicyConfig:
             ConfigError: naming the parameter.
 
         """
-        for name in ('charge_lookahead_rad', 'discharge_lookahead_rad', 'refill_hysteresis_rad',
+        for name in ('charge_lookahead_rad', 'discharge_lookahead_rad', 'charge_lookahead_s',
+                     'discharge_lookahead_s', 'refill_hysteresis_rad',
                      'empty_hysteresis_rad', 'demand_exit', 'min_dwell_s',
                      'min_brake_speed_rad_s', 'spring_angle_empty_rad'):
             check_number(name, getattr(self, name), minimum=0.0, strict=False)
@@ -85,13 +96,21 @@ class PolicyConfig:
 
     @property
     def full_threshold_rad(self) -> float:
-        """Spring angle at which BRAKE ends [rad]."""
+        """Spring angle at which BRAKE ends with the axle at rest [rad]."""
         return self.spring_angle_max_rad - self.charge_lookahead_rad
 
     @property
     def empty_threshold_rad(self) -> float:
-        """Spring angle at which LAUNCH ends [rad]."""
+        """Spring angle at which LAUNCH ends with the axle at rest [rad]."""
         return self.spring_angle_empty_rad + self.discharge_lookahead_rad
+
+    def full_at(self, axle_speed_rad_s: float) -> float:
+        """Spring angle at which BRAKE ends at this axle speed [rad]."""
+        return self.full_threshold_rad - self.charge_lookahead_s * abs(axle_speed_rad_s)
+
+    def empty_at(self, axle_speed_rad_s: float) -> float:
+        """Spring angle at which LAUNCH ends at this axle speed [rad]."""
+        return self.empty_threshold_rad + self.discharge_lookahead_s * abs(axle_speed_rad_s)
 
 
 @dataclass(frozen=True)
@@ -105,6 +124,9 @@ class PolicyInput:
         axle_speed_rad_s: axle speed, forward positive [rad/s].
         sample_time_ns: when the last valid sensor sample arrived [ns]; None if none has.
         sample_valid: False if the latest sample carried non-finite values.
+        spring_brake_accel: |acceleration| the spring would give in the brake gear now, in
+            demand units; None switches demand matching off.
+        spring_launch_accel: the same for the launch gear.
 
     """
 
@@ -114,6 +136,8 @@ class PolicyInput:
     axle_speed_rad_s: float
     sample_time_ns: int | None
     sample_valid: bool = True
+    spring_brake_accel: float | None = None
+    spring_launch_accel: float | None = None
 
 
 class Reason(enum.Enum):
@@ -124,6 +148,7 @@ class Reason(enum.Enum):
     STALE = 'sensor data stale'
     FULL = 'spring full'
     EMPTY = 'spring empty'
+    EXCEEDS_DEMAND = 'spring would exceed the demand'
     BRAKE_DEMAND = 'brake demanded'
     LAUNCH_DEMAND = 'launch demanded'
     NO_DEMAND = 'no demand'
@@ -169,19 +194,23 @@ class ModePolicy:
             return self._set(Mode.IDLE, Reason.STALE, inp.now_ns)
 
         theta = inp.spring_angle_rad
-        if theta >= cfg.full_threshold_rad:
+        full = cfg.full_at(inp.axle_speed_rad_s)
+        empty = cfg.empty_at(inp.axle_speed_rad_s)
+        if theta >= full:
             self._full = True
-        elif theta < cfg.full_threshold_rad - cfg.refill_hysteresis_rad:
+        elif theta < full - cfg.refill_hysteresis_rad:
             self._full = False
-        if theta <= cfg.empty_threshold_rad:
+        if theta <= empty:
             self._empty = True
-        elif theta > cfg.empty_threshold_rad + cfg.empty_hysteresis_rad:
+        elif theta > empty + cfg.empty_hysteresis_rad:
             self._empty = False
 
         if self.mode is Mode.BRAKE and self._full:
             return self._set(Mode.IDLE, Reason.FULL, inp.now_ns)
         if self.mode is Mode.LAUNCH and self._empty:
             return self._set(Mode.IDLE, Reason.EMPTY, inp.now_ns)
+        if self.mode is not Mode.IDLE and self._exceeds(inp, self.mode):
+            return self._set(Mode.IDLE, Reason.EXCEEDS_DEMAND, inp.now_ns)
 
         wanted, reason = self._wanted(inp)
         if wanted is not self.mode and self._dwelling(inp.now_ns):
@@ -195,13 +224,22 @@ class ModePolicy:
         if inp.demand < -brake_level:
             if self._full:
                 return Mode.IDLE, Reason.FULL
+            if self._exceeds(inp, Mode.BRAKE):
+                return Mode.IDLE, Reason.EXCEEDS_DEMAND
             if inp.axle_speed_rad_s >= cfg.min_brake_speed_rad_s:
                 return Mode.BRAKE, Reason.BRAKE_DEMAND
         elif inp.demand > launch_level:
             if self._empty:
                 return Mode.IDLE, Reason.EMPTY
+            if self._exceeds(inp, Mode.LAUNCH):
+                return Mode.IDLE, Reason.EXCEEDS_DEMAND
             return Mode.LAUNCH, Reason.LAUNCH_DEMAND
         return Mode.IDLE, Reason.NO_DEMAND
+
+    @staticmethod
+    def _exceeds(inp: PolicyInput, mode: Mode) -> bool:
+        available = inp.spring_brake_accel if mode is Mode.BRAKE else inp.spring_launch_accel
+        return available is not None and available > abs(inp.demand)
 
     def _dwelling(self, now_ns: int) -> bool:
         return (self._since_ns is not None

@@ -86,6 +86,17 @@ class RigConfig:
         check_number('operator_max_accel_rad_s2', self.operator_max_accel_rad_s2, minimum=0.0)
 
 
+def check_gear(gear: int, count: int) -> None:
+    """Refuse a gear index outside 0..count-1.
+
+    Raises:
+        ConfigError: naming ``gear``.
+
+    """
+    if not 0 <= gear < count:
+        raise ConfigError('gear', f'{gear} is not a gear index (0..{count - 1})')
+
+
 class Derailleur:
     """The shift state machine described in the module docstring."""
 
@@ -131,7 +142,7 @@ class RigModel:
         self.config = config
         trans = config.transmission
         gear = trans.idle_gear if initial_gear is None else initial_gear
-        self._check_gear(gear)
+        check_gear(gear, trans.gear_count)
         self.derailleur = Derailleur(gear, travel_rad=config.shift_travel_rad,
                                      time_s=config.shift_time_s)
         self._rates = tuple(trans.spring_rate(g) for g in range(trans.gear_count))
@@ -156,7 +167,7 @@ class RigModel:
             ConfigError: ``gear`` is not an index into the sprocket list.
 
         """
-        self._check_gear(gear)
+        check_gear(gear, self.config.transmission.gear_count)
         self.derailleur.request(gear)
 
     # -- outputs --------------------------------------------------------------------------
@@ -276,10 +287,6 @@ class RigModel:
     def _spring_torque(self, theta: float) -> float:
         return self._k * theta if theta > 0.0 else 0.0
 
-    def _check_gear(self, gear: int) -> None:
-        count = self.config.transmission.gear_count
-        if not 0 <= gear < count:
-            raise ConfigError('gear', f'{gear} is not a gear index (0..{count - 1})')
 
 
 # --- The scripted operator ----------------------------------------------------------------
@@ -367,3 +374,98 @@ class OperatorProfile:
                 return i, phase
         return len(self.phases), RELEASED
 
+
+
+class RigPlant:
+    """The rig driven by its scripted operator: the plant interface the emulator node steps.
+
+    The same interface as :class:`rbla_ros.vehicle.VehicleModel`: ``step(dt)``,
+    ``request_gear``, the joint quantities, ``demand``, ``phase`` and ``finished``.
+    """
+
+    def __init__(self, model: RigModel, profile: OperatorProfile) -> None:
+        self.model = model
+        self.profile = profile
+        self.demand = 0.0
+        self.phase = profile.phases[0].name
+
+    @property
+    def config(self) -> RigConfig:
+        """The rig's configuration."""
+        return self.model.config
+
+    @property
+    def derailleur(self) -> Derailleur:
+        """The shift state machine."""
+        return self.model.derailleur
+
+    @property
+    def engaged_gear(self) -> int:
+        """The gear the chain is on."""
+        return self.model.engaged_gear
+
+    @property
+    def time_s(self) -> float:
+        """Model time [s]."""
+        return self.model.time_s
+
+    @property
+    def axle_angle_rad(self) -> float:
+        """[rad]."""
+        return self.model.axle_angle_rad
+
+    @property
+    def axle_speed_rad_s(self) -> float:
+        """[rad/s]."""
+        return self.model.axle_speed_rad_s
+
+    @property
+    def spring_angle_rad(self) -> float:
+        """[rad]."""
+        return self.model.spring_angle_rad
+
+    @property
+    def spring_speed_rad_s(self) -> float:
+        """[rad/s]."""
+        return self.model.spring_speed_rad_s
+
+    @property
+    def spring_torque_nm(self) -> float:
+        """[N·m]."""
+        return self.model.spring_torque_nm
+
+    @property
+    def axle_torque_nm(self) -> float:
+        """[N·m]."""
+        return self.model.axle_torque_nm
+
+    @property
+    def spring_energy_j(self) -> float:
+        """[J]."""
+        return self.model.spring_energy_j
+
+    @property
+    def jam_count(self) -> int:
+        """Strap-limit stops so far."""
+        return self.model.jam_count
+
+    @property
+    def finished(self) -> bool:
+        """A rig session never finishes by itself; past the profile the operator lets go."""
+        return False
+
+    @property
+    def handle_torque_nm(self) -> float:
+        """Operator torque on the handle [N·m]."""
+        return self.model.operator_torque_nm
+
+    def request_gear(self, gear: int) -> None:
+        """Command the derailleur (see :meth:`RigModel.request_gear`)."""
+        self.model.request_gear(gear)
+
+    def step(self, dt: float) -> None:
+        """Advance the operator profile and the rig by ``dt``."""
+        _, phase = self.profile.phase_at(self.model.time_s)
+        self.phase = phase.name
+        self.demand = phase.demand
+        self.model.step(dt, phase.drive, phase.value)

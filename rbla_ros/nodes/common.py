@@ -14,6 +14,7 @@ import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -100,6 +101,21 @@ def declare_all(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, ParamValu
     return values
 
 
+def declare_model(node: Node) -> str:
+    """Declare ``model`` first: which parameters follow depends on it.
+
+    Raises:
+        ConfigError: if it is not a known model.
+
+    """
+    from rbla_ros.params import MODEL, MODELS
+
+    value = str(declare_all(node, (MODEL,))['model'])
+    if value not in MODELS:
+        raise ConfigError('model', f'{value!r} is not one of {", ".join(MODELS)}')
+    return value
+
+
 def status(node: Node, level: bytes, message: str,
            values: dict[str, object]) -> DiagnosticArray:
     """A one-status DiagnosticArray named after the node, stamped with the node clock."""
@@ -110,6 +126,28 @@ def status(node: Node, level: bytes, message: str,
     item.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     msg.status = [item]
     return msg
+
+
+def spin(node: Node) -> None:
+    """Spin ``node`` until shutdown, on the executor the node asks for.
+
+    A node with ``events_executor = True`` (the lockstep plant and controller) runs on rclpy's
+    EventsExecutor: the default SingleThreadedExecutor rebuilds its wait set on every iteration,
+    and EventsExecutor makes a lockstep round trip about 1.7x faster (measured: full UDDS in
+    27.6 s instead of 45.6 s).  Its timers fire late under load in this rclpy, so every node
+    whose safety rests on a timer (the controller's staleness watchdog) keeps the default one.
+    EventsExecutor's ``spin()`` does not return control here, so it is driven by ``spin_once``.
+    """
+    if not getattr(node, 'events_executor', False):
+        rclpy.spin(node)
+        return
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
 
 
 def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
@@ -124,7 +162,7 @@ def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        spin(node)
     except ConfigError as err:
         print(f'[rbla_ros] invalid parameter {err}', file=sys.stderr, flush=True)
         return 2

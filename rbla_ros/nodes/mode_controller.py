@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -9,12 +10,13 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String, UInt8
+from std_msgs.msg import Float64, Header, String, UInt8
 
 from rbla_ros.drivetrain import Mode
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import (
     declare_all,
+    declare_model,
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
     plain,
@@ -22,8 +24,15 @@ from rbla_ros.nodes.common import (
     STATE_QOS,
     status,
 )
-from rbla_ros.params import build_policy, build_transmission, CONTROLLER_PARAMS, ParamValue
+from rbla_ros.params import (
+    build_policy,
+    build_transmission,
+    build_vehicle,
+    controller_specs,
+    ParamValue,
+)
 from rbla_ros.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
+from rbla_ros.vehicle import VehicleConfig
 
 
 class ModeController(Node):
@@ -34,13 +43,27 @@ class ModeController(Node):
     A watchdog timer with period ``stale_timeout_s`` is re-armed by every valid sample, so it
     fires only when the stream has been silent for the whole timeout: the derailleur goes to idle
     ``stale_timeout_s`` after the last sample, at no cost while samples keep coming.
+
+    With ``lockstep`` the controller answers every joint_states sample on ``rbla/step_ack``
+    (std_msgs/Header: the sample's stamp, and the chosen gear index in ``frame_id``).  Samples and
+    demands are paired one to one in arrival order and decided on the sample's own stamp, so the
+    decisions depend on the data alone and a lockstep run repeats exactly.  There is no watchdog
+    then: the plant cannot advance without an answer, so its data cannot go stale.
     """
 
     def __init__(self) -> None:
         super().__init__('mode_controller')
-        self._values: dict[str, ParamValue] = declare_all(self, CONTROLLER_PARAMS)
+        model = declare_model(self)
+        self._values: dict[str, ParamValue] = declare_all(self, controller_specs(model)[1:])
+        self._values['model'] = model
         self._transmission = build_transmission(self._values)
         self._policy = ModePolicy(build_policy(self._values))
+        self._vehicle: VehicleConfig | None = (
+            build_vehicle(self._values, with_cycle=False) if model == 'sedan' else None)
+        self._lockstep = bool(self._values['lockstep'])
+        self.events_executor = self._lockstep  # see rbla_ros.nodes.common.spin
+        self._states: deque[tuple[int, float, float, bool]] = deque()
+        self._demands: deque[float] = deque()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._demand = 0.0
@@ -57,9 +80,12 @@ class ModeController(Node):
         self._gear_pub = self.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
         self._mode_pub = self.create_publisher(String, 'rbla/mode', LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._ack_pub = self.create_publisher(Header, 'rbla/step_ack', STATE_QOS)
+        self._ack = Header()
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
         self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS)
-        self._watchdog = self.create_timer(self._policy.config.stale_timeout_s, self._decide)
+        self._watchdog = (None if self._lockstep else
+                          self.create_timer(self._policy.config.stale_timeout_s, self._decide))
         self.create_timer(float(self._values['diagnostics_period_s']),  # type: ignore[arg-type]
                           self._publish_diagnostics)
         self._publish_mode(Mode.IDLE)
@@ -79,7 +105,8 @@ class ModeController(Node):
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._values = candidate
-        if policy.stale_timeout_s != self._policy.config.stale_timeout_s:
+        if (self._watchdog is not None
+                and policy.stale_timeout_s != self._policy.config.stale_timeout_s):
             self.destroy_timer(self._watchdog)
             self._watchdog = self.create_timer(policy.stale_timeout_s, self._decide)
         self._policy.reconfigure(policy)
@@ -102,6 +129,12 @@ class ModeController(Node):
             return
         speed = msg.velocity[axle]
         angle = msg.position[spring]
+        if self._lockstep:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self._states.append((stamp, speed, angle, math.isfinite(speed)
+                                 and math.isfinite(angle)))
+            self._pair()
+            return
         if not (math.isfinite(speed) and math.isfinite(angle)):
             self._counts['non_finite'] += 1
             self._valid = False
@@ -111,13 +144,42 @@ class ModeController(Node):
             self._speed = speed
             self._spring = angle
             self._sample_ns = now_ns
-            self._watchdog.reset()
+            if self._watchdog is not None:
+                self._watchdog.reset()
         self._decide(now_ns)
 
     def _on_demand(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
             self._counts['bad_demand'] += 1
+        if self._lockstep:
+            self._demands.append(msg.data)
+            self._pair()
+            return
         self._demand = msg.data
+
+    def _pair(self) -> None:
+        """Lockstep: decide each (sample, demand) pair on the sample's stamp, then answer."""
+        while self._states and self._demands:
+            stamp, speed, angle, valid = self._states.popleft()
+            self._demand = self._demands.popleft()
+            self._valid = valid
+            if valid:
+                self._counts['samples'] += 1
+                self._speed, self._spring, self._sample_ns = speed, angle, stamp
+            else:
+                self._counts['non_finite'] += 1
+            self._decide(stamp)
+            self._ack.stamp.sec, self._ack.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            self._ack.frame_id = str(self._transmission.gear_for(self._decision.mode))
+            self._ack_pub.publish(self._ack)
+
+    def _reach(self, mode: Mode) -> float | None:
+        """What the spring alone would do in ``mode``'s gear now (limit_to_demand)."""
+        if self._vehicle is None or not self._values['limit_to_demand'] or not self._valid:
+            return None
+        if not math.isfinite(self._spring):
+            return None
+        return self._vehicle.spring_acceleration(self._transmission.gear_for(mode), self._spring)
 
     # -- decisions ------------------------------------------------------------------------
 
@@ -128,7 +190,8 @@ class ModeController(Node):
         self._decision = self._policy.decide(PolicyInput(
             now_ns=now_ns, demand=self._demand, spring_angle_rad=self._spring,
             axle_speed_rad_s=self._speed, sample_time_ns=self._sample_ns,
-            sample_valid=self._valid))
+            sample_valid=self._valid, spring_brake_accel=self._reach(Mode.BRAKE),
+            spring_launch_accel=self._reach(Mode.LAUNCH)))
         if self._decision.changed:
             self._counts['mode_changes'] += 1
             self._publish_mode(self._decision.mode)

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String, UInt8
+from std_msgs.msg import Float64MultiArray, String, UInt8
 
 from rbla_ros.analysis import RigRecording
 from rbla_ros.nodes.common import LATCHED_QOS, STATE_QOS
 
 
 class RigMonitor(Node):
-    """Subscribes to a rig graph and keeps everything it hears.
+    """Subscribes to a rig or sedan graph and keeps everything it hears.
 
-    Gear events are stored as (receive time [s] on the node clock, value).
+    Gear events are stored as (receive time [s] on the node clock, value); ``energy`` is the
+    latest ``rbla/energy`` account by label (sedan only); a missing ``handle`` joint is NaN.
     """
 
     def __init__(self, name: str = 'rig_monitor', *, namespace: str = '',
@@ -24,7 +27,9 @@ class RigMonitor(Node):
         self.gear_commands: list[tuple[float, int]] = []
         self.engaged: list[tuple[float, int]] = []
         self.modes: list[tuple[float, str]] = []
+        self.energy: dict[str, float] = {}
         self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self.create_subscription(Float64MultiArray, 'rbla/energy', self._on_energy, STATE_QOS)
         self.create_subscription(UInt8, 'derailleur/gear', self._on_gear, LATCHED_QOS)
         self.create_subscription(UInt8, 'derailleur/engaged', self._on_engaged, LATCHED_QOS)
         self.create_subscription(String, 'rbla/mode', self._on_mode, LATCHED_QOS)
@@ -35,6 +40,7 @@ class RigMonitor(Node):
         self.gear_commands.clear()
         self.engaged.clear()
         self.modes.clear()
+        self.energy = {}
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -43,12 +49,16 @@ class RigMonitor(Node):
         try:
             axle = msg.name.index('axle')
             spring = msg.name.index('spring')
-            handle = msg.name.index('handle')
         except ValueError:
             return
+        handle = msg.effort[msg.name.index('handle')] if 'handle' in msg.name else math.nan
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.rows.append((stamp, msg.position[axle], msg.velocity[axle], msg.position[spring],
-                          msg.velocity[spring], msg.effort[handle], msg.effort[axle]))
+                          msg.velocity[spring], handle, msg.effort[axle]))
+
+    def _on_energy(self, msg: Float64MultiArray) -> None:
+        labels = msg.layout.dim[0].label.split(',') if msg.layout.dim else []
+        self.energy = dict(zip(labels, msg.data, strict=False))
 
     def _on_gear(self, msg: UInt8) -> None:
         self.gear_commands.append((self._now_s(), int(msg.data)))

@@ -1,85 +1,226 @@
-"""plant_emulator: steps the benchtop-rig model and publishes what the rig's sensors would."""
+"""plant_emulator: steps the rig or sedan model and publishes what the sensors would."""
 
 from __future__ import annotations
 
+import array
+import ctypes
+import os
+import threading
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
-from rclpy.time import Time
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, UInt8
+from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension, UInt8
 
 from rbla_ros.errors import ConfigError
-from rbla_ros.nodes.common import declare_all, DIAGNOSTICS_QOS, LATCHED_QOS, run, STATE_QOS, status
-from rbla_ros.params import build_profile, build_rig, check_plant_rates, PLANT_PARAMS
-from rbla_ros.rig import RigModel
+from rbla_ros.nodes.common import (
+    declare_all,
+    declare_model,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    run,
+    STATE_QOS,
+    status,
+)
+from rbla_ros.params import build_profile, build_rig, build_vehicle, check_plant_rates, plant_specs
+from rbla_ros.rig import RigModel, RigPlant
+from rbla_ros.vehicle import ACCOUNT_LABELS, VehicleModel
 
-#: Joint names in joint_states, in order.
-JOINT_NAMES = ['axle', 'spring', 'handle']
+TIMINGS = ('wall', 'lockstep', 'follow')
+#: Period errors kept for the p50/p99 on /diagnostics (about a minute at 1 kHz).
+ERROR_RING = 65536
+#: prctl option that sets this thread's timer slack [ns] (linux/prctl.h).
+PR_SET_TIMERSLACK = 29
 
 
 class PlantEmulator(Node):
-    """Runs :class:`rbla_ros.rig.RigModel` on the node clock and publishes its state.
+    """Runs the rig or the sedan model and publishes its state.
+
+    Timing (parameter ``timing``):
+
+    * ``wall``: a dedicated thread steps the model on absolute deadlines of the monotonic clock
+      (1/rate_hz apart), with the thread's timer slack at 1 ns and optionally SCHED_FIFO.  A late
+      wake-up runs the steps that fell due (at most ``max_catchup_steps``; the rest are skipped),
+      and every missed deadline is counted on /diagnostics with the period-error p50/p99/max.
+    * ``lockstep``: model time is the sim time.  The plant publishes /clock, demand and
+      joint_states for one control period, waits for the controller's ``rbla/step_ack`` for that
+      stamp (which carries its gear), applies the gear and steps the next period at once.  A run
+      is deterministic and as fast as the graph allows.  With no answer within
+      ``lockstep_timeout_s`` the state is sent again and the timeout counted.
+    * ``follow``: steps on the node clock from a timer, e.g. under ``use_sim_time`` with an
+      external /clock.
 
     Every parameter is read-only: rclpy itself refuses a change at run time.
-
-    Time: the model is advanced in fixed steps of 1/rate_hz so that model time tracks the node
-    clock (wall or /clock).  A tick that finds several steps due runs them all (up to
-    ``max_catchup_steps``, counting an overrun); beyond that the missed steps are skipped and
-    counted, so the model never silently drifts from the clock.
     """
 
     def __init__(self) -> None:
         super().__init__('plant_emulator')
-        values = declare_all(self, PLANT_PARAMS)
-        self._config = build_rig(values)
-        self._profile = build_profile(values)
+        model = declare_model(self)
+        values = declare_all(self, plant_specs(model)[1:])
+        values['model'] = model
+        self._timing = str(values['timing'])
+        if self._timing not in TIMINGS:
+            raise ConfigError('timing', f'{self._timing!r} is not one of {", ".join(TIMINGS)}')
+        self.events_executor = self._timing == 'lockstep'
         self._publish_divider = check_plant_rates(values)
-        self._demand_divider = int(round(float(values['rate_hz'])  # type: ignore[arg-type]
-                                         / float(values['demand_rate_hz'])))  # type: ignore
-        self._max_catchup = int(values['max_catchup_steps'])  # type: ignore[arg-type]
-        self._waiting = bool(values['wait_for_controller'])
-        self._dt_ns = int(round(1e9 / float(values['rate_hz'])))  # type: ignore[arg-type]
+        rate = float(values['rate_hz'])  # type: ignore[arg-type]
+        self._demand_divider = int(round(rate / float(values['demand_rate_hz'])))  # type: ignore
+        self._dt_ns = int(round(1e9 / rate))
         self._dt_s = self._dt_ns * 1e-9
+        period = float(values['control_period_s']) * rate  # type: ignore[arg-type]
+        if abs(period - round(period)) > 1e-6 or round(period) < 1:
+            raise ConfigError('control_period_s', f'{values["control_period_s"]} s is not a '
+                              f'whole number of 1/rate_hz = {self._dt_s:g} s steps')
+        self._steps_per_control = int(round(period))
+        self._max_catchup = int(values['max_catchup_steps'])  # type: ignore[arg-type]
+        self._priority = int(values['realtime_priority'])  # type: ignore[arg-type]
+        self._timeout_ns = int(float(values['lockstep_timeout_s']) * 1e9)  # type: ignore
+        self._waiting = bool(values['wait_for_controller'])
+        if model == 'rig':
+            self._plant: RigPlant | VehicleModel = RigPlant(RigModel(build_rig(values)),
+                                                            build_profile(values))
+            names = ['axle', 'spring', 'handle']
+        else:
+            self._plant = VehicleModel(build_vehicle(values))
+            names = ['axle', 'spring']
+        self._model = model
 
-        self._model = RigModel(self._config)
         self._steps = 0
         self._t0_ns: int | None = None
-        self._overrun_ticks = 0
-        self._skipped_steps = 0
-        self._rejected_gear = 0
-        self._gear_commands = 0
+        self._pending_gear: int | None = None
+        self._counts = {'overrun_ticks': 0, 'missed_deadlines': 0, 'skipped_steps': 0,
+                        'gear_commands': 0, 'rejected_gear_commands': 0, 'lockstep_timeouts': 0,
+                        'stray_acks': 0}
+        self._errors = np.zeros(ERROR_RING, dtype=np.int64)
+        self._error_count = 0
+        self._controller_seen = False
         self._last_engaged = -1
-        self._demand = 0.0
-        self._phase_name = ''
+        self._done_reported = False
 
         self._js = JointState()
-        self._js.name = list(JOINT_NAMES)
+        self._js.name = names
+        self._js.position = array.array('d', [0.0] * len(names))
+        self._js.velocity = array.array('d', [0.0] * len(names))
+        self._js.effort = array.array('d', [0.0] * len(names))
+        self._demand_msg = Float64()
+        self._energy = Float64MultiArray()
+        self._energy.layout.dim = [MultiArrayDimension(label=','.join(ACCOUNT_LABELS),
+                                                       size=len(ACCOUNT_LABELS), stride=1)]
         self._js_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._demand_pub = self.create_publisher(Float64, 'demand', STATE_QOS)
+        self._energy_pub = (self.create_publisher(Float64MultiArray, 'rbla/energy', STATE_QOS)
+                            if model == 'sedan' else None)
         self._engaged_pub = self.create_publisher(UInt8, 'derailleur/engaged', LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.create_subscription(UInt8, 'derailleur/gear', self._on_gear, LATCHED_QOS)
-        self.create_timer(self._dt_s, self._tick)
         self.create_timer(float(values['diagnostics_period_s']),  # type: ignore[arg-type]
                           self._publish_diagnostics)
         self._publish_engaged()
-        self.get_logger().info(
-            f'rig plant: k = {self._config.spring.stiffness_n_per_m / 1000.0:g} N/mm, '
-            f'strap limit {self._config.spring.wound_limit_rad:.4g} rad, '
-            f'{1.0 / self._dt_s:g} Hz, profile {self._profile.duration_s:g} s'
-            + (' (waiting for the controller)' if self._waiting else ''))
+
+        self._running = True
+        self._thread: threading.Thread | None = None
+        self._pending_stamp: int | None = None
+        self._sent_wall_ns = 0
+        if self._timing == 'wall':
+            self._thread = threading.Thread(target=self._wall_loop, name='rbla_plant_rt',
+                                            daemon=True)
+            self._thread.start()
+        elif self._timing == 'follow':
+            self.create_timer(self._dt_s, self._follow_tick)
+        else:
+            self._clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+            self._clock_msg = Clock()
+            self.create_subscription(Header, 'rbla/step_ack', self._on_ack, STATE_QOS)
+            self.create_timer(0.02, self._lockstep_watch)
+        self.get_logger().info(f'{model} plant, {rate:g} Hz, timing {self._timing}'
+                               + (' (waiting for the controller)' if self._waiting else ''))
+
+    # -- inputs ---------------------------------------------------------------------------
 
     def _on_gear(self, msg: UInt8) -> None:
-        self._gear_commands += 1
-        try:
-            self._model.request_gear(int(msg.data))
-        except ConfigError as err:
-            self._rejected_gear += 1
-            self.get_logger().warning(f'rejected derailleur/gear command: {err}')
+        self._counts['gear_commands'] += 1
+        self._controller_seen = True
+        gear = int(msg.data)
+        if not 0 <= gear < len(self._plant_gears()):
+            self._counts['rejected_gear_commands'] += 1
+            self.get_logger().warning(f'rejected derailleur/gear command: gear: {gear} is not a '
+                                      f'gear index (0..{len(self._plant_gears()) - 1})')
             return
         self._waiting = False
+        if self._timing == 'lockstep':
+            return  # in lockstep the gear arrives with the step_ack
+        self._pending_gear = gear  # applied by the stepping thread at its next tick
 
-    def _tick(self) -> None:
+    def _plant_gears(self) -> tuple[float, ...]:
+        return self._plant.config.transmission.sprocket_ratios
+
+    # -- stepping -------------------------------------------------------------------------
+
+    def _advance(self, count: int) -> None:
+        if self._pending_gear is not None:
+            gear, self._pending_gear = self._pending_gear, None
+            self._plant.request_gear(gear)
+        publish = demand = False
+        for _ in range(count):
+            if self._plant.finished:
+                break
+            self._plant.step(self._dt_s)
+            self._steps += 1
+            publish = publish or self._steps % self._publish_divider == 0
+            demand = demand or self._steps % self._demand_divider == 0
+        if publish:
+            self._publish_state()
+        if demand:
+            self._publish_demand()
+        if self._plant.engaged_gear != self._last_engaged:
+            self._publish_engaged()
+
+    def _wall_loop(self) -> None:
+        """The real-time thread: absolute deadlines on CLOCK_MONOTONIC."""
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)
+        except (OSError, AttributeError) as err:
+            self.get_logger().warning(f'timer slack left at its default: {err}')
+        if self._priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+            except (OSError, PermissionError) as err:
+                self.get_logger().warning(f'SCHED_FIFO {self._priority} refused: {err}')
+        period = self._dt_ns
+        while self._running and self._waiting:
+            time.sleep(0.01)
+        self._t0_ns = self.get_clock().now().nanoseconds
+        deadline = time.monotonic_ns() + period
+        while self._running and self.context.ok():
+            now = time.monotonic_ns()
+            if deadline > now:
+                time.sleep((deadline - now) * 1e-9)
+                now = time.monotonic_ns()
+            late = now - deadline
+            self._errors[self._error_count % ERROR_RING] = late
+            self._error_count += 1
+            due = 1 + max(late, 0) // period
+            if due > 1:
+                self._counts['overrun_ticks'] += 1
+                self._counts['missed_deadlines'] += due - 1
+            run_now = min(due, self._max_catchup)
+            self._counts['skipped_steps'] += due - run_now
+            try:
+                self._advance(run_now)
+            except RCLError:
+                # SIGINT/SIGTERM shut the context down under us: stop; anything else is real.
+                if self.context.ok():
+                    raise
+                return
+            deadline += due * period
+
+    def _follow_tick(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
         if self._waiting or self._t0_ns is None:
             self._t0_ns = now_ns - self._steps * self._dt_ns
@@ -89,66 +230,139 @@ class PlantEmulator(Node):
         if due <= 0:
             return
         if due > 1:
-            self._overrun_ticks += 1
+            self._counts['overrun_ticks'] += 1
         if due > self._max_catchup:
-            skipped = due - self._max_catchup
-            self._skipped_steps += skipped
-            self._t0_ns += skipped * self._dt_ns
+            self._counts['skipped_steps'] += due - self._max_catchup
+            self._t0_ns += (due - self._max_catchup) * self._dt_ns
             due = self._max_catchup
-        publish = False
-        publish_demand = False
-        for _ in range(due):
-            _, phase = self._profile.phase_at(self._model.time_s)
-            self._phase_name = phase.name
-            self._demand = phase.demand
-            self._model.step(self._dt_s, phase.drive, phase.value)
-            self._steps += 1
-            publish = publish or self._steps % self._publish_divider == 0
-            publish_demand = publish_demand or self._steps % self._demand_divider == 0
-        if publish:
-            self._publish_state()
-        if publish_demand:
-            self._demand_pub.publish(Float64(data=self._demand))
-        if self._model.engaged_gear != self._last_engaged:
-            self._publish_engaged()
+        self._advance(due)
+
+    # -- lockstep -------------------------------------------------------------------------
+
+    def _lockstep_watch(self) -> None:
+        """Start once the controller listens; re-send a state that got no answer."""
+        if self._pending_stamp is None:
+            if self._plant.finished:
+                return
+            if (self.count_subscribers('joint_states') > 0
+                    and self.count_publishers('rbla/step_ack') > 0):
+                self._t0_ns = 0
+                self._lockstep_send()
+            return
+        if time.monotonic_ns() - self._sent_wall_ns > self._timeout_ns:
+            self._counts['lockstep_timeouts'] += 1
+            self.get_logger().warning('no rbla/step_ack for the last state; sending it again')
+            self._lockstep_send()
+
+    def _lockstep_send(self) -> None:
+        stamp = self._steps * self._dt_ns
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(stamp, 1_000_000_000)
+        self._clock_pub.publish(self._clock_msg)
+        self._publish_demand()
+        self._publish_state()
+        self._pending_stamp = stamp
+        self._sent_wall_ns = time.monotonic_ns()
+
+    def _on_ack(self, msg: Header) -> None:
+        stamp = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+        if stamp != self._pending_stamp:
+            self._counts['stray_acks'] += 1
+            return
+        self._controller_seen = True
+        try:
+            self._plant.request_gear(int(msg.frame_id))
+        except (ConfigError, ValueError) as err:
+            self._counts['rejected_gear_commands'] += 1
+            self.get_logger().warning(f'rejected gear in rbla/step_ack: {err}')
+        self._pending_stamp = None
+        if self._plant.finished:
+            return
+        self._advance(self._steps_per_control)
+        if self._plant.finished and not self._done_reported:
+            self._done_reported = True
+            self.get_logger().info(f'cycle complete at model time {self._plant.time_s:.3f} s')
+            self._lockstep_send()  # the final state, answered like any other
+            self._publish_diagnostics()
+            return
+        self._lockstep_send()
+
+    # -- outputs --------------------------------------------------------------------------
 
     def _publish_state(self) -> None:
-        model = self._model
-        assert self._t0_ns is not None
-        self._js.header.stamp = Time(nanoseconds=self._t0_ns + self._steps * self._dt_ns,
-                                     clock_type=self.get_clock().clock_type).to_msg()
-        self._js.position = [model.axle_angle_rad, model.spring_angle_rad, model.axle_angle_rad]
-        self._js.velocity = [model.axle_speed_rad_s, model.spring_speed_rad_s,
-                             model.axle_speed_rad_s]
-        self._js.effort = [model.axle_torque_nm, model.spring_torque_nm,
-                           model.operator_torque_nm]
+        plant = self._plant
+        stamp = (self._t0_ns or 0) + self._steps * self._dt_ns
+        self._js.header.stamp.sec, self._js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        pos, vel, eff = self._js.position, self._js.velocity, self._js.effort
+        pos[0] = plant.axle_angle_rad
+        vel[0] = plant.axle_speed_rad_s
+        eff[0] = plant.axle_torque_nm
+        pos[1] = plant.spring_angle_rad
+        vel[1] = plant.spring_speed_rad_s
+        eff[1] = plant.spring_torque_nm
+        if self._model == 'rig':
+            pos[2] = pos[0]
+            vel[2] = vel[0]
+            eff[2] = self._plant.handle_torque_nm or 0.0
         self._js_pub.publish(self._js)
+        if self._energy_pub is not None and isinstance(plant, VehicleModel):
+            self._energy.data = array.array('d', plant.account())
+            self._energy_pub.publish(self._energy)
+
+    def _publish_demand(self) -> None:
+        self._demand_msg.data = float(self._plant.demand)
+        self._demand_pub.publish(self._demand_msg)
 
     def _publish_engaged(self) -> None:
-        self._last_engaged = self._model.engaged_gear
+        self._last_engaged = self._plant.engaged_gear
         self._engaged_pub.publish(UInt8(data=self._last_engaged))
 
+    def period_errors_us(self) -> tuple[float, float, float, int]:
+        """p50, p99 and max period error of the wall loop [us], and the samples they cover."""
+        n = min(self._error_count, ERROR_RING)
+        if n == 0:
+            return (0.0, 0.0, 0.0, 0)
+        errors = np.abs(self._errors[:n]) * 1e-3
+        p50, p99 = np.percentile(errors, [50.0, 99.0])
+        return (float(p50), float(p99), float(errors.max()), n)
+
     def _publish_diagnostics(self) -> None:
-        model = self._model
-        trouble = self._skipped_steps or model.jam_count or self._rejected_gear
+        plant = self._plant
+        controllers = self.count_publishers('derailleur/gear')
+        lost = self._controller_seen and controllers == 0 and self._timing != 'lockstep'
+        trouble = (self._counts['skipped_steps'] or self._counts['rejected_gear_commands']
+                   or getattr(plant, 'jam_count', 0) or getattr(plant, 'limit_events', 0) or lost
+                   or self._counts['lockstep_timeouts'])
         level = DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK
-        message = 'waiting for the controller' if self._waiting else (
-            'running' if not trouble else 'running with faults (see values)')
-        self._diag_pub.publish(status(self, level, message, {
-            'model_time_s': f'{model.time_s:.3f}',
-            'steps': self._steps,
-            'overrun_ticks': self._overrun_ticks,
-            'skipped_steps': self._skipped_steps,
-            'phase': self._phase_name,
-            'demand': self._demand,
-            'engaged_gear': model.engaged_gear,
-            'shifting': model.derailleur.shifting,
-            'spring_angle_rad': f'{model.spring_angle_rad:.5f}',
-            'spring_energy_j': f'{model.spring_energy_j:.4f}',
-            'strap_jams': model.jam_count,
-            'gear_commands': self._gear_commands,
-            'rejected_gear_commands': self._rejected_gear,
-        }))
+        if self._waiting:
+            message = 'waiting for the controller'
+        elif plant.finished:
+            message = 'cycle complete'
+        elif lost:
+            message = 'no controller: running on the last gear'
+        else:
+            message = 'running' if not trouble else 'running with faults (see values)'
+        p50, p99, worst, samples = self.period_errors_us()
+        values: dict[str, object] = {
+            'model_time_s': f'{plant.time_s:.3f}', 'steps': self._steps,
+            'timing': self._timing, 'phase': plant.phase, 'demand': plant.demand,
+            'engaged_gear': plant.engaged_gear, 'shifting': plant.derailleur.shifting,
+            'spring_angle_rad': f'{plant.spring_angle_rad:.5f}',
+            'spring_energy_j': f'{plant.spring_energy_j:.4f}',
+            'controller_publishers': controllers,
+            'period_error_p50_us': f'{p50:.1f}', 'period_error_p99_us': f'{p99:.1f}',
+            'period_error_max_us': f'{worst:.1f}', 'period_samples': samples,
+            'strap_jams': getattr(plant, 'jam_count', 0),
+            'limit_events': getattr(plant, 'limit_events', 0),
+        }
+        values.update(self._counts)
+        self._diag_pub.publish(status(self, level, message, values))
+
+    def destroy_node(self) -> None:
+        """Stop the timing thread before the node goes."""
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,116 @@
+"""Closed-loop latency: a plant state out, the controller's gear back, at 1 kHz.
+
+Run: .venv/bin/python bench/bench_latency.py [seconds]
+
+This process plays the plant: it publishes demand + joint_states (sedan-like values) at 1 kHz
+and times each ``rbla/step_ack`` that comes back, which is the controller's gear for that state
+(mode_controller with lockstep:=true answers every sample).  The baseline, run the same way in
+the same invocation, is ``bench/echo_node.py``: a bare node that answers each joint_states with
+its stamp.  Both peers are separate processes over Fast DDS on loopback.
+"""
+
+from __future__ import annotations
+
+import array
+import os
+from pathlib import Path
+import sys
+import tempfile
+import time
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Header
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+os.environ['PYTHONPATH'] = str(ROOT)
+
+from rbla_ros.nodes.common import STATE_QOS  # noqa: E402
+from rbla_ros.nodes.processes import node_command, NodeProcess  # noqa: E402
+
+
+def measure(peer: list[str], seconds: float, log: Path) -> tuple[np.ndarray, int]:
+    context = Context()
+    rclpy.init(context=context)
+    node = Node('latency_driver', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    sent: dict[int, int] = {}
+    rtt: list[int] = []
+
+    def on_ack(msg: Header) -> None:
+        stamp = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+        t = sent.pop(stamp, None)
+        if t is not None:
+            rtt.append(time.perf_counter_ns() - t)
+
+    node.create_subscription(Header, 'rbla/step_ack', on_ack, STATE_QOS)
+    js_pub = node.create_publisher(JointState, 'joint_states', STATE_QOS)
+    demand_pub = node.create_publisher(Float64, 'demand', STATE_QOS)
+    js = JointState()
+    js.name = ['axle', 'spring']
+    js.position = array.array('d', [0.0, 5.0])
+    js.velocity = array.array('d', [30.0, 0.0])
+    js.effort = array.array('d', [0.0, 0.0])
+    proc = NodeProcess(peer, log_path=log)
+    try:
+        deadline = time.monotonic() + 30
+        while node.count_subscribers('joint_states') == 0 or \
+                node.count_publishers('rbla/step_ack') == 0:
+            executor.spin_once(timeout_sec=0.05)
+            assert time.monotonic() < deadline, proc.log()
+        time.sleep(1.0)
+        n = int(seconds * 1000)
+        period = 1_000_000
+        next_ns = time.perf_counter_ns()
+        for i in range(n):
+            stamp = (i + 1) * period
+            js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            demand_pub.publish(Float64(data=-1.0))
+            sent[stamp] = time.perf_counter_ns()
+            js_pub.publish(js)
+            next_ns += period
+            while True:
+                left = next_ns - time.perf_counter_ns()
+                if left <= 0:
+                    break
+                executor.spin_once(timeout_sec=left * 1e-9)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        lost = len(sent)
+    finally:
+        proc.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return np.asarray(rtt, dtype=np.float64) * 1e-3, lost
+
+
+def main() -> None:
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 20.0
+    out = Path(tempfile.mkdtemp())
+    controller = node_command('mode_controller', params_file=str(ROOT / 'config/sedan.yaml'),
+                              overrides={'lockstep': True}, scratch_dir=out)
+    echo = [sys.executable, str(ROOT / 'bench' / 'echo_node.py')]
+    results = {}
+    for name, argv in (('echo baseline', echo), ('mode_controller', controller)):
+        rtt, lost = measure(argv, seconds, out / f'{name.replace(" ", "_")}.log')
+        results[name] = rtt
+        p50, p99 = np.percentile(rtt, [50, 99])
+        print(f'{name:16s}: {rtt.size} answers, {lost} unanswered, round trip p50 '
+              f'{p50:7.1f} us, p99 {p99:7.1f} us, max {rtt.max():8.1f} us')
+    ratio = np.percentile(results['mode_controller'], 99) / np.percentile(
+        results['echo baseline'], 99)
+    print(f'controller p99 / echo p99 = {ratio:.2f}  (target: p99 <= 1000 us and <= 1.5x)')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,30 @@
+"""A bare echo node: answers every joint_states with its stamp on rbla/step_ack (the baseline).
+
+It does what the controller's lockstep answer does minus the controller: no policy, no demand
+pairing, no diagnostics.  Used by bench_latency.py.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+from rbla_ros.nodes.common import run, STATE_QOS
+
+
+class Echo(Node):
+    def __init__(self) -> None:
+        super().__init__('echo')
+        self._pub = self.create_publisher(Header, 'rbla/step_ack', STATE_QOS)
+        self._ack = Header()
+        self._ack.frame_id = '1'
+        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+
+    def _on_state(self, msg: JointState) -> None:
+        self._ack.stamp = msg.header.stamp
+        self._pub.publish(self._ack)
+
+
+if __name__ == '__main__':
+    raise SystemExit(run(Echo))
