@@ -157,6 +157,9 @@ PLANT_LOOP = (
           1.0, 20000.0),
     _spec('lockstep_timeout_s', 1.0, 's',
           'lockstep: wall time to wait for an answer before re-sending the state', 0.01, 60.0),
+    _spec('lockstep_subscribers', 1, '-',
+          'lockstep: joint_states subscribers to wait for before the first step (the '
+          'controller, plus any monitor or logger that must see t = 0)', 1, 1000),
     _spec('max_catchup_steps', 100, '-',
           'most model steps run in one tick to catch up with the clock', 1, 100000),
     _spec('realtime_priority', 0, '-',

@@ -247,6 +247,12 @@ def test_stale_stream_idles_within_20ms_sim_time(ros: tuple[object, object],
 
 def test_non_finite_sample_idles_and_is_counted(ros: tuple[object, object],
                                                tmp_path: Path) -> None:
+    """A NaN sample sends the derailleur to idle on receipt (0 ms in the controller).
+
+    The controller reports 'non-finite input' on /diagnostics at the moment it decides, with
+    the count; the idle gear must be back here within 20 ms plus the same 30 ms allowance for
+    two DDS hops and this process's own scheduling as the wall-time staleness test.
+    """
     context, executor = ros
     stim = StimulusPlant(context, executor)
     with NodeProcess(node_command('mode_controller', params_file=RIG_YAML),
@@ -256,7 +262,7 @@ def test_non_finite_sample_idles_and_is_counted(ros: tuple[object, object],
         sent = time.monotonic()
         stim.sample(spring=math.nan)
         assert spin_until(executor, lambda: stim.gears[-1][1] == 1, 5.0), proc.log()
-        assert stim.gears[-1][0] - sent <= 0.020
+        assert stim.gears[-1][0] - sent <= 0.020 + 0.030
         assert spin_until(executor, lambda: any(d['reason'] == 'non-finite input'
                                                 for _, d in stim.diags), 5.0)
         diag = next(d for _, d in stim.diags if d['reason'] == 'non-finite input')

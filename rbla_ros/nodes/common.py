@@ -22,8 +22,8 @@ from rbla_ros.errors import ConfigError
 from rbla_ros.params import ParamSpec, ParamValue
 
 #: High-rate plant state (joint_states, demand).  Reliable: the logger, the energy accounting and
-#: bag regression need every sample; depth 10 absorbs a short subscriber stall at 1 kHz.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+#: bag regression need every sample; depth 100 absorbs a 100 ms subscriber stall at 1 kHz.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 
@@ -131,12 +131,14 @@ def status(node: Node, level: bytes, message: str,
 def spin(node: Node) -> None:
     """Spin ``node`` until shutdown, on the executor the node asks for.
 
-    A node with ``events_executor = True`` (the lockstep plant and controller) runs on rclpy's
-    EventsExecutor: the default SingleThreadedExecutor rebuilds its wait set on every iteration,
-    and EventsExecutor makes a lockstep round trip about 1.7x faster (measured: full UDDS in
-    27.6 s instead of 45.6 s).  Its timers fire late under load in this rclpy, so every node
-    whose safety rests on a timer (the controller's staleness watchdog) keeps the default one.
-    EventsExecutor's ``spin()`` does not return control here, so it is driven by ``spin_once``.
+    A node with ``events_executor = True`` (only the lockstep plant) runs on rclpy's
+    EventsExecutor, because the default SingleThreadedExecutor rebuilds its wait set on every
+    iteration.  This rclpy's EventsExecutor is experimental, and it was seen to fire timers
+    late and, under load, to lose subscription events.  So it is used only where a lost event
+    cannot change a result: the lockstep plant re-sends an unanswered state after
+    ``lockstep_timeout_s`` and the controller answers it again.  The controller, whose safety
+    rests on its watchdog and its answers, always keeps the default executor.  EventsExecutor's
+    ``spin()`` does not return control here, so it is driven by ``spin_once``.
     """
     if not getattr(node, 'events_executor', False):
         rclpy.spin(node)

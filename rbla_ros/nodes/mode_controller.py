@@ -45,10 +45,13 @@ class ModeController(Node):
     ``stale_timeout_s`` after the last sample, at no cost while samples keep coming.
 
     With ``lockstep`` the controller answers every joint_states sample on ``rbla/step_ack``
-    (std_msgs/Header: the sample's stamp, and the chosen gear index in ``frame_id``).  Samples and
-    demands are paired one to one in arrival order and decided on the sample's own stamp, so the
-    decisions depend on the data alone and a lockstep run repeats exactly.  There is no watchdog
-    then: the plant cannot advance without an answer, so its data cannot go stale.
+    (std_msgs/Header: the sample's stamp, and the chosen gear index in ``frame_id``).  The plant
+    has exactly one step outstanding, so the controller keeps only the newest unanswered sample
+    and the newest demand, pairs them once both are in (in either arrival order), decides on the
+    sample's own stamp and answers.  A sample at or before the last answered stamp is a re-send
+    and is dropped.  The decisions then depend on the data alone, a lockstep run repeats
+    exactly, and a demand lost at start-up only costs one re-send.  There is no watchdog in
+    lockstep: the plant cannot advance without an answer, so its data cannot go stale.
     """
 
     def __init__(self) -> None:
@@ -61,9 +64,9 @@ class ModeController(Node):
         self._vehicle: VehicleConfig | None = (
             build_vehicle(self._values, with_cycle=False) if model == 'sedan' else None)
         self._lockstep = bool(self._values['lockstep'])
-        self.events_executor = self._lockstep  # see rbla_ros.nodes.common.spin
-        self._states: deque[tuple[int, float, float, bool]] = deque()
-        self._demands: deque[float] = deque()
+        self._states: deque[tuple[int, float, float, bool]] = deque(maxlen=1)
+        self._demands: deque[float] = deque(maxlen=1)
+        self._answered = -1
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._demand = 0.0
@@ -75,7 +78,10 @@ class ModeController(Node):
         self._names: list[str] = []
         self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
         self._counts = {'samples': 0, 'non_finite': 0, 'malformed': 0, 'stale_events': 0,
-                        'mode_changes': 0, 'bad_demand': 0}
+                        'mode_changes': 0, 'bad_demand': 0, 'missing_samples': 0,
+                        'resent_samples': 0}
+        self._last_stamp = 0
+        self._min_gap = 0
 
         self._gear_pub = self.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
         self._mode_pub = self.create_publisher(String, 'rbla/mode', LATCHED_QOS)
@@ -129,8 +135,12 @@ class ModeController(Node):
             return
         speed = msg.velocity[axle]
         angle = msg.position[spring]
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._count_missing(stamp)
         if self._lockstep:
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if stamp <= self._answered:
+                self._counts['resent_samples'] += 1
+                return
             self._states.append((stamp, speed, angle, math.isfinite(speed)
                                  and math.isfinite(angle)))
             self._pair()
@@ -148,6 +158,16 @@ class ModeController(Node):
                 self._watchdog.reset()
         self._decide(now_ns)
 
+    def _count_missing(self, stamp: int) -> None:
+        """Samples missing from the stream, judged against the smallest stamp interval seen."""
+        gap = stamp - self._last_stamp
+        if self._last_stamp and gap > 0:
+            if not self._min_gap or gap < self._min_gap:
+                self._min_gap = gap
+            elif gap * 2 > 3 * self._min_gap:
+                self._counts['missing_samples'] += round(gap / self._min_gap) - 1
+        self._last_stamp = stamp
+
     def _on_demand(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
             self._counts['bad_demand'] += 1
@@ -158,7 +178,7 @@ class ModeController(Node):
         self._demand = msg.data
 
     def _pair(self) -> None:
-        """Lockstep: decide each (sample, demand) pair on the sample's stamp, then answer."""
+        """Lockstep: decide the (sample, demand) pair on the sample's stamp, then answer."""
         while self._states and self._demands:
             stamp, speed, angle, valid = self._states.popleft()
             self._demand = self._demands.popleft()
@@ -172,6 +192,7 @@ class ModeController(Node):
             self._ack.stamp.sec, self._ack.stamp.nanosec = divmod(stamp, 1_000_000_000)
             self._ack.frame_id = str(self._transmission.gear_for(self._decision.mode))
             self._ack_pub.publish(self._ack)
+            self._answered = stamp
 
     def _reach(self, mode: Mode) -> float | None:
         """What the spring alone would do in ``mode``'s gear now (limit_to_demand)."""

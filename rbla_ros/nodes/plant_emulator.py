@@ -5,6 +5,7 @@ from __future__ import annotations
 import array
 import ctypes
 import os
+import sys
 import threading
 import time
 
@@ -32,8 +33,11 @@ from rbla_ros.rig import RigModel, RigPlant
 from rbla_ros.vehicle import ACCOUNT_LABELS, VehicleModel
 
 TIMINGS = ('wall', 'lockstep', 'follow')
-#: Period errors kept for the p50/p99 on /diagnostics (about a minute at 1 kHz).
-ERROR_RING = 65536
+#: Period-error histogram: 1 us bins up to 20 ms; the last bin holds everything beyond.
+HIST_BINS = 20001
+#: GIL switch interval while the real-time thread runs [s].  CPython's default of 5 ms lets the
+#: executor thread hold the GIL for up to 5 ms after the timing thread's deadline.
+SWITCH_INTERVAL_S = 1e-4
 #: prctl option that sets this thread's timer slack [ns] (linux/prctl.h).
 PR_SET_TIMERSLACK = 29
 
@@ -81,6 +85,7 @@ class PlantEmulator(Node):
         self._priority = int(values['realtime_priority'])  # type: ignore[arg-type]
         self._timeout_ns = int(float(values['lockstep_timeout_s']) * 1e9)  # type: ignore
         self._waiting = bool(values['wait_for_controller'])
+        self._min_subscribers = int(values['lockstep_subscribers'])  # type: ignore[arg-type]
         if model == 'rig':
             self._plant: RigPlant | VehicleModel = RigPlant(RigModel(build_rig(values)),
                                                             build_profile(values))
@@ -95,9 +100,10 @@ class PlantEmulator(Node):
         self._pending_gear: int | None = None
         self._counts = {'overrun_ticks': 0, 'missed_deadlines': 0, 'skipped_steps': 0,
                         'gear_commands': 0, 'rejected_gear_commands': 0, 'lockstep_timeouts': 0,
-                        'stray_acks': 0}
-        self._errors = np.zeros(ERROR_RING, dtype=np.int64)
-        self._error_count = 0
+                        'stray_acks': 0, 'published_states': 0}
+        self._hist = [0] * HIST_BINS
+        self._ticks = 0
+        self._worst_ns = 0
         self._controller_seen = False
         self._last_engaged = -1
         self._done_reported = False
@@ -173,6 +179,8 @@ class PlantEmulator(Node):
             self._steps += 1
             publish = publish or self._steps % self._publish_divider == 0
             demand = demand or self._steps % self._demand_divider == 0
+        if self._timing == 'lockstep':
+            publish = demand = False  # lockstep sends each state once, from _lockstep_send
         if publish:
             self._publish_state()
         if demand:
@@ -192,19 +200,27 @@ class PlantEmulator(Node):
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
             except (OSError, PermissionError) as err:
                 self.get_logger().warning(f'SCHED_FIFO {self._priority} refused: {err}')
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         period = self._dt_ns
+        hist, last_bin = self._hist, HIST_BINS - 1
         while self._running and self._waiting:
             time.sleep(0.01)
         self._t0_ns = self.get_clock().now().nanoseconds
         deadline = time.monotonic_ns() + period
+        previous = 0
         while self._running and self.context.ok():
             now = time.monotonic_ns()
             if deadline > now:
                 time.sleep((deadline - now) * 1e-9)
                 now = time.monotonic_ns()
             late = now - deadline
-            self._errors[self._error_count % ERROR_RING] = late
-            self._error_count += 1
+            if previous:
+                error = abs(now - previous - period)
+                hist[min(error // 1000, last_bin)] += 1
+                self._ticks += 1
+                if error > self._worst_ns:
+                    self._worst_ns = error
+            previous = now
             due = 1 + max(late, 0) // period
             if due > 1:
                 self._counts['overrun_ticks'] += 1
@@ -244,7 +260,8 @@ class PlantEmulator(Node):
         if self._pending_stamp is None:
             if self._plant.finished:
                 return
-            if (self.count_subscribers('joint_states') > 0
+            if (self.count_subscribers('joint_states') >= self._min_subscribers
+                    and self.count_subscribers('demand') > 0
                     and self.count_publishers('rbla/step_ack') > 0):
                 self._t0_ns = 0
                 self._lockstep_send()
@@ -304,6 +321,7 @@ class PlantEmulator(Node):
             vel[2] = vel[0]
             eff[2] = self._plant.handle_torque_nm or 0.0
         self._js_pub.publish(self._js)
+        self._counts['published_states'] += 1
         if self._energy_pub is not None and isinstance(plant, VehicleModel):
             self._energy.data = array.array('d', plant.account())
             self._energy_pub.publish(self._energy)
@@ -317,13 +335,18 @@ class PlantEmulator(Node):
         self._engaged_pub.publish(UInt8(data=self._last_engaged))
 
     def period_errors_us(self) -> tuple[float, float, float, int]:
-        """p50, p99 and max period error of the wall loop [us], and the samples they cover."""
-        n = min(self._error_count, ERROR_RING)
-        if n == 0:
+        """p50, p99 and max of |tick interval - period| of the wall loop [us], and the count.
+
+        From the whole run's 1 us histogram, which the timing thread fills in O(1) per tick.
+        """
+        counts = np.asarray(self._hist, dtype=np.int64)
+        total = int(counts.sum())
+        if total == 0:
             return (0.0, 0.0, 0.0, 0)
-        errors = np.abs(self._errors[:n]) * 1e-3
-        p50, p99 = np.percentile(errors, [50.0, 99.0])
-        return (float(p50), float(p99), float(errors.max()), n)
+        cumulative = np.cumsum(counts)
+        p50 = float(np.searchsorted(cumulative, 0.50 * total))
+        p99 = float(np.searchsorted(cumulative, 0.99 * total))
+        return (p50, p99, self._worst_ns * 1e-3, total)
 
     def _publish_diagnostics(self) -> None:
         plant = self._plant

@@ -65,7 +65,8 @@ def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: Rig
                      scratch_dir=out_dir / 'controller'),
         log_path=out_dir / 'mode_controller.log')
     plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
-                                     overrides=overrides, scratch_dir=out_dir / 'plant'),
+                                     overrides={'lockstep_subscribers': 2, **(overrides or {})},
+                                     scratch_dir=out_dir / 'plant'),
                         log_path=out_dir / 'plant_emulator.log')
     started = None
     try:

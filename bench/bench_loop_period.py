@@ -1,0 +1,74 @@
+"""Plant loop period at 1 kHz, idle and with a CPU hog on the other core, against create_timer.
+
+Run: .venv/bin/python bench/bench_loop_period.py [seconds=60]
+
+For each load (idle; a busy loop pinned to CPU 1) it runs, pinned to CPU 0, first the plain
+rclpy ``create_timer`` baseline (bench/timer_loop.py), then plant_emulator (rig, timing: wall,
+its real-time thread on absolute deadlines), each for ``seconds``.  Both report |tick interval -
+1 ms| (p50, p99, max) from every tick; "missed" counts ticks that came more than one period late
+(plant: deadlines it had to catch up; baseline: intervals over 2 ms).  The plant's figures come
+from its /diagnostics.  Target: plant p99 <= 50 us, 0 missed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import signal
+import sys
+import tempfile
+import time
+
+from common import DiagnosticsReader, hog, pinned, ROOT
+
+from rbla_ros.nodes.processes import node_command
+
+
+def baseline(seconds: float, out: Path) -> str:
+    proc = pinned([sys.executable, str(ROOT / 'bench' / 'timer_loop.py')], 0,
+                  out / 'timer.log')
+    time.sleep(seconds + 1.0)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(30)
+    p50, p99, worst, missed, ticks = (out / 'timer.log').read_text().split()[-5:]
+    return (f'p50 {float(p50):7.1f} us  p99 {float(p99):7.1f} us  max {float(worst):8.1f} us  '
+            f'missed {missed} of {ticks}')
+
+
+def plant(seconds: float, out: Path, priority: int) -> str:
+    argv = node_command('plant_emulator', params_file=str(ROOT / 'config' / 'rig.yaml'),
+                        overrides={'diagnostics_period_s': 0.5, 'realtime_priority': priority,
+                                   'profile.loop': True},
+                        scratch_dir=out)
+    reader = DiagnosticsReader()
+    proc = pinned(argv, 0, out / 'plant.log')
+    try:
+        reader.spin(seconds + 1.0)
+        d = reader.find('plant_emulator')
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(30)
+        reader.close()
+    return (f"p50 {float(d['period_error_p50_us']):7.1f} us  p99 "
+            f"{float(d['period_error_p99_us']):7.1f} us  max "
+            f"{float(d['period_error_max_us']):8.1f} us  missed {d['missed_deadlines']} of "
+            f"{d['period_samples']} (skipped steps {d['skipped_steps']})")
+
+
+def main() -> None:
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    out = Path(tempfile.mkdtemp())
+    print(f'1 kHz loop, {seconds:g} s each, pinned to CPU 0; |interval - 1 ms|:')
+    for load in ('idle', 'hog on CPU 1'):
+        burner = hog(1) if load != 'idle' else None
+        try:
+            print(f'  [{load}] create_timer baseline     : {baseline(seconds, out)}', flush=True)
+            print(f'  [{load}] plant_emulator (RT thread): {plant(seconds, out, 0)}', flush=True)
+            print(f'  [{load}] plant, SCHED_FIFO 50      : {plant(seconds, out, 50)}', flush=True)
+        finally:
+            if burner is not None:
+                burner.kill()
+                burner.wait()
+
+
+if __name__ == '__main__':
+    main()

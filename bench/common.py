@@ -1,0 +1,83 @@
+"""Helpers for the bench scripts: environment, pinned processes, /diagnostics, RSS."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+os.environ['PYTHONPATH'] = str(ROOT)
+
+
+def pinned(argv: list[str], cpu: int | None, log: Path) -> subprocess.Popen[bytes]:
+    """Start ``argv`` with its CPU affinity set to ``cpu`` (None: any)."""
+    def affinity() -> None:
+        if cpu is not None:
+            os.sched_setaffinity(0, {cpu})
+    handle = open(log, 'wb')  # noqa: SIM115 - lives as long as the process
+    return subprocess.Popen(argv, stdout=handle, stderr=subprocess.STDOUT, preexec_fn=affinity)
+
+
+def hog(cpu: int) -> subprocess.Popen[bytes]:
+    """A busy loop pinned to ``cpu``: the 'CPU hog on the other core'."""
+    return subprocess.Popen([sys.executable, '-c', 'while True: pass'],
+                            preexec_fn=lambda: os.sched_setaffinity(0, {cpu}))
+
+
+def rss_kib(pid: int) -> tuple[int, int]:
+    """(VmRSS, VmHWM) of ``pid`` [KiB]; (0, 0) once it is gone."""
+    try:
+        text = Path(f'/proc/{pid}/status').read_text()
+    except OSError:
+        return (0, 0)
+    fields = dict(line.split(':', 1) for line in text.splitlines() if ':' in line)
+    def kib(key: str) -> int:
+        return int(fields.get(key, '0 kB').split()[0])
+    return kib('VmRSS'), kib('VmHWM')
+
+
+class DiagnosticsReader:
+    """Collects the latest /diagnostics values per status name, in its own rclpy context."""
+
+    def __init__(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node('bench_diagnostics', context=self.context)
+        self.latest: dict[str, dict[str, str]] = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _on(self, msg: object) -> None:
+        for st in msg.status:  # type: ignore[attr-defined]
+            self.latest[st.name] = {kv.key: kv.value for kv in st.values}
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def find(self, fragment: str) -> dict[str, str]:
+        for name, values in self.latest.items():
+            if fragment in name:
+                return values
+        return {}
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
