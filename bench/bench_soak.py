@@ -62,11 +62,10 @@ def main() -> None:
                 p.send_signal(signal.SIGINT)
                 p.wait(30)
         reader.close()
-    sent = int(plant_diag['published_states'])
-    got = int(ctl['samples'])
     print(f'soak {seconds:g} s of the rig graph at 1 kHz:')
-    print(f"  joint_states published {sent} (as of the plant's last report), received by the "
-          f'controller {got} (at its end)')
+    print(f"  joint_states missing at the controller: {ctl['missing_samples']} (gaps in the "
+          f"stamp sequence; received {ctl['samples']}, and the plant had published "
+          f"{plant_diag['published_states']} at its last report, 3.5 s before)")
     print(f"  plant loop: missed deadlines {plant_diag['missed_deadlines']}, skipped steps "
           f"{plant_diag['skipped_steps']}, period error p50 {plant_diag['period_error_p50_us']}"
           f" us, p99 {plant_diag['period_error_p99_us']} us, max "

@@ -3,6 +3,7 @@
 # test/test_config.py checks that these equal the defaults declared in rbla_ros/params.py.
 /**:
   ros__parameters:
+    model: rig
     # Gear train: a pair of identical gears (R_A = 1), a 16T axle sprocket driving a 14/16/18T
     # cassette through a bicycle derailleur: R_B = 14/16, 16/16, 18/16.
     ratio_a: 1.0
@@ -19,16 +20,22 @@
     # Derailleur: a shift completes after half an axle turn and at least 20 ms (estimate).
     shift_travel_rad: 3.141592653589793
     shift_time_s: 0.02
+    control_period_s: 0.01       # used only with timing: lockstep
 
 plant_emulator:
   ros__parameters:
     drag_torque_nm: 0.73         # measured idle drag, §6
     inertia_kg_m2: 0.15          # estimate: handle, axle, gears, countershafts
     operator_max_accel_rad_s2: 40.0
+    timing: wall                 # real-time thread on absolute deadlines
     rate_hz: 1000.0
     publish_rate_hz: 1000.0
     demand_rate_hz: 100.0
+    lockstep_timeout_s: 1.0
+    lockstep_subscribers: 1
     max_catchup_steps: 100
+    spin_margin_us: 200.0        # spin, not sleep, for the last 200 us before each tick
+    realtime_priority: 0         # e.g. 50 for SCHED_FIFO on a rig PC (needs the privilege)
     wait_for_controller: false
     # Scripted operator: spin the handle up to 2 rev/s, brake, hold in idle, then let go.
     profile.phase_names: [spin_up, brake, hold, launch]
@@ -51,4 +58,6 @@ mode_controller:
     min_dwell_s: 0.1
     min_brake_speed_rad_s: 0.5
     stale_timeout_s: 0.015        # idle within 15 ms of the last sample (requirement: 20 ms)
+    limit_to_demand: false
+    lockstep: false
     diagnostics_period_s: 1.0

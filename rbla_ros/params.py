@@ -162,6 +162,9 @@ PLANT_LOOP = (
           'controller, plus any monitor or logger that must see t = 0)', 1, 1000),
     _spec('max_catchup_steps', 100, '-',
           'most model steps run in one tick to catch up with the clock', 1, 100000),
+    _spec('spin_margin_us', 200.0, 'us',
+          'wall: spin on the clock for this long before each deadline instead of sleeping '
+          '(costs about margin x rate of one core)', 0.0, 1e5),
     _spec('realtime_priority', 0, '-',
           'wall: SCHED_FIFO priority of the timing thread (0: normal scheduling)', 0, 99),
     _spec('wait_for_controller', False, '-',

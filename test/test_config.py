@@ -12,11 +12,16 @@ from rbla_ros.errors import ConfigError
 from rbla_ros.params import (
     build_policy,
     build_rig,
+    build_vehicle,
     CONTROLLER_PARAMS,
+    controller_specs,
     defaults,
     load_params_file,
     PLANT_PARAMS,
+    plant_specs,
 )
+
+SEDAN_YAML = str(ROOT / 'config' / 'sedan.yaml')
 
 
 @pytest.mark.parametrize(('node', 'specs'), [('plant_emulator', PLANT_PARAMS),
@@ -36,6 +41,37 @@ def test_rig_yaml_holds_the_papers_prototype() -> None:
     policy = build_policy(load_params_file(RIG_YAML, 'mode_controller', CONTROLLER_PARAMS))
     assert policy.spring_angle_max_rad < 0.9 / 0.184
     assert policy.full_threshold_rad == pytest.approx(4.8 - math.pi / 16 - 0.05)
+
+
+@pytest.mark.parametrize(('path', 'model'), [(RIG_YAML, 'rig'), (SEDAN_YAML, 'sedan')])
+def test_yaml_lists_every_parameter(path: str, model: str) -> None:
+    import yaml
+
+    doc = yaml.safe_load(open(path, encoding='utf-8'))
+    listed = set(doc['/**']['ros__parameters'])
+    plant = listed | set(doc['plant_emulator']['ros__parameters'])
+    controller = listed | set(doc['mode_controller']['ros__parameters'])
+    assert {s.name for s in plant_specs(model)} <= plant
+    assert {s.name for s in controller_specs(model)} <= controller
+
+
+def test_sedan_yaml_holds_table_1() -> None:
+    """Table 1 'Sedan': R_A 2.23, R_BL 2.04, R_BB 3.35, R_s 0.34, theta_smax 18.8 rad, N_a 53,
+    d_s 17.4 mm, D_s 202 mm; m_c 1150 kg, 0.62 m wheel.  k from Eq. (16) with E = 196.5 GPa:
+    0.0174^4 * 196.5e9 / (64 * 0.202 * 53) = 26.288 N·m/rad; C = 11.61 in [4, 12]; sigma at
+    18.8 rad from Eq. (17) = 1021 MPa <= 1030 MPa."""
+    values = load_params_file(SEDAN_YAML, 'plant_emulator', plant_specs('sedan'))
+    cfg = build_vehicle(values)
+    trans = cfg.transmission
+    assert (trans.ratio_a, trans.ratio(trans.launch_gear), trans.ratio(trans.brake_gear),
+            trans.spring_ratio) == (2.23, 2.04, 3.35, 0.34)
+    assert cfg.spring.max_angle_rad == 18.8
+    assert cfg.spring.stiffness_nm_per_rad == pytest.approx(26.288, rel=1e-4)
+    assert (cfg.mass_kg, cfg.wheel_radius_m) == (1150.0, 0.31)
+    c = 0.202 / 0.0174
+    ki = (4 * c * c - c - 1) / (4 * c * (c - 1))
+    sigma = 32 * ki * cfg.spring.stiffness_nm_per_rad * 18.8 / (math.pi * 0.0174 ** 3)
+    assert sigma == pytest.approx(1021e6, rel=2e-3)
 
 
 def test_unknown_parameter_in_node_section(tmp_path: object) -> None:

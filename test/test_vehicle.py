@@ -110,3 +110,13 @@ def test_bad_cycles(tmp_path: object) -> None:
     with pytest.raises(ConfigError, match='needs columns'):
         load_cycle(bad)
     assert math.isfinite(load_cycle().positive_kinetic_energy(1.0))
+
+
+def test_grade_adds_its_work_to_the_engine() -> None:
+    """Constant 10 m/s for 10 s up psi = 0.02 rad: m g sin(psi) = 1150 * 9.80665 * 0.019999
+    = 225.54 N over 100 m is 22.554 kJ, all from the engine (Eq. 1's W sin psi)."""
+    cycle = DriveCycle(np.array([0.0, 10.0]), np.array([10.0, 10.0]))
+    model = sedan(cycle, grade_rad=0.02)
+    while not model.finished:
+        model.step(1e-3)
+    assert model.engine_j == pytest.approx(1150 * 9.80665 * math.sin(0.02) * 100.0, rel=1e-9)

@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 import math
+import time
 
 import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String, UInt8
 
 from rbla_ros.analysis import RigRecording
 from rbla_ros.nodes.common import LATCHED_QOS, STATE_QOS
+from rbla_ros.nodes.processes import NodeProcess
 
 
 class RigMonitor(Node):
@@ -87,3 +94,51 @@ class RigMonitor(Node):
         return RigRecording(t_s=data[:, 0], axle_angle=data[:, 1], axle_speed=data[:, 2],
                             spring_angle=data[:, 3], spring_speed=data[:, 4],
                             handle_torque=data[:, 5], axle_torque=data[:, 6])
+
+
+@contextmanager
+def monitor_session(name: str) -> Iterator[tuple[Context, RigMonitor, SingleThreadedExecutor]]:
+    """A private rclpy context with a :class:`RigMonitor` on its own executor, cleaned up after."""
+    context = Context()
+    rclpy.init(context=context)
+    monitor = RigMonitor(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(monitor)
+    try:
+        yield context, monitor, executor
+    finally:
+        executor.shutdown()
+        monitor.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor: SingleThreadedExecutor, context: Context, procs: list[NodeProcess],
+               monitor: RigMonitor, done: Callable[[], bool], *, startup_timeout_s: float,
+               timeout_s: float) -> float:
+    """Spin until ``done()`` while watching the node processes.
+
+    Returns:
+        Wall seconds from the first joint_states sample to ``done()``.
+
+    Raises:
+        RuntimeError: a process exited early, no sample came within ``startup_timeout_s``, or
+            ``done()`` did not hold within ``timeout_s`` of the first sample.
+
+    """
+    deadline = time.monotonic() + startup_timeout_s
+    started: float | None = None
+    while context.ok():
+        executor.spin_once(timeout_sec=0.05)
+        for proc in procs:
+            if not proc.alive():
+                raise RuntimeError(f'{proc.argv[2]} exited early:\n{proc.log()}')
+        if started is None and monitor.last_stamp_s is not None:
+            started = time.monotonic()
+        if started is None and time.monotonic() > deadline:
+            raise RuntimeError(f'no joint_states within {startup_timeout_s:g} s:\n'
+                               + '\n'.join(p.log() for p in procs))
+        if started is not None and time.monotonic() - started > timeout_s:
+            raise RuntimeError(f'not done within {timeout_s:g} s of the first sample')
+        if started is not None and done():
+            return time.monotonic() - started
+    raise RuntimeError('the rclpy context was shut down')

@@ -48,7 +48,9 @@ class PlantEmulator(Node):
     Timing (parameter ``timing``):
 
     * ``wall``: a dedicated thread steps the model on absolute deadlines of the monotonic clock
-      (1/rate_hz apart), with the thread's timer slack at 1 ns and optionally SCHED_FIFO.  A late
+      (1/rate_hz apart), with the thread's timer slack at 1 ns and optionally SCHED_FIFO.  It
+      sleeps until ``spin_margin_us`` before each deadline and spins on the clock for the rest,
+      because a sleeping thread wakes up too late for a 50 us period error.  A late
       wake-up runs the steps that fell due (at most ``max_catchup_steps``; the rest are skipped),
       and every missed deadline is counted on /diagnostics with the period-error p50/p99/max.
     * ``lockstep``: model time is the sim time.  The plant publishes /clock, demand and
@@ -83,6 +85,7 @@ class PlantEmulator(Node):
         self._steps_per_control = int(round(period))
         self._max_catchup = int(values['max_catchup_steps'])  # type: ignore[arg-type]
         self._priority = int(values['realtime_priority'])  # type: ignore[arg-type]
+        self._spin_margin_ns = int(float(values['spin_margin_us']) * 1000)  # type: ignore
         self._timeout_ns = int(float(values['lockstep_timeout_s']) * 1e9)  # type: ignore
         self._waiting = bool(values['wait_for_controller'])
         self._min_subscribers = int(values['lockstep_subscribers'])  # type: ignore[arg-type]
@@ -208,10 +211,13 @@ class PlantEmulator(Node):
         self._t0_ns = self.get_clock().now().nanoseconds
         deadline = time.monotonic_ns() + period
         previous = 0
+        margin = self._spin_margin_ns
         while self._running and self.context.ok():
             now = time.monotonic_ns()
-            if deadline > now:
-                time.sleep((deadline - now) * 1e-9)
+            if deadline - now > margin:
+                time.sleep((deadline - now - margin) * 1e-9)
+                now = time.monotonic_ns()
+            while now < deadline:  # the last spin_margin_us: spin, sleep's wake-up is too late
                 now = time.monotonic_ns()
             late = now - deadline
             if previous:

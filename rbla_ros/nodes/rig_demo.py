@@ -15,14 +15,13 @@ from pathlib import Path
 import sys
 import time
 
-import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from rbla_ros.analysis import brake_torque_line, RigRecording, RigSummary, summarize, TorqueLine
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import prepare_environment
-from rbla_ros.nodes.monitor import RigMonitor
+from rbla_ros.nodes.monitor import monitor_session, RigMonitor, spin_until
 from rbla_ros.nodes.processes import node_command, NodeProcess
 from rbla_ros.params import build_profile, build_rig, load_params_file, PLANT_PARAMS
 from rbla_ros.paths import config_file
@@ -73,21 +72,9 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
                                      scratch_dir=out_dir / tag),
                         log_path=out_dir / f'{tag}_plant_emulator.log')
     try:
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        first = None
-        while context.ok():
-            executor.spin_once(timeout_sec=0.05)
-            for proc in (controller, plant):
-                if not proc.alive():
-                    raise RuntimeError(f'{proc.argv[2]} exited early:\n{proc.log()}')
-            stamp = monitor.last_stamp_s
-            if stamp is not None and first is None:
-                first = monitor.rows[0][0]
-            if first is None and time.monotonic() > deadline:
-                raise RuntimeError('no joint_states within '
-                                   f'{STARTUP_TIMEOUT_S:g} s:\n{plant.log()}')
-            if first is not None and stamp is not None and stamp - first >= duration + 0.25:
-                break
+        spin_until(executor, context, [controller, plant], monitor,
+                   lambda: monitor.rows[-1][0] - monitor.rows[0][0] >= duration + 0.25,
+                   startup_timeout_s=STARTUP_TIMEOUT_S, timeout_s=10 * duration + 60)
     finally:
         codes = (plant.close(), controller.close())
     if any(codes):
@@ -144,29 +131,21 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f'rig_demo: params {params_file}, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, '
           f'discovery {os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
-    context = Context()
-    rclpy.init(context=context)
-    monitor = RigMonitor(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(monitor)
     runs = []
     try:
-        for k in springs:
-            print(f'running spring k = {k:g} N/mm ...', flush=True)
-            t0 = time.time()
-            run = run_spring(k, params_file=params_file, out_dir=out, context=context,
-                             monitor=monitor, executor=executor)
-            print_run(run, run.gear_events[0][0] if run.gear_events else t0)
-            runs.append(run)
+        with monitor_session('rig_monitor') as (context, monitor, executor):
+            for k in springs:
+                print(f'running spring k = {k:g} N/mm ...', flush=True)
+                t0 = time.time()
+                run = run_spring(k, params_file=params_file, out_dir=out, context=context,
+                                 monitor=monitor, executor=executor)
+                print_run(run, run.gear_events[0][0] if run.gear_events else t0)
+                runs.append(run)
     except (RuntimeError, ValueError, ConfigError) as err:
         print(f'rig_demo: {err}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
-    finally:
-        executor.shutdown()
-        monitor.destroy_node()
-        rclpy.try_shutdown(context=context)
     from rbla_ros.plots import fig10
 
     png = fig10([(f'k = {r.stiffness_n_per_mm:g} N/mm', r.line, r.predicted_slope, r.drag_nm)

@@ -14,16 +14,14 @@ from dataclasses import dataclass
 import os
 from pathlib import Path
 import sys
-import time
 
-import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from rbla_ros.analysis import RigRecording
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import prepare_environment
-from rbla_ros.nodes.monitor import RigMonitor
+from rbla_ros.nodes.monitor import monitor_session, RigMonitor, spin_until
 from rbla_ros.nodes.processes import node_command, NodeProcess
 from rbla_ros.params import build_vehicle, load_params_file, plant_specs
 from rbla_ros.paths import config_file
@@ -68,25 +66,11 @@ def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: Rig
                                      overrides={'lockstep_subscribers': 2, **(overrides or {})},
                                      scratch_dir=out_dir / 'plant'),
                         log_path=out_dir / 'plant_emulator.log')
-    started = None
     try:
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        while context.ok():
-            executor.spin_once(timeout_sec=0.05)
-            for proc in (controller, plant):
-                if not proc.alive():
-                    raise RuntimeError(f'{proc.argv[2]} exited early:\n{proc.log()}')
-            stamp = monitor.last_stamp_s
-            if stamp is not None and started is None:
-                started = time.monotonic()
-            if started is None and time.monotonic() > deadline:
-                raise RuntimeError(f'no joint_states within {STARTUP_TIMEOUT_S:g} s:\n'
-                                   f'{plant.log()}')
-            if started is not None and time.monotonic() - started > timeout_s:
-                raise RuntimeError(f'the cycle did not complete within {timeout_s:g} s')
-            if stamp is not None and stamp >= end_s - 1e-6 and monitor.energy:
-                break
-        wall = time.monotonic() - (started or time.monotonic())
+        wall = spin_until(executor, context, [controller, plant], monitor,
+                          lambda: (monitor.last_stamp_s or 0.0) >= end_s - 1e-6
+                          and bool(monitor.energy),
+                          startup_timeout_s=STARTUP_TIMEOUT_S, timeout_s=timeout_s)
         for _ in range(20):  # let the last energy account arrive
             executor.spin_once(timeout_sec=0.01)
     finally:
@@ -136,23 +120,15 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f'sedan_demo: params {params_file}, ROS_DOMAIN_ID='
           f'{os.environ.get("ROS_DOMAIN_ID", "0")}; driving the UDDS in lockstep ...', flush=True)
-    context = Context()
-    rclpy.init(context=context)
-    monitor = RigMonitor('sedan_monitor', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(monitor)
     try:
-        run = run_sedan(params_file=params_file, out_dir=out, context=context,
-                        monitor=monitor, executor=executor)
+        with monitor_session('sedan_monitor') as (context, monitor, executor):
+            run = run_sedan(params_file=params_file, out_dir=out, context=context,
+                            monitor=monitor, executor=executor)
     except (RuntimeError, ValueError, ConfigError) as err:
         print(f'sedan_demo: {err}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
-    finally:
-        executor.shutdown()
-        monitor.destroy_node()
-        rclpy.try_shutdown(context=context)
     print('\n'.join(summary_lines(run)))
     from rbla_ros.plots import fig7
 
