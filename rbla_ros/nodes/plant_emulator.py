@@ -144,7 +144,8 @@ class PlantEmulator(Node):
         else:
             self._clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
             self._clock_msg = Clock()
-            self.create_subscription(Header, 'rbla/step_ack', self._on_ack, STATE_QOS)
+            self._ack_sub = self.create_subscription(Header, 'rbla/step_ack', self._on_ack,
+                                                     STATE_QOS)
             self.create_timer(0.02, self._lockstep_watch)
         self.get_logger().info(f'{model} plant, {rate:g} Hz, timing {self._timing}'
                                + (' (waiting for the controller)' if self._waiting else ''))
@@ -266,9 +267,11 @@ class PlantEmulator(Node):
         if self._pending_stamp is None:
             if self._plant.finished:
                 return
-            if (self.count_subscribers('joint_states') >= self._min_subscribers
-                    and self.count_subscribers('demand') > 0
-                    and self.count_publishers('rbla/step_ack') > 0):
+            # Matched endpoints, not the graph cache: count_subscribers() can report a reader
+            # before DDS has matched it to our writer, and what is sent then is lost to it.
+            if (self._js_pub.get_subscription_count() >= self._min_subscribers
+                    and self._demand_pub.get_subscription_count() > 0
+                    and self._ack_sub.get_publisher_count() > 0):
                 self._t0_ns = 0
                 self._lockstep_send()
             return
