@@ -5,7 +5,8 @@ Run: .venv/bin/python bench/bench_soak.py [seconds=600]
 plant_emulator (rig, timing: wall, the operator profile looping) and mode_controller run as two
 processes.  Reported at the end:
 * dropped messages: joint_states stamps missing from what the controller received (it counts
-  gaps in the t0 + n/rate_hz stamp sequence), and the plant's and controller's totals;
+  gaps in the t0 + n/rate_hz stamp sequence; the plant publishes every step, catch-up steps
+  included), and the plant's and controller's totals;
 * missed deadlines of the plant's 1 kHz loop, and its period-error p99 over the whole run;
 * RSS of each node at 60 s and at the end, and the growth between.
 Targets: 0 drops, RSS growth under 5 MB per node.

@@ -168,7 +168,8 @@ PLANT_LOOP = (
     _spec('realtime_priority', 0, '-',
           'wall: SCHED_FIFO priority of the timing thread (0: normal scheduling)', 0, 99),
     _spec('wait_for_controller', False, '-',
-          'hold the plant at t=0 until the first derailleur/gear command arrives'),
+          'wall, follow: hold the plant at t=0 until the first derailleur/gear command '
+          'arrives (lockstep always waits for its controller)'),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 

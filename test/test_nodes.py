@@ -287,3 +287,39 @@ def test_demo_cli_refuses_bad_arguments() -> None:
     done = subprocess.run([sys.executable, '-m', 'rbla_ros.nodes.rig_demo', '--springs', 'x'],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and 'rig_demo' in done.stderr
+
+
+def test_follow_timing_steps_on_an_external_clock(ros: tuple[object, object],
+                                                  tmp_path: Path) -> None:
+    """timing: follow with use_sim_time: the plant steps only as /clock advances.
+
+    The test publishes /clock from t = 1 s in 10 ms increments up to t = 2 s; joint_states
+    stamps must then lie on the 1 ms grid (the plant's step times) and stop within a step of
+    the last clock value, however long the wall time was.
+    """
+    from rbla_ros.nodes.monitor import RigMonitor
+
+    context, executor = ros
+    stim = StimulusPlant(context, executor, sim_time=True)
+    monitor = RigMonitor('follow_monitor', context=context)
+    executor.add_node(monitor)  # type: ignore[attr-defined]
+    argv = node_command('plant_emulator', params_file=RIG_YAML, scratch_dir=tmp_path,
+                        overrides={'timing': 'follow', 'use_sim_time': True})
+    with NodeProcess(argv, log_path=tmp_path / 'plant.log') as plant:
+        deadline = time.monotonic() + 30
+        stim.sim_ns = 1_000_000_000 - 10_000_000
+        while not monitor.rows:
+            assert time.monotonic() < deadline, plant.log()
+            stim.tick_clock(10_000_000)
+            stim.spin(0.05)
+        monitor.reset()
+        for _ in range(100):
+            stim.tick_clock(10_000_000)
+            stim.spin(0.02)
+        stim.spin(0.5)
+        last_clock = stim.sim_ns * 1e-9
+    stamps = np.array([r[0] for r in monitor.rows])
+    assert stamps.size > 50
+    assert np.all(np.diff(stamps) > 0)
+    assert stamps[-1] <= last_clock + 1e-9
+    assert stamps[-1] >= last_clock - 0.011

@@ -175,20 +175,19 @@ class PlantEmulator(Node):
         if self._pending_gear is not None:
             gear, self._pending_gear = self._pending_gear, None
             self._plant.request_gear(gear)
-        publish = demand = False
+        # Every due state is published, catch-up steps included, so a late tick leaves no gap
+        # in the stream (a recording holds every step).  Lock-step sends its one state per
+        # control period from _lockstep_send instead.
+        streaming = self._timing != 'lockstep'
         for _ in range(count):
             if self._plant.finished:
                 break
             self._plant.step(self._dt_s)
             self._steps += 1
-            publish = publish or self._steps % self._publish_divider == 0
-            demand = demand or self._steps % self._demand_divider == 0
-        if self._timing == 'lockstep':
-            publish = demand = False  # lockstep sends each state once, from _lockstep_send
-        if publish:
-            self._publish_state()
-        if demand:
-            self._publish_demand()
+            if streaming and self._steps % self._publish_divider == 0:
+                self._publish_state()
+            if streaming and self._steps % self._demand_divider == 0:
+                self._publish_demand()
         if self._plant.engaged_gear != self._last_engaged:
             self._publish_engaged()
 
