@@ -92,7 +92,7 @@ def load_cycle(path: str | Path | None = None) -> DriveCycle:
         ConfigError: naming ``cycle_file`` if the file is missing or malformed.
 
     """
-    where = UDDS_PATH if path in (None, '') else Path(path)  # type: ignore[arg-type]
+    where = UDDS_PATH if path in (None, '') else Path(path)
     try:
         text = where.read_text(encoding='utf-8')
     except OSError as err:

@@ -12,7 +12,7 @@ import pytest
 
 BIN = Path(sys.executable).parent
 CORE = ['errors', 'drivetrain', 'springs', 'design', 'longitudinal', 'rig', 'policy', 'params',
-        'analysis']
+        'analysis', 'cycle', 'vehicle']
 
 
 def _run(argv: list[str]) -> subprocess.CompletedProcess[str]:
