@@ -12,12 +12,12 @@ its stamp.  Both peers are separate processes over Fast DDS on loopback.
 from __future__ import annotations
 
 import array
-import os
 from pathlib import Path
 import sys
 import tempfile
 import time
 
+from common import ROOT  # sets the environment: loopback discovery, own domain, PYTHONPATH
 import numpy as np
 import rclpy
 from rclpy.context import Context
@@ -26,14 +26,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
-os.environ['PYTHONPATH'] = str(ROOT)
-
-from rbla_ros.nodes.common import STATE_QOS  # noqa: E402
-from rbla_ros.nodes.processes import node_command, NodeProcess  # noqa: E402
+from rbla_ros.nodes.common import STATE_QOS
+from rbla_ros.nodes.processes import node_command, NodeProcess
 
 
 def measure(peer: list[str], seconds: float, log: Path) -> tuple[np.ndarray, int]:

@@ -324,13 +324,15 @@ def build_vehicle(v: Mapping[str, ParamValue], *, cycle: DriveCycle | None = Non
             if bool(v.get('drag_enabled', False)) else 0.0)
     if cycle is None and with_cycle:
         cycle = load_cycle(str(v.get('cycle_file', '')))
+    # The road-load values are the plant's alone; without them VehicleConfig's defaults hold.
+    road = {field: _float(v, name) for field, name in (('air_density', 'air_density_kg_m3'),
+                                                      ('grade_rad', 'grade_rad')) if name in v}
     return VehicleConfig(
         transmission=trans, spring=build_torsion_spring(v),
         mass_kg=_float(v, 'vehicle_mass_kg'), wheel_radius_m=_float(v, 'wheel_radius_m'),
         inertia_by_gear=j, cycle=cycle, drag_area_cd=drag,
-        air_density=_float(v, 'air_density_kg_m3') if 'air_density_kg_m3' in v else 1.225,
-        grade_rad=_float(v, 'grade_rad') if 'grade_rad' in v else 0.0,
-        shift_travel_rad=_float(v, 'shift_travel_rad'), shift_time_s=_float(v, 'shift_time_s'))
+        shift_travel_rad=_float(v, 'shift_travel_rad'), shift_time_s=_float(v, 'shift_time_s'),
+        **road)
 
 
 def build_rig(v: Mapping[str, ParamValue]) -> RigConfig:

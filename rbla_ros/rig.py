@@ -100,9 +100,13 @@ def check_gear(gear: int, count: int) -> None:
 class Derailleur:
     """The shift state machine described in the module docstring."""
 
-    __slots__ = ('engaged', 'target', '_travel_needed', '_time_needed', '_travel', '_elapsed')
+    __slots__ = ('engaged', 'target', 'gear_count', '_travel_needed', '_time_needed', '_travel',
+                 '_elapsed')
 
-    def __init__(self, engaged: int, *, travel_rad: float, time_s: float) -> None:
+    def __init__(self, engaged: int, *, gear_count: int, travel_rad: float,
+                 time_s: float) -> None:
+        check_gear(engaged, gear_count)
+        self.gear_count = gear_count
         self.engaged = engaged
         self.target = engaged
         self._travel_needed = travel_rad
@@ -116,7 +120,13 @@ class Derailleur:
         return self.target != self.engaged
 
     def request(self, gear: int) -> None:
-        """Ask for ``gear``; a repeated request for the current target changes nothing."""
+        """Ask for ``gear``; a repeated request for the current target changes nothing.
+
+        Raises:
+            ConfigError: ``gear`` is not an index into the gears.
+
+        """
+        check_gear(gear, self.gear_count)
         if gear == self.target:
             return
         self.target = gear
@@ -142,8 +152,8 @@ class RigModel:
         self.config = config
         trans = config.transmission
         gear = trans.idle_gear if initial_gear is None else initial_gear
-        check_gear(gear, trans.gear_count)
-        self.derailleur = Derailleur(gear, travel_rad=config.shift_travel_rad,
+        self.derailleur = Derailleur(gear, gear_count=trans.gear_count,
+                                     travel_rad=config.shift_travel_rad,
                                      time_s=config.shift_time_s)
         self._rates = tuple(trans.spring_rate(g) for g in range(trans.gear_count))
         self._k = config.spring.torsional_stiffness_nm_per_rad
@@ -167,7 +177,6 @@ class RigModel:
             ConfigError: ``gear`` is not an index into the sprocket list.
 
         """
-        check_gear(gear, self.config.transmission.gear_count)
         self.derailleur.request(gear)
 
     # -- outputs --------------------------------------------------------------------------

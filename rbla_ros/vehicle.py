@@ -27,7 +27,7 @@ from rbla_ros.cycle import DriveCycle
 from rbla_ros.design import GRAVITY
 from rbla_ros.drivetrain import Transmission
 from rbla_ros.errors import check_number, ConfigError
-from rbla_ros.rig import check_gear, Derailleur
+from rbla_ros.rig import Derailleur
 from rbla_ros.springs import TorsionSpring
 
 
@@ -98,7 +98,8 @@ class VehicleModel:
         self.config = config
         self.cycle: DriveCycle = config.cycle
         trans = config.transmission
-        self.derailleur = Derailleur(trans.idle_gear, travel_rad=config.shift_travel_rad,
+        self.derailleur = Derailleur(trans.idle_gear, gear_count=trans.gear_count,
+                                     travel_rad=config.shift_travel_rad,
                                      time_s=config.shift_time_s)
         self._rates = tuple(trans.spring_rate(g) for g in range(trans.gear_count))
         self._k = config.spring.stiffness_nm_per_rad
@@ -141,7 +142,6 @@ class VehicleModel:
             ConfigError: ``gear`` is not a gear index.
 
         """
-        check_gear(gear, self.config.transmission.gear_count)
         self.derailleur.request(gear)
 
     @property

@@ -29,7 +29,7 @@ from rbla_ros.nodes.common import (
     status,
 )
 from rbla_ros.params import build_profile, build_rig, build_vehicle, check_plant_rates, plant_specs
-from rbla_ros.rig import RigModel, RigPlant
+from rbla_ros.rig import check_gear, RigModel, RigPlant
 from rbla_ros.vehicle import ACCOUNT_LABELS, VehicleModel
 
 TIMINGS = ('wall', 'lockstep', 'follow')
@@ -156,18 +156,16 @@ class PlantEmulator(Node):
         self._counts['gear_commands'] += 1
         self._controller_seen = True
         gear = int(msg.data)
-        if not 0 <= gear < len(self._plant_gears()):
+        try:
+            check_gear(gear, self._plant.derailleur.gear_count)
+        except ConfigError as err:
             self._counts['rejected_gear_commands'] += 1
-            self.get_logger().warning(f'rejected derailleur/gear command: gear: {gear} is not a '
-                                      f'gear index (0..{len(self._plant_gears()) - 1})')
+            self.get_logger().warning(f'rejected derailleur/gear command: {err}')
             return
         self._waiting = False
         if self._timing == 'lockstep':
             return  # in lockstep the gear arrives with the step_ack
         self._pending_gear = gear  # applied by the stepping thread at its next tick
-
-    def _plant_gears(self) -> tuple[float, ...]:
-        return self._plant.config.transmission.sprocket_ratios
 
     # -- stepping -------------------------------------------------------------------------
 

@@ -40,6 +40,7 @@ class SedanRun:
     cycle_energy_j: float
     wall_s: float
     model_s: float
+    wheel_radius_m: float
 
 
 def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: RigMonitor,
@@ -78,7 +79,8 @@ def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: Rig
     if any(codes):
         raise RuntimeError(f'a node exited with {codes}:\n{plant.log()}\n{controller.log()}')
     return SedanRun(monitor.recording(), dict(monitor.energy),
-                    config.cycle.positive_kinetic_energy(config.mass_kg), wall, end_s)
+                    config.cycle.positive_kinetic_energy(config.mass_kg), wall, end_s,
+                    config.wheel_radius_m)
 
 
 def summary_lines(run: SedanRun) -> list[str]:
@@ -132,9 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     print('\n'.join(summary_lines(run)))
     from rbla_ros.plots import fig7
 
-    values = load_params_file(params_file, 'plant_emulator', plant_specs('sedan'))
-    png = fig7(run.recording, float(values['wheel_radius_m']),  # type: ignore[arg-type]
-               out / 'fig7_udds.png')
+    png = fig7(run.recording, run.wheel_radius_m, out / 'fig7_udds.png')
     print(f'plot: {png}')
     return 0
 
