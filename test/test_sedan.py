@@ -140,6 +140,60 @@ def test_controller_restart_mid_cycle_is_safe(ros: tuple[object, object],
     assert np.any(rec.modes()[after] != 0)  # the new controller really drove the RBLA
 
 
+def test_lockstep_handshake_and_lost_answers(ros: tuple[object, object],
+                                            tmp_path: Path) -> None:
+    """The test process plays the plant against a real lockstep controller.
+
+    The controller must announce itself before anything is sent, and answer a re-sent state
+    again with the same gear (in CI an answer was once lost while DDS was still matching the
+    controller's writer, and a controller that dropped re-sends deadlocked the run).  Re-sends
+    use up their own demand, so the next state is decided on its own demand: with a spring at
+    0 rad, a vehicle at 10 m/s and a braking demand of -1 m/s^2 the policy charges, whatever the
+    state before.
+    """
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Header
+
+    from rbla_ros.nodes.common import READY, STATE_QOS
+
+    context, executor = ros
+    node = Node('fake_plant', context=context)
+    executor.add_node(node)  # type: ignore[attr-defined]
+    acks: list[tuple[int, str]] = []
+    node.create_subscription(Header, 'rbla/step_ack', lambda m: acks.append(
+        (m.stamp.sec * 1_000_000_000 + m.stamp.nanosec, m.frame_id)), STATE_QOS)
+    js_pub = node.create_publisher(JointState, 'joint_states', STATE_QOS)
+    demand_pub = node.create_publisher(Float64, 'demand', STATE_QOS)
+    wheel_radius = 0.31
+
+    def send(stamp_ns: int, speed_mps: float, demand: float) -> None:
+        demand_pub.publish(Float64(data=demand))
+        msg = JointState(name=['axle', 'spring'], position=[0.0, 0.0],
+                         velocity=[speed_mps / wheel_radius, 0.0], effort=[0.0, 0.0])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        js_pub.publish(msg)
+
+    with NodeProcess(node_command('mode_controller', params_file=SEDAN_YAML,
+                                  scratch_dir=tmp_path),
+                     log_path=tmp_path / 'controller.log') as controller:
+        assert spin_until(executor, lambda: any(f == READY for _, f in acks), 20), \
+            controller.log()
+        assert spin_until(executor, lambda: js_pub.get_subscription_count() > 0
+                          and demand_pub.get_subscription_count() > 0, 5)
+        acks.clear()
+        send(0, 0.0, 0.0)
+        assert spin_until(executor, lambda: any(s == 0 for s, _ in acks), 5), controller.log()
+        first = [a for a in acks if a[0] == 0]
+        send(0, 0.0, 0.0)  # as if that answer had been lost: same stamp again
+        assert spin_until(executor, lambda: len([a for a in acks if a[0] == 0]) >= 2, 5)
+        assert [a for a in acks if a[0] == 0][1] == first[0]
+        send(100_000_000, 10.0, -1.0)
+        assert spin_until(executor, lambda: any(s == 100_000_000 for s, _ in acks), 5)
+    brake_gear = '2'  # sedan.yaml sprocket_ratios: [launch, idle, brake] = indices 0, 1, 2
+    assert [f for s, f in acks if s == 100_000_000] == [brake_gear], controller.log()
+
+
 def test_plant_keeps_running_without_controller(ros: tuple[object, object],
                                               tmp_path: Path) -> None:
     """Rig in wall time: the controller leaves; joint_states go on and /diagnostics says so."""

@@ -37,6 +37,9 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
 
+#: ``frame_id`` of the lockstep hand-shake on rbla/step_ack: the controller is listening.
+READY = 'ready'
+
 NodeT = TypeVar('NodeT', bound=Node)
 
 

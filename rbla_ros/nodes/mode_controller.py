@@ -7,6 +7,7 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -20,6 +21,7 @@ from rbla_ros.nodes.common import (
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
     plain,
+    READY,
     run,
     STATE_QOS,
     status,
@@ -34,6 +36,10 @@ from rbla_ros.params import (
 from rbla_ros.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
 from rbla_ros.vehicle import VehicleConfig
 
+READY_PERIOD_S = 0.25
+"""How long the endpoints must have been matched, and how long the plant must have been
+quiet, before the controller announces itself (wall time)."""
+
 
 class ModeController(Node):
     """Feeds joint_states and demand to :class:`rbla_ros.policy.ModePolicy`, publishes the gear.
@@ -45,13 +51,23 @@ class ModeController(Node):
     ``stale_timeout_s`` after the last sample, at no cost while samples keep coming.
 
     With ``lockstep`` the controller answers every joint_states sample on ``rbla/step_ack``
-    (std_msgs/Header: the sample's stamp, and the chosen gear index in ``frame_id``).  The plant
-    has exactly one step outstanding, so the controller keeps only the newest unanswered sample
-    and the newest demand, pairs them once both are in (in either arrival order), decides on the
-    sample's own stamp and answers.  A sample at or before the last answered stamp is a re-send
-    and is dropped.  The decisions then depend on the data alone, a lockstep run repeats
-    exactly, and a demand lost at start-up only costs one re-send.  There is no watchdog in
-    lockstep: the plant cannot advance without an answer, so its data cannot go stale.
+    (std_msgs/Header: the sample's stamp, and the chosen gear index in ``frame_id``).
+
+    * **Hand-shake.**  DDS matches a writer to a reader on each side separately, so a sample
+      sent while only one side knows the other is lost.  The controller therefore announces
+      itself with a ``frame_id`` of ``ready`` once its own three endpoints have been matched for
+      a whole ``READY_PERIOD_S``, and again every period in which no sample arrived; the plant
+      starts (or re-sends its pending step) only on that.  Input from before the first
+      announcement is dropped and counted (``early_samples``).
+    * **Pairing.**  The plant sends one demand and one sample per send, re-sends included, so
+      samples and demands are paired first-in first-out, in either arrival order.
+    * **Re-sends.**  A sample at or before the last answered stamp is a re-send: it uses up its
+      demand, and a re-send of the last answered stamp is answered again with the same gear
+      (the first answer may be what was lost).  It is never decided twice.
+
+    The decisions then depend on the data alone and a lockstep run repeats exactly.  There is
+    no watchdog in lockstep: the plant cannot advance without an answer, so its data cannot go
+    stale.
     """
 
     def __init__(self) -> None:
@@ -64,9 +80,12 @@ class ModeController(Node):
         self._vehicle: VehicleConfig | None = (
             build_vehicle(self._values, with_cycle=False) if model == 'sedan' else None)
         self._lockstep = bool(self._values['lockstep'])
-        self._states: deque[tuple[int, float, float, bool]] = deque(maxlen=1)
-        self._demands: deque[float] = deque(maxlen=1)
+        self._states: deque[tuple[int, float, float, bool]] = deque()
+        self._demands: deque[float] = deque()
         self._answered = -1
+        self._announced = False
+        self._heard = False
+        self._matched_ticks = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._demand = 0.0
@@ -79,7 +98,7 @@ class ModeController(Node):
         self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
         self._counts = {'samples': 0, 'non_finite': 0, 'malformed': 0, 'stale_events': 0,
                         'mode_changes': 0, 'bad_demand': 0, 'missing_samples': 0,
-                        'resent_samples': 0}
+                        'resent_samples': 0, 'early_samples': 0}
         self._last_stamp = 0
         self._min_gap = 0
 
@@ -88,10 +107,16 @@ class ModeController(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self._ack_pub = self.create_publisher(Header, 'rbla/step_ack', STATE_QOS)
         self._ack = Header()
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
-        self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS)
+        self._ready = Header(frame_id=READY)
+        self._js_sub = self.create_subscription(JointState, 'joint_states',
+                                                self._on_joint_states, STATE_QOS)
+        self._demand_sub = self.create_subscription(Float64, 'demand', self._on_demand,
+                                                    STATE_QOS)
         self._watchdog = (None if self._lockstep else
                           self.create_timer(self._policy.config.stale_timeout_s, self._decide))
+        if self._lockstep:
+            self.create_timer(READY_PERIOD_S, self._announce,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(float(self._values['diagnostics_period_s']),  # type: ignore[arg-type]
                           self._publish_diagnostics)
         self._publish_mode(Mode.IDLE)
@@ -138,9 +163,10 @@ class ModeController(Node):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self._count_missing(stamp)
         if self._lockstep:
-            if stamp <= self._answered:
-                self._counts['resent_samples'] += 1
+            if not self._announced:
+                self._counts['early_samples'] += 1
                 return
+            self._heard = True
             self._states.append((stamp, speed, angle, math.isfinite(speed)
                                  and math.isfinite(angle)))
             self._pair()
@@ -172,6 +198,8 @@ class ModeController(Node):
         if not math.isfinite(msg.data):
             self._counts['bad_demand'] += 1
         if self._lockstep:
+            if not self._announced:
+                return
             self._demands.append(msg.data)
             self._pair()
             return
@@ -181,7 +209,13 @@ class ModeController(Node):
         """Lockstep: decide the (sample, demand) pair on the sample's stamp, then answer."""
         while self._states and self._demands:
             stamp, speed, angle, valid = self._states.popleft()
-            self._demand = self._demands.popleft()
+            demand = self._demands.popleft()
+            if stamp <= self._answered:
+                self._counts['resent_samples'] += 1
+                if stamp == self._answered:
+                    self._ack_pub.publish(self._ack)
+                continue
+            self._demand = demand
             self._valid = valid
             if valid:
                 self._counts['samples'] += 1
@@ -193,6 +227,19 @@ class ModeController(Node):
             self._ack.frame_id = str(self._transmission.gear_for(self._decision.mode))
             self._ack_pub.publish(self._ack)
             self._answered = stamp
+
+    def _announce(self) -> None:
+        """Lockstep: tell the plant we listen, once matched and whenever it has gone quiet."""
+        matched = (self._js_sub.get_publisher_count() > 0
+                   and self._demand_sub.get_publisher_count() > 0
+                   and self._ack_pub.get_subscription_count() > 0)
+        self._matched_ticks = self._matched_ticks + 1 if matched else 0
+        if self._matched_ticks >= 2 and not self._heard:
+            self._announced = True
+            self._ready.stamp.sec, self._ready.stamp.nanosec = divmod(
+                max(self._answered, 0), 1_000_000_000)
+            self._ack_pub.publish(self._ready)
+        self._heard = False
 
     def _reach(self, mode: Mode) -> float | None:
         """What the spring alone would do in ``mode``'s gear now (limit_to_demand)."""

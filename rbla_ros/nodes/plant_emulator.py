@@ -24,6 +24,7 @@ from rbla_ros.nodes.common import (
     declare_model,
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
+    READY,
     run,
     STATE_QOS,
     status,
@@ -57,7 +58,11 @@ class PlantEmulator(Node):
       joint_states for one control period, waits for the controller's ``rbla/step_ack`` for that
       stamp (which carries its gear), applies the gear and steps the next period at once.  A run
       is deterministic and as fast as the graph allows.  With no answer within
-      ``lockstep_timeout_s`` the state is sent again and the timeout counted.
+      ``lockstep_timeout_s`` the state is sent again and the timeout counted.  It starts only
+      once its writers are matched and a controller has announced itself on rbla/step_ack
+      (``frame_id`` ``ready``, see :class:`~rbla_ros.nodes.mode_controller.ModeController`);
+      an announcement while a step is pending, from a restarted controller, gets that step
+      re-sent at once.
     * ``follow``: steps on the node clock from a timer, e.g. under ``use_sim_time`` with an
       external /clock.
 
@@ -103,11 +108,12 @@ class PlantEmulator(Node):
         self._pending_gear: int | None = None
         self._counts = {'overrun_ticks': 0, 'missed_deadlines': 0, 'skipped_steps': 0,
                         'gear_commands': 0, 'rejected_gear_commands': 0, 'lockstep_timeouts': 0,
-                        'stray_acks': 0, 'published_states': 0}
+                        'stray_acks': 0, 'published_states': 0, 'ready_resends': 0}
         self._hist = [0] * HIST_BINS
         self._ticks = 0
         self._worst_ns = 0
         self._controller_seen = False
+        self._ready_seen = False
         self._last_engaged = -1
         self._done_reported = False
 
@@ -266,9 +272,7 @@ class PlantEmulator(Node):
                 return
             # Matched endpoints, not the graph cache: count_subscribers() can report a reader
             # before DDS has matched it to our writer, and what is sent then is lost to it.
-            if (self._js_pub.get_subscription_count() >= self._min_subscribers
-                    and self._demand_pub.get_subscription_count() > 0
-                    and self._ack_sub.get_publisher_count() > 0):
+            if self._ready_seen and self._writers_matched():
                 self._t0_ns = 0
                 self._lockstep_send()
             return
@@ -276,6 +280,10 @@ class PlantEmulator(Node):
             self._counts['lockstep_timeouts'] += 1
             self.get_logger().warning('no rbla/step_ack for the last state; sending it again')
             self._lockstep_send()
+
+    def _writers_matched(self) -> bool:
+        return (self._js_pub.get_subscription_count() >= self._min_subscribers
+                and self._demand_pub.get_subscription_count() > 0)
 
     def _lockstep_send(self) -> None:
         stamp = self._steps * self._dt_ns
@@ -287,6 +295,12 @@ class PlantEmulator(Node):
         self._sent_wall_ns = time.monotonic_ns()
 
     def _on_ack(self, msg: Header) -> None:
+        if msg.frame_id == READY:
+            self._ready_seen = True
+            if self._pending_stamp is not None and self._writers_matched():
+                self._counts['ready_resends'] += 1
+                self._lockstep_send()
+            return
         stamp = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
         if stamp != self._pending_stamp:
             self._counts['stray_acks'] += 1
