@@ -23,11 +23,14 @@ setup(
         (os.path.join('share', PACKAGE), ['package.xml']),
         (os.path.join('share', PACKAGE, 'config'), sorted(glob('config/*'))),
     ],
-    install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib'],
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard'],
     extras_require={
-        'venv': ROS_WHEELS + ['numpy==2.4.6', 'matplotlib==3.11.2', 'pyyaml==6.0.4'],
+        'venv': ROS_WHEELS + ['numpy==2.4.6', 'matplotlib==3.11.2', 'pyyaml==6.0.4',
+                              'mcap==1.6.0', 'zstandard==0.26.0'],
+        # Independent readers for the bag tests: rosbags, and mcap's own ROS 2 decoder.
         'test': ['pytest==9.2.0', 'ruff==0.17.7', 'mypy==2.4.1',
-                 'colcon-common-extensions==0.3.0'],
+                 'colcon-common-extensions==0.3.0', 'rosbags==0.11.9',
+                 'mcap-ros2-support==0.6.0'],
     },
     zip_safe=True,
     maintainer='rbla_ros maintainers',
@@ -40,6 +43,9 @@ setup(
             'mode_controller = rbla_ros.nodes.mode_controller:main',
             'rig_demo = rbla_ros.nodes.rig_demo:main',
             'sedan_demo = rbla_ros.nodes.sedan_demo:main',
+            'mcap_logger = rbla_ros.nodes.mcap_logger:main',
+            'bag_replay = rbla_ros.nodes.bag_replay:main',
+            'rbla_bag = rbla_ros.bagtool:main',
         ],
     },
 )

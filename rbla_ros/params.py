@@ -207,6 +207,51 @@ CONTROLLER_ONLY = (
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 
+#: mcap_logger: what to record and how the bag is cut.
+LOGGER_PARAMS = (
+    _spec('output', '', '-', 'bag directory to create (never overwritten); empty: '
+          'rbla_YYYY_MM_DD-HH_MM_SS in the working directory, as rosbag2 names its bags'),
+    _spec('topics', [], '-', 'topics to record (absolute or relative names); empty and no '
+          'regex: every topic'),
+    _spec('regex', '', '-', 'also record the topics this regular expression matches (re.search)'),
+    _spec('exclude_regex', '', '-', 'never record the topics this regular expression matches'),
+    _spec('include_hidden_topics', False, '-', 'also record hidden topics (a part starting '
+          'with _)'),
+    _spec('discovery_period_s', 0.1, 's', 'how often the graph is searched for new topics',
+          0.01, 60.0),
+    _spec('queue_depth', 1000, 'messages', 'subscription history depth (keep last)', 1, 1000000),
+    _spec('chunk_size_bytes', 262144, 'B', 'uncompressed size at which an MCAP chunk is closed',
+          1024, 1 << 30),
+    _spec('flush_period_s', 1.0, 's', 'the open chunk is closed and written at least this '
+          'often: what a SIGKILL can lose', 0.01, 3600.0),
+    _spec('max_bag_size_bytes', 0, 'B', 'start NAME_<i+1>.mcap once a file is this big (0: '
+          'never)', 0, 1 << 50),
+    _spec('max_bag_duration_s', 0.0, 's', 'start the next file after this much log time (0: '
+          'never)', 0.0, 1e9),
+    _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
+)
+
+#: bag_replay: what to play, how fast, and the regression check.
+REPLAY_PARAMS = (
+    _spec('bag', '', '-', 'the bag to play: a rosbag2 directory or an .mcap file (required)'),
+    _spec('mode', 'play', '-', "'play' publishes the bag; 'regression' feeds its plant topics to "
+          'a live mode_controller and compares the gears'),
+    _spec('rate', 1.0, '-', 'playback speed factor', 1e-3, 1e3),
+    _spec('start_offset_s', 0.0, 's', 'skip this much of the bag from its first message',
+          0.0, 1e9),
+    _spec('loop', False, '-', 'play again from the start at the end (play mode)'),
+    _spec('topics', [], '-', 'play only these topics (empty: all)'),
+    _spec('clock', False, '-', 'publish /clock in the bag time (play mode; regression always '
+          'does)'),
+    _spec('clock_rate_hz', 100.0, 'Hz', '/clock rate between messages', 1.0, 1e4),
+    _spec('start_delay_s', 0.5, 's', 'time given to discovery before the first message',
+          0.0, 60.0),
+    _spec('regression_tolerance_s', 0.05, 's', 'wall-time bags: how far a gear change may move '
+          'before it is a difference', 0.0, 60.0),
+    _spec('answer_timeout_s', 5.0, 's', 'lock-step bags: how long to wait for each answer',
+          0.01, 600.0),
+)
+
 MODELS = ('rig', 'sedan')
 
 

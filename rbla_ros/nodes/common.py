@@ -16,6 +16,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from rbla_ros.errors import ConfigError
@@ -95,7 +96,14 @@ def declare_all(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, ParamValu
     values: dict[str, ParamValue] = {}
     for spec in specs:
         try:
-            param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            if spec.default == []:  # an empty list has no type of its own: say which
+                param = node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY,
+                                               descriptor(spec))
+                if param.value is None:
+                    values[spec.name] = []
+                    continue
+            else:
+                param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
         except ParameterException as err:
             raise ConfigError(spec.name, str(err)) from err
         except TypeError as err:  # an override of another type than the default
@@ -159,7 +167,9 @@ def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
     """The Jazzy main() idiom, plus a clear refusal for invalid parameters.
 
     Returns:
-        0 after a clean shutdown (SIGINT or SIGTERM), 2 if the parameters were refused.
+        0 after a clean shutdown (SIGINT or SIGTERM), 2 if the parameters were refused, or the
+        node's own ``exit_status()`` if it has one (a node that stops itself on an error shuts
+        its context down and reports non-zero there).
 
     """
     prepare_environment()
@@ -182,4 +192,5 @@ def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    exit_status = getattr(node, 'exit_status', None)
+    return int(exit_status()) if callable(exit_status) else 0

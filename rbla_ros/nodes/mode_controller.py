@@ -61,6 +61,7 @@ class ModeController(Node):
       announcement is dropped and counted (``early_samples``).
     * **Pairing.**  The plant sends one demand and one sample per send, re-sends included, so
       samples and demands are paired first-in first-out, in either arrival order.
+    * **New runs.**  A sample stamped 0 after later ones starts a new run with a fresh policy.
     * **Re-sends.**  A sample at or before the last answered stamp is a re-send: it uses up its
       demand, and a re-send of the last answered stamp is answered again with the same gear
       (the first answer may be what was lost).  It is never decided twice.
@@ -210,6 +211,12 @@ class ModeController(Node):
         while self._states and self._demands:
             stamp, speed, angle, valid = self._states.popleft()
             demand = self._demands.popleft()
+            if stamp == 0 and self._answered > 0:
+                # Stamp 0 after later ones: a new lock-step run (a restarted plant, or a bag
+                # replayed for regression).  It starts from a fresh policy, as the first did.
+                self._policy = ModePolicy(self._policy.config)
+                self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
+                self._answered = -1
             if stamp <= self._answered:
                 self._counts['resent_samples'] += 1
                 if stamp == self._answered:

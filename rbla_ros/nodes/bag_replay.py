@@ -1,0 +1,337 @@
+"""bag_replay: plays a rosbag2 MCAP bag, or checks a live mode_controller against one.
+
+Exit status: 0 played (or no difference), 1 differences found, 2 invalid parameters or an
+unreadable bag, 3 the bag is damaged (its valid prefix was played or checked first), 4 no
+controller answered (regression).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from typing import Any
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, UInt8
+
+from rbla_ros.bag import bag_topics, BagError, BagMessage, BagTopic, Qos, read_bag, ReadResult
+from rbla_ros.errors import ConfigError
+from rbla_ros.nodes.common import declare_all, LATCHED_QOS, prepare_environment, READY, STATE_QOS
+from rbla_ros.nodes.mcap_logger import message_class
+from rbla_ros.params import REPLAY_PARAMS
+from rbla_ros.replay import (
+    compare_answers,
+    compare_changes,
+    Difference,
+    gear_changes,
+    pair_lockstep,
+    Schedule,
+)
+
+MODES = ('play', 'regression')
+#: The plant topics a regression replays; everything else in the bag is the old graph's output.
+PLANT_TOPICS = ('/joint_states', '/demand')
+SPIN_S = 200e-6  # the last 200 us before a message are spun, not slept: sleeps wake late
+
+
+def replay_qos(profiles: list[Qos]) -> QoSProfile:
+    """A publisher QoS that every recorded subscriber could have matched.
+
+    Reliable and transient-local only if every recorded publisher was.  DDS does not send the
+    history, so bags hold ``unknown``/depth 0: keep-last 1000 (1 when latched) is used.
+    """
+    reliable = bool(profiles) and all(p.reliability == 1 for p in profiles)
+    latched = bool(profiles) and all(p.durability == 1 for p in profiles)
+    depth = max([p.depth for p in profiles] + [1 if latched else 1000])
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
+def _stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+class BagReplay(Node):
+    """Publishes a bag's topics on their recorded schedule, or runs the regression check."""
+
+    def __init__(self) -> None:
+        super().__init__('bag_replay')
+        values = declare_all(self, REPLAY_PARAMS)
+        self.path = str(values['bag'])
+        if not self.path:
+            raise ConfigError('bag', 'is required: a rosbag2 directory or an .mcap file')
+        self.mode = str(values['mode'])
+        if self.mode not in MODES:
+            raise ConfigError('mode', f'{self.mode!r} is not one of {", ".join(MODES)}')
+        try:
+            self.topics: dict[str, BagTopic] = bag_topics(self.path)  # type: ignore[arg-type]
+        except BagError as err:
+            raise ConfigError('bag', str(err)) from err
+        wanted = {str(t) if str(t).startswith('/') else f'/{t}'
+                  for t in values['topics']}  # type: ignore[union-attr]
+        unknown = wanted - set(self.topics)
+        if unknown:
+            raise ConfigError('topics', f'not in the bag: {", ".join(sorted(unknown))}')
+        self.selected = wanted or set(self.topics)
+        self.rate = float(values['rate'])  # type: ignore[arg-type]
+        self.offset_ns = int(float(values['start_offset_s']) * 1e9)  # type: ignore[arg-type]
+        self.loop = bool(values['loop'])
+        self.clock = bool(values['clock']) or self.mode == 'regression'
+        self.clock_period_s = 1.0 / float(values['clock_rate_hz'])  # type: ignore[arg-type]
+        self.start_delay_s = float(values['start_delay_s'])  # type: ignore[arg-type]
+        self.tolerance_ns = int(float(values['regression_tolerance_s']) * 1e9)  # type: ignore
+        self.answer_timeout_s = float(values['answer_timeout_s'])  # type: ignore[arg-type]
+        self.bag_error: BagError | None = None
+        self._clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+        self._clock_msg = Clock()
+        self._pubs: dict[str, Any] = {}
+        self.published = 0
+        if self.mode == 'regression':
+            if '/joint_states' not in self.topics:
+                raise ConfigError('bag', f'{self.path} has no /joint_states to replay')
+            self.lockstep = self.topics.get('/rbla/step_ack', BagTopic('', '')).message_count > 0
+        for name in sorted(self.selected):
+            if self.mode == 'regression' and name not in PLANT_TOPICS:
+                continue
+            topic = self.topics[name]
+            try:
+                cls = message_class(topic.type)
+            except (ImportError, AttributeError, ValueError) as err:
+                self.get_logger().warning(f'not playing {name}: type {topic.type} is not '
+                                          f'installed ({err})')
+                continue
+            # Regression feeds the controller exactly as the plant does.
+            qos = STATE_QOS if self.mode == 'regression' else replay_qos(topic.qos)
+            self._pubs[name] = self.create_publisher(cls, name, qos)
+
+    # -- shared ---------------------------------------------------------------------------
+
+    def _publish_clock(self, t_ns: int) -> None:
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        self._clock_pub.publish(self._clock_msg)
+
+    def _wait_until(self, deadline: float, clock_from_ns: int | None = None,
+                    clock_to_ns: int | None = None) -> bool:
+        """Sleep (and tick /clock) until the monotonic ``deadline``; False if shut down."""
+        next_tick = time.monotonic() + self.clock_period_s
+        while True:
+            if not self.context.ok():
+                return False
+            now = time.monotonic()
+            if now >= deadline:
+                return True
+            if (self.clock and clock_from_ns is not None and clock_to_ns is not None
+                    and now >= next_tick):
+                # /clock between two messages: the bag time now, which never passes the next
+                # message (due at the deadline) nor goes back before the last one.
+                bag_now = clock_to_ns - int((deadline - now) * self.rate * 1e9)
+                self._publish_clock(max(bag_now, clock_from_ns))
+                next_tick = now + self.clock_period_s
+            remaining = deadline - now
+            if remaining > SPIN_S:
+                time.sleep(min(remaining - SPIN_S, self.clock_period_s))
+
+    def _messages(self) -> tuple[list[BagMessage], ReadResult]:
+        result = ReadResult()
+        messages = [m for m in read_bag(self.path, result)  # type: ignore[arg-type]
+                    if m.topic in self.selected]
+        if result.error is not None:
+            self.bag_error = result.error
+            self.get_logger().error(f'{result.error}; playing the {len(messages)} messages '
+                                    f'before it')
+        return messages, result
+
+    def _wait_for_discovery(self) -> None:
+        deadline = time.monotonic() + self.start_delay_s
+        self._wait_until(deadline)
+
+    # -- play -----------------------------------------------------------------------------
+
+    def play(self) -> int:
+        """Publish every selected message on its recorded schedule; return the exit status."""
+        messages, _ = self._messages()
+        messages = [m for m in messages if m.topic in self._pubs]
+        if not messages:
+            self.get_logger().warning('nothing to play')
+            return 3 if self.bag_error else 0
+        first = min(m.log_time_ns for m in messages)
+        schedule = Schedule(first, self.offset_ns, self.rate)
+        self.deviations_s: list[float] = []
+        self._wait_for_discovery()
+        while self.context.ok():
+            start = time.monotonic()
+            previous = first + self.offset_ns
+            for message in messages:
+                if schedule.skip(message.log_time_ns):
+                    continue
+                due = start + schedule.wall_offset_s(message.log_time_ns)
+                if not self._wait_until(due, previous, message.log_time_ns):
+                    return 0
+                if self.clock:
+                    self._publish_clock(message.log_time_ns)
+                self._pubs[message.topic].publish(message.data)
+                self.deviations_s.append(time.monotonic() - due)
+                self.published += 1
+                previous = message.log_time_ns
+            if not self.loop:
+                break
+        self.get_logger().info(f'played {self.published} messages')
+        return 3 if self.bag_error else 0
+
+    # -- regression -----------------------------------------------------------------------
+
+    def regress(self) -> int:
+        """Feed the bag's plant topics to the live controller; report every difference."""
+        differences = self._regress_lockstep() if self.lockstep else self._regress_wall()
+        if differences is None:
+            return 4
+        kind = 'lock-step answers' if self.lockstep else 'gear changes'
+        if differences:
+            print(f'bag_replay: {len(differences)} difference(s) in the {kind} of {self.path}:')
+            for diff in differences:
+                print(f'  {diff}')
+        else:
+            print(f'bag_replay: {self.compared} {kind} of {self.path} compared, no difference')
+        sys.stdout.flush()
+        if self.bag_error is not None:
+            return 3
+        return 1 if differences else 0
+
+    def _regress_lockstep(self) -> list[Difference] | None:
+        self.selected |= {'/rbla/step_ack'}
+        messages, _ = self._messages()
+        samples = [(_stamp_ns(deserialize_message(m.data, JointState).header), m.data)
+                   for m in messages if m.topic == '/joint_states']
+        demands = [m.data for m in messages if m.topic == '/demand']
+        recorded: dict[int, int] = {}
+        for m in messages:
+            if m.topic == '/rbla/step_ack':
+                ack = deserialize_message(m.data, Header)
+                if ack.frame_id != READY:
+                    recorded.setdefault(_stamp_ns(ack), int(ack.frame_id))
+        steps = pair_lockstep(samples, demands)
+        answers: dict[int, int] = {}
+        ready = threading.Event()
+        got = threading.Condition()
+
+        def on_ack(msg: Header) -> None:
+            if msg.frame_id == READY:
+                ready.set()
+                return
+            with got:
+                answers.setdefault(_stamp_ns(msg), int(msg.frame_id))
+                got.notify_all()
+
+        self.create_subscription(Header, 'rbla/step_ack', on_ack, STATE_QOS)
+        if not ready.wait(self.answer_timeout_s + self.start_delay_s):
+            print('bag_replay: no lock-step mode_controller announced itself on rbla/step_ack '
+                  f'within {self.answer_timeout_s + self.start_delay_s:g} s', file=sys.stderr)
+            return None
+        js_pub, demand_pub = self._pubs['/joint_states'], self._pubs['/demand']
+        while js_pub.get_subscription_count() == 0 or demand_pub.get_subscription_count() == 0:
+            if not self._wait_until(time.monotonic() + 0.01):
+                return None
+        for step in steps:
+            if not self.context.ok():
+                return None
+            self._publish_clock(step.stamp_ns)
+            demand_pub.publish(step.demand)
+            js_pub.publish(step.state)
+            with got:
+                if not got.wait_for(lambda s=step.stamp_ns: s in answers,  # type: ignore
+                                    self.answer_timeout_s):
+                    print(f'bag_replay: no answer for the state at {step.stamp_ns * 1e-9:.4f} s '
+                          f'within {self.answer_timeout_s:g} s', file=sys.stderr)
+                    return None
+            self.published += 1
+        self.compared = sum(1 for s in steps if s.stamp_ns in recorded)
+        start = steps[0].stamp_ns if steps else 0
+        return compare_answers(recorded, answers, start, (s.stamp_ns for s in steps))
+
+    def _regress_wall(self) -> list[Difference] | None:
+        self.selected |= {'/derailleur/gear'}
+        messages, _ = self._messages()
+        first = min((m.log_time_ns for m in messages), default=0)
+        recorded = gear_changes((m.log_time_ns, deserialize_message(m.data, UInt8).data)
+                                for m in messages if m.topic == '/derailleur/gear')
+        replayed: list[tuple[int, int]] = []
+        lock = threading.Lock()
+
+        def on_gear(msg: UInt8) -> None:
+            with lock:
+                replayed.append((self._clock_now_ns, int(msg.data)))
+
+        self._clock_now_ns = first
+        self.create_subscription(UInt8, 'derailleur/gear', on_gear, LATCHED_QOS)
+        self._publish_clock(first)
+        js_pub = self._pubs['/joint_states']
+        deadline = time.monotonic() + self.answer_timeout_s + self.start_delay_s
+        while js_pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline or not self._wait_until(time.monotonic() + 0.01):
+                print('bag_replay: no mode_controller subscribes to joint_states',
+                      file=sys.stderr)
+                return None
+        self._wait_for_discovery()
+        plant = [m for m in messages if m.topic in self._pubs]
+        schedule = Schedule(first, 0, self.rate)
+        start = time.monotonic()
+        for message in plant:
+            due = start + schedule.wall_offset_s(message.log_time_ns)
+            if not self._wait_until(due):
+                return None
+            self._clock_now_ns = message.log_time_ns
+            self._publish_clock(message.log_time_ns)
+            self._pubs[message.topic].publish(message.data)
+            self.published += 1
+        self._wait_until(time.monotonic() + 0.5)  # the last decisions still on their way
+        with lock:
+            changes = gear_changes(replayed)
+        self.compared = max(len(recorded), len(changes))
+        return compare_changes(recorded, changes, first, self.tolerance_ns)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``bag_replay``."""
+    prepare_environment()
+    rclpy.init(args=args)
+    node: BagReplay | None = None
+    executor = SingleThreadedExecutor()
+    spinner = None
+    try:
+        node = BagReplay()
+        executor.add_node(node)
+        spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
+        spinner.start()
+        return node.regress() if node.mode == 'regression' else node.play()
+    except ConfigError as err:
+        print(f'[rbla_ros] invalid parameter {err}', file=sys.stderr, flush=True)
+        return 2
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        rclpy.try_shutdown()
+        if spinner is not None:
+            spinner.join(timeout=2.0)
+        if node is not None:
+            node.destroy_node()
+
+
+def _spin(executor: SingleThreadedExecutor) -> None:
+    try:
+        executor.spin()
+    except Exception:  # noqa: BLE001 (shutdown from the main thread ends the spin any way)
+        pass
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

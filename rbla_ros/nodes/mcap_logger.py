@@ -1,0 +1,291 @@
+"""mcap_logger: records topics, serialized, into a rosbag2 (Jazzy) MCAP bag."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import datetime
+import importlib
+from pathlib import Path
+import re
+from typing import Any
+
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from rbla_ros.bag import BagError, BagWriter, message_definition, Qos
+from rbla_ros.errors import ConfigError
+from rbla_ros.nodes.common import declare_all, DIAGNOSTICS_QOS, run
+from rbla_ros.params import LOGGER_PARAMS
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type`` (its package must be installed)."""
+    package, _, short = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), short)
+
+
+def share_dir(package: str) -> Path:
+    """An interface package's share directory, from the ament index."""
+    try:
+        return Path(get_package_share_directory(package))
+    except (PackageNotFoundError, OSError) as err:
+        raise BagError(f'{package}: interface package not found in the ament index '
+                       f'(AMENT_PREFIX_PATH)') from err
+
+
+def offered_qos(profile: QoSProfile) -> Qos:
+    """A publisher's QoS as rosbag2 stores it."""
+    return Qos(history=int(profile.history), depth=int(profile.depth),
+               reliability=int(profile.reliability), durability=int(profile.durability),
+               deadline_ns=profile.deadline.nanoseconds, lifespan_ns=profile.lifespan.nanoseconds,
+               liveliness=int(profile.liveliness),
+               liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def default_bag_name(now: datetime.datetime | None = None) -> str:
+    """rosbag2's default bag name pattern, with this project's prefix."""
+    return (now or datetime.datetime.now()).strftime('rbla_%Y_%m_%d-%H_%M_%S')
+
+
+class McapLogger(Node):
+    """Subscribes raw to the selected topics as they appear and writes every message.
+
+    * **Selection:** ``topics`` (exact names), ``regex`` (added), ``exclude_regex`` (removed);
+      with neither of the first two, every topic.  Hidden topics only on request.  A topic is
+      taken once it has a publisher: its type is fixed then, and its publishers' QoS profiles
+      are what the bag stores as ``offered_qos_profiles``.
+    * **Subscription QoS**, as rosbag2 adapts it: reliable only if every publisher is, transient
+      local only if every publisher is, keep-last ``queue_depth``.
+    * **Times:** log time = receive time on the node clock (sim time with ``use_sim_time``),
+      publish time = the publisher's source timestamp.
+    * **Losses:** DDS-reported lost messages are counted per topic on /diagnostics.
+    * **Stopping:** SIGINT and SIGTERM close the bag completely (summary and metadata.yaml).
+      A write error (full disk) stops the recording with an error that names the file; what
+      was flushed stays readable.
+    """
+
+    def __init__(self) -> None:
+        super().__init__('mcap_logger')
+        values = declare_all(self, LOGGER_PARAMS)
+        self._topics = {self._absolute(str(t)) for t in values['topics']}  # type: ignore
+        self._regex = self._compile('regex', str(values['regex']))
+        self._exclude = self._compile('exclude_regex', str(values['exclude_regex']))
+        self._hidden = bool(values['include_hidden_topics'])
+        self._depth = int(values['queue_depth'])  # type: ignore[arg-type]
+        output = str(values['output']) or default_bag_name()
+        try:
+            self._bag: BagWriter | None = BagWriter(
+                Path(output), chunk_size=int(values['chunk_size_bytes']),  # type: ignore
+                max_file_bytes=int(values['max_bag_size_bytes']),  # type: ignore[arg-type]
+                max_file_duration_ns=int(float(values['max_bag_duration_s']) * 1e9))  # type: ignore
+        except BagError as err:
+            raise ConfigError('output', str(err)) from err
+        self.bag_path = Path(output)
+        self._indexes: dict[str, int] = {}
+        self._counts: dict[str, int] = {}
+        self._lost: dict[str, int] = {}
+        self._skipped: dict[str, str] = {}
+        self._recorders: list[Any] = []
+        self.error: BagError | None = None
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        # Wall-clock timers: under use_sim_time nothing may publish /clock until the logger
+        # has found the topics (a lock-step plant waits for its subscribers).
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(float(values['discovery_period_s']), self._discover,  # type: ignore
+                          clock=steady)
+        self.create_timer(float(values['flush_period_s']), self._flush,  # type: ignore
+                          clock=steady)
+        self.create_timer(float(values['diagnostics_period_s']),  # type: ignore[arg-type]
+                          self._publish_diagnostics, clock=steady)
+        self.get_logger().info(f'recording to {self.bag_path}/ '
+                               f'({self._describe_selection()})')
+        self._discover()
+
+    # -- selection ---------------------------------------------------------------------------
+
+    @staticmethod
+    def _compile(name: str, pattern: str) -> re.Pattern[str] | None:
+        if not pattern:
+            return None
+        try:
+            return re.compile(pattern)
+        except re.error as err:
+            raise ConfigError(name, f'{pattern!r} is not a regular expression: {err}') from err
+
+    def _absolute(self, topic: str) -> str:
+        return topic if topic.startswith('/') else self.resolve_topic_name(topic)
+
+    def _describe_selection(self) -> str:
+        parts = ([', '.join(sorted(self._topics))] if self._topics else []) + (
+            [f'regex {self._regex.pattern!r}'] if self._regex else [])
+        return ' + '.join(parts) if parts else 'all topics'
+
+    def _wanted(self, topic: str) -> bool:
+        if self._exclude and self._exclude.search(topic):
+            return False
+        if not self._hidden and any(p.startswith('_') for p in topic.split('/')):
+            return False
+        if not self._topics and self._regex is None:
+            return True
+        return topic in self._topics or bool(self._regex and self._regex.search(topic))
+
+    def _discover(self) -> None:
+        if self._bag is None:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._indexes or topic in self._skipped or not self._wanted(topic):
+                continue
+            if len(types) != 1:
+                self._skip(topic, f'more than one type ({", ".join(types)})')
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue  # taken once someone publishes it: then its QoS is known
+            self._start(topic, types[0], publishers)
+
+    def _skip(self, topic: str, why: str) -> None:
+        self._skipped[topic] = why
+        self.get_logger().warning(f'not recording {topic}: {why}')
+
+    def _start(self, topic: str, type_name: str, publishers: list[Any]) -> None:
+        assert self._bag is not None
+        try:
+            cls = message_class(type_name)
+            definition = message_definition(type_name, share_dir)
+        except (BagError, ImportError, AttributeError, ValueError) as err:
+            self._skip(topic, f'type {type_name} unavailable ({err})')
+            return
+        profiles = [p.qos_profile for p in publishers]
+        type_hash = str(publishers[0].topic_type_hash)
+        if not type_hash.startswith('RIHS01_'):
+            type_hash = ''
+        try:
+            index = self._bag.add_topic(topic, type_name, definition,
+                                        [offered_qos(p) for p in profiles], type_hash)
+        except BagError as err:
+            self._fail(err)
+            return
+        reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+        latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
+                         reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                      else ReliabilityPolicy.BEST_EFFORT),
+                         durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                     else DurabilityPolicy.VOLATILE))
+        self._indexes[topic] = index
+        self._counts[topic] = 0
+        self._lost[topic] = 0
+        events = SubscriptionEventCallbacks(message_lost=self._lost_counter(topic))
+        self._recorders.append(self.create_subscription(
+            cls, topic, self._writer_for(topic, index), qos, raw=True,  # type: ignore[arg-type]
+            event_callbacks=events))
+        self.get_logger().info(f'recording {topic} [{type_name}]')
+
+    def _lost_counter(self, topic: str) -> Callable[[QoSMessageLostInfo], None]:
+        def on_lost(info: QoSMessageLostInfo) -> None:
+            self._lost[topic] = int(info.total_count)
+        return on_lost
+
+    def _writer_for(self, topic: str, index: int) -> Callable[[bytes, dict[str, int]], None]:
+        clock = self.get_clock()
+        counts = self._counts
+
+        def on_message(data: bytes, info: dict[str, int]) -> None:
+            bag = self._bag
+            if bag is None:
+                return
+            try:
+                bag.write(index, data, clock.now().nanoseconds,
+                          int(info.get('source_timestamp', 0)))
+            except BagError as err:
+                self._fail(err)
+                return
+            counts[topic] += 1
+        return on_message
+
+    # -- output -------------------------------------------------------------------------------
+
+    def _flush(self) -> None:
+        if self._bag is not None:
+            try:
+                self._bag.flush()
+            except BagError as err:
+                self._fail(err)
+
+    def _fail(self, err: BagError) -> None:
+        """A write failed: stop recording, keep what was flushed, say what happened."""
+        if self.error is None:
+            self.error = err
+            self.get_logger().error(f'recording stopped: {err}')
+        if self._bag is not None:
+            self._bag.abandon()
+            self._bag = None
+        for sub in self._recorders:
+            self.destroy_subscription(sub)
+        self._recorders.clear()
+        self._publish_diagnostics()
+        self.context.try_shutdown()  # run() then returns exit_status()
+
+    def exit_status(self) -> int:
+        """1 if the recording stopped on an error."""
+        return 1 if self.error else 0
+
+    def _publish_diagnostics(self) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        level = DiagnosticStatus.ERROR if self.error else (
+            DiagnosticStatus.WARN if any(self._lost.values()) else DiagnosticStatus.OK)
+        text = (str(self.error) if self.error else
+                f'{sum(self._counts.values())} messages on {len(self._counts)} topics'
+                + (f', {sum(self._lost.values())} lost' if any(self._lost.values()) else ''))
+        item = DiagnosticStatus(level=level, name=f'rbla_ros: {self.get_fully_qualified_name()}',
+                                message=text, hardware_id='rbla')
+        item.values = [KeyValue(key='bag', value=str(self.bag_path))]
+        for topic in sorted(self._counts):
+            item.values.append(KeyValue(key=f'{topic} messages', value=str(self._counts[topic])))
+            item.values.append(KeyValue(key=f'{topic} lost', value=str(self._lost[topic])))
+        for topic, why in sorted(self._skipped.items()):
+            item.values.append(KeyValue(key=f'{topic} skipped', value=why))
+        msg.status = [item]
+        self._diag_pub.publish(msg)
+
+    def close(self) -> None:
+        """Finish the bag: last chunk, summary, metadata record and metadata.yaml."""
+        for sub in self._recorders:
+            self.destroy_subscription(sub)
+        self._recorders.clear()
+        if self._bag is None:
+            return
+        bag, self._bag = self._bag, None
+        try:
+            metadata = bag.close()
+        except BagError as err:
+            self.error = self.error or err
+            self.get_logger().error(f'closing the bag failed: {err}')
+            return
+        self.get_logger().info(f'bag closed: {self.bag_path}/, {metadata["message_count"]} '
+                               f'messages on {len(metadata["topics_with_message_count"])} topics')
+
+    def destroy_node(self) -> None:
+        """Close the bag first, whatever stops the node."""
+        self.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``mcap_logger``."""
+    return run(McapLogger, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
