@@ -12,7 +12,9 @@ import pytest
 
 BIN = Path(sys.executable).parent
 CORE = ['errors', 'drivetrain', 'springs', 'design', 'longitudinal', 'rig', 'policy', 'params',
-        'analysis', 'cycle', 'vehicle']
+        'analysis', 'cycle', 'vehicle', 'bag', 'replay', 'bagtool']
+#: Beyond numpy, scipy and yaml: the bag format is written and read by the mcap library.
+EXTRA_IMPORTS = {'bag': {'mcap'}}
 
 
 def _run(argv: list[str]) -> subprocess.CompletedProcess[str]:
@@ -38,7 +40,8 @@ def test_mypy_package() -> None:
 def test_core_never_imports_rclpy(module: str) -> None:
     """The core imports only the standard library, numpy, scipy, yaml and itself."""
     tree = ast.parse((ROOT / 'rbla_ros' / f'{module}.py').read_text(encoding='utf-8'))
-    allowed = {'numpy', 'scipy', 'yaml', 'rbla_ros'} | set(sys.stdlib_module_names)
+    allowed = ({'numpy', 'scipy', 'yaml', 'rbla_ros'} | set(sys.stdlib_module_names)
+               | EXTRA_IMPORTS.get(module, set()))
     for node in ast.walk(tree):
         names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
                  [node.module or ''] if isinstance(node, ast.ImportFrom) else [])

@@ -44,10 +44,12 @@ SPIN_S = 200e-6  # the last 200 us before a message are spun, not slept: sleeps 
 def replay_qos(profiles: list[Qos]) -> QoSProfile:
     """A publisher QoS that every recorded subscriber could have matched.
 
-    Reliable and transient-local only if every recorded publisher was.  DDS does not send the
-    history, so bags hold ``unknown``/depth 0: keep-last 1000 (1 when latched) is used.
+    Reliable and transient-local only if every recorded publisher was; with no recorded
+    profile at all (as in bags that other tools write), reliable and volatile, as rosbag2's
+    player does.  DDS does not send the history, so bags hold ``unknown``/depth 0:
+    keep-last 1000 (1 when latched) is used.
     """
-    reliable = bool(profiles) and all(p.reliability == 1 for p in profiles)
+    reliable = all(p.reliability == 1 for p in profiles)
     latched = bool(profiles) and all(p.durability == 1 for p in profiles)
     depth = max([p.depth for p in profiles] + [1 if latched else 1000])
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,

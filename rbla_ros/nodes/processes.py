@@ -14,6 +14,8 @@ from types import TracebackType
 EXECUTABLES = {
     'plant_emulator': 'rbla_ros.nodes.plant_emulator',
     'mode_controller': 'rbla_ros.nodes.mode_controller',
+    'mcap_logger': 'rbla_ros.nodes.mcap_logger',
+    'bag_replay': 'rbla_ros.nodes.bag_replay',
 }
 
 
@@ -40,6 +42,16 @@ def node_command(executable: str, *, params_file: str | None = None,
                         encoding='utf-8')
         argv += ['--params-file', str(path)]
     return argv
+
+
+def new_bag_path(folder: Path, stem: str) -> Path:
+    """A bag directory name in ``folder`` that does not exist yet (bags are never overwritten)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = stem.replace('.', 'p')
+    path, n = folder / stem, 1
+    while path.exists():
+        path, n = folder / f'{stem}_{n}', n + 1
+    return path
 
 
 class NodeProcess:

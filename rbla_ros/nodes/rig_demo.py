@@ -22,7 +22,7 @@ from rbla_ros.analysis import brake_torque_line, RigRecording, RigSummary, summa
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import prepare_environment
 from rbla_ros.nodes.monitor import monitor_session, RigMonitor, spin_until
-from rbla_ros.nodes.processes import node_command, NodeProcess
+from rbla_ros.nodes.processes import new_bag_path, node_command, NodeProcess
 from rbla_ros.params import build_profile, build_rig, load_params_file, PLANT_PARAMS
 from rbla_ros.paths import config_file
 
@@ -49,8 +49,10 @@ class SpringRun:
 
 def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
                context: Context, monitor: RigMonitor, executor: SingleThreadedExecutor,
-               extra: dict[str, object] | None = None) -> SpringRun:
+               extra: dict[str, object] | None = None, bag: Path | None = None) -> SpringRun:
     """Run the brake-hold-launch profile once with one spring and analyse it.
+
+    With ``bag``, an ``mcap_logger`` records the whole run there (started first, stopped last).
 
     Raises:
         RuntimeError: if a node fails to start or exits early, with its log.
@@ -64,6 +66,9 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     duration = build_profile(plant_values).duration_s
     monitor.reset()
     tag = f'k{stiffness:g}'.replace('.', 'p')
+    logger = (None if bag is None else NodeProcess(
+        node_command('mcap_logger', overrides={'output': str(bag)}, scratch_dir=out_dir / tag),
+        log_path=out_dir / f'{tag}_mcap_logger.log'))
     controller = NodeProcess(node_command('mode_controller', params_file=params_file,
                                           overrides=overrides, scratch_dir=out_dir / tag),
                              log_path=out_dir / f'{tag}_mode_controller.log')
@@ -76,9 +81,10 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
                    lambda: monitor.rows[-1][0] - monitor.rows[0][0] >= duration + 0.25,
                    startup_timeout_s=STARTUP_TIMEOUT_S, timeout_s=10 * duration + 60)
     finally:
-        codes = (plant.close(), controller.close())
+        codes = (plant.close(), controller.close(), logger.close() if logger else 0)
     if any(codes):
-        raise RuntimeError(f'a node exited with {codes}:\n{plant.log()}\n{controller.log()}')
+        raise RuntimeError(f'a node exited with {codes}:\n{plant.log()}\n{controller.log()}'
+                           + (f'\n{logger.log()}' if logger else ''))
     rec = monitor.recording()
     g = config.transmission.spring_rate(config.transmission.brake_gear)
     return SpringRun(stiffness, config.drag_torque_nm, summarize(rec, config),
@@ -119,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--springs', default=','.join(str(k) for k in PAPER_SPRINGS),
                         help='comma-separated spring stiffnesses [N/mm] (default: %(default)s)')
     parser.add_argument('--out', default='out/rig_demo', help='output folder for logs and plot')
+    parser.add_argument('--no-bag', action='store_true',
+                        help='do not record the runs (default: one bag per spring in OUT/bags)')
     args = parser.parse_args(argv)
     prepare_environment()
     try:
@@ -137,9 +145,12 @@ def main(argv: list[str] | None = None) -> int:
             for k in springs:
                 print(f'running spring k = {k:g} N/mm ...', flush=True)
                 t0 = time.time()
+                bag = None if args.no_bag else new_bag_path(out / 'bags', f'rig_k{k:g}')
                 run = run_spring(k, params_file=params_file, out_dir=out, context=context,
-                                 monitor=monitor, executor=executor)
+                                 monitor=monitor, executor=executor, bag=bag)
                 print_run(run, run.gear_events[0][0] if run.gear_events else t0)
+                if bag is not None:
+                    print(f'  recorded: {bag}/ (rbla_bag info {bag})')
                 runs.append(run)
     except (RuntimeError, ValueError, ConfigError) as err:
         print(f'rig_demo: {err}', file=sys.stderr)

@@ -22,7 +22,7 @@ from rbla_ros.analysis import RigRecording
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import prepare_environment
 from rbla_ros.nodes.monitor import monitor_session, RigMonitor, spin_until
-from rbla_ros.nodes.processes import node_command, NodeProcess
+from rbla_ros.nodes.processes import new_bag_path, node_command, NodeProcess
 from rbla_ros.params import build_vehicle, load_params_file, plant_specs
 from rbla_ros.paths import config_file
 
@@ -45,8 +45,11 @@ class SedanRun:
 
 def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: RigMonitor,
               executor: SingleThreadedExecutor, overrides: dict[str, object] | None = None,
-              timeout_s: float = 600.0) -> SedanRun:
+              timeout_s: float = 600.0, bag: Path | None = None) -> SedanRun:
     """Drive the whole cycle once in lockstep and collect the results.
+
+    With ``bag``, an ``mcap_logger`` on sim time records the run there.  The plant then waits
+    for three joint_states readers (controller, monitor, logger), so the bag starts at t = 0.
 
     Raises:
         RuntimeError: if a node fails or the cycle does not complete in ``timeout_s``.
@@ -58,13 +61,18 @@ def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: Rig
     assert config.cycle is not None
     end_s = float(config.cycle.t_s[-1])
     monitor.reset()
+    logger = (None if bag is None else NodeProcess(
+        node_command('mcap_logger', overrides={'output': str(bag), 'use_sim_time': True},
+                     scratch_dir=out_dir / 'logger'),
+        log_path=out_dir / 'mcap_logger.log'))
     controller = NodeProcess(
         node_command('mode_controller', params_file=params_file,
                      overrides={'use_sim_time': True, **(overrides or {})},
                      scratch_dir=out_dir / 'controller'),
         log_path=out_dir / 'mode_controller.log')
     plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
-                                     overrides={'lockstep_subscribers': 2, **(overrides or {})},
+                                     overrides={'lockstep_subscribers': 2 if bag is None else 3,
+                                                **(overrides or {})},
                                      scratch_dir=out_dir / 'plant'),
                         log_path=out_dir / 'plant_emulator.log')
     try:
@@ -75,9 +83,10 @@ def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: Rig
         for _ in range(20):  # let the last energy account arrive
             executor.spin_once(timeout_sec=0.01)
     finally:
-        codes = (plant.close(), controller.close())
+        codes = (plant.close(), controller.close(), logger.close() if logger else 0)
     if any(codes):
-        raise RuntimeError(f'a node exited with {codes}:\n{plant.log()}\n{controller.log()}')
+        raise RuntimeError(f'a node exited with {codes}:\n{plant.log()}\n{controller.log()}'
+                           + (f'\n{logger.log()}' if logger else ''))
     return SedanRun(monitor.recording(), dict(monitor.energy),
                     config.cycle.positive_kinetic_energy(config.mass_kg), wall, end_s,
                     config.wheel_radius_m)
@@ -105,12 +114,28 @@ def summary_lines(run: SedanRun) -> list[str]:
     ]
 
 
+def cycle_prefix(path: Path, seconds: int) -> Path:
+    """Write the first ``seconds`` of the packaged UDDS to ``path`` (its header kept)."""
+    from rbla_ros.cycle import UDDS_PATH
+
+    lines = UDDS_PATH.read_text(encoding='utf-8').splitlines()
+    comments = [line for line in lines if line.startswith('#')]
+    rows = [line for line in lines if line and not line.startswith('#')]
+    path.write_text('\n'.join(comments + [f'# first {seconds} s only'] + rows[:seconds + 2])
+                    + '\n', encoding='utf-8')
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rbla_ros sedan_demo``."""
     parser = argparse.ArgumentParser(prog='sedan_demo', description=__doc__.splitlines()[0])
     parser.add_argument('--params-file', default=None,
                         help='ROS 2 params file (default: the installed config/sedan.yaml)')
     parser.add_argument('--out', default='out/sedan_demo', help='output folder')
+    parser.add_argument('--seconds', type=int, default=0,
+                        help='drive only the first SECONDS of the UDDS (default: all of it)')
+    parser.add_argument('--no-bag', action='store_true',
+                        help='do not record the run (default: a bag in OUT/bags)')
     args = parser.parse_args(argv)
     prepare_environment()
     try:
@@ -120,18 +145,26 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    overrides: dict[str, object] = {}
+    if args.seconds > 0:
+        overrides['cycle_file'] = str(cycle_prefix(out / f'udds_{args.seconds}s.csv',
+                                                   args.seconds))
+    bag = None if args.no_bag else new_bag_path(
+        out / 'bags', f'sedan_udds_{args.seconds}s' if args.seconds else 'sedan_udds')
     print(f'sedan_demo: params {params_file}, ROS_DOMAIN_ID='
           f'{os.environ.get("ROS_DOMAIN_ID", "0")}; driving the UDDS in lockstep ...', flush=True)
     try:
         with monitor_session('sedan_monitor') as (context, monitor, executor):
             run = run_sedan(params_file=params_file, out_dir=out, context=context,
-                            monitor=monitor, executor=executor)
+                            monitor=monitor, executor=executor, overrides=overrides, bag=bag)
     except (RuntimeError, ValueError, ConfigError) as err:
         print(f'sedan_demo: {err}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
     print('\n'.join(summary_lines(run)))
+    if bag is not None:
+        print(f'recorded: {bag}/ (rbla_bag info {bag})')
     from rbla_ros.plots import fig7
 
     png = fig7(run.recording, run.wheel_radius_m, out / 'fig7_udds.png')
