@@ -238,13 +238,6 @@ class BagFile:
     end_ns: int = 0
     message_count: int = 0
 
-    def add(self, log_ns: int) -> None:
-        """Count one message logged at ``log_ns``."""
-        if not self.message_count or log_ns < self.start_ns:
-            self.start_ns = log_ns
-        self.end_ns = max(self.end_ns, log_ns)
-        self.message_count += 1
-
 
 def bag_metadata(topics: list[BagTopic], files: list[BagFile]) -> dict[str, Any]:
     """``rosbag2_bagfile_information`` version 9, as ``rosbag2_storage::BagMetadata`` encodes."""
@@ -328,6 +321,7 @@ class BagWriter:
         self._chunk_size = chunk_size
         self._max_bytes = max_file_bytes
         self._max_ns = max_file_duration_ns
+        self._splits = bool(max_file_bytes or max_file_duration_ns)
         self._library = library
         self.topics: list[BagTopic] = []
         self._definitions: list[str] = []
@@ -393,22 +387,39 @@ class BagWriter:
         return len(self.topics) - 1
 
     def write(self, index: int, data: bytes, log_ns: int, publish_ns: int = 0) -> None:
-        """Append one serialized message, rolling to the next file first if one is full."""
-        self._check()
-        assert self._writer is not None and self._stream is not None
+        """Append one serialized message, rolling to the next file first if one is full.
+
+        This is the recorder's hot path (about 4 us, most of it in ``mcap``'s own
+        ``add_message``), so the checks are inlined.
+        """
+        writer = self._writer
+        if writer is None:
+            self._check()
+            return
         try:
             if self._file_start_ns is None:
                 self._file_start_ns = log_ns
-            elif ((self._max_bytes and self._stream.tell() >= self._max_bytes)
-                  or (self._max_ns and log_ns - self._file_start_ns >= self._max_ns)):
+            elif self._splits and self._roll_due(log_ns):
                 self._close_file()
                 self._open_file()
                 self._file_start_ns = log_ns
-            self._writer.add_message(self._channels[index], log_ns, data, publish_ns or log_ns)
+                writer = self._writer
+                assert writer is not None
+            writer.add_message(self._channels[index], log_ns, data, publish_ns or log_ns)
         except OSError as err:
             raise self._guard('writing', err) from err
         self.topics[index].message_count += 1
-        self.files[-1].add(log_ns)
+        file = self.files[-1]
+        if not file.message_count or log_ns < file.start_ns:
+            file.start_ns = log_ns
+        if log_ns > file.end_ns:
+            file.end_ns = log_ns
+        file.message_count += 1
+
+    def _roll_due(self, log_ns: int) -> bool:
+        assert self._stream is not None and self._file_start_ns is not None
+        return bool((self._max_bytes and self._stream.tell() >= self._max_bytes)
+                    or (self._max_ns and log_ns - self._file_start_ns >= self._max_ns))
 
     def flush(self) -> None:
         """Close the open chunk and hand it to the OS: a crash now loses nothing written."""

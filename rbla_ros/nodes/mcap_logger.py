@@ -26,6 +26,9 @@ from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import declare_all, DIAGNOSTICS_QOS, run
 from rbla_ros.params import LOGGER_PARAMS
 
+#: At most this many queued messages are taken per callback (see ``_writer_for``).
+DRAIN = 256
+
 
 def message_class(type_name: str) -> Any:
     """The Python class of ``pkg/msg/Type`` (its package must be installed)."""
@@ -186,9 +189,12 @@ class McapLogger(Node):
         self._counts[topic] = 0
         self._lost[topic] = 0
         events = SubscriptionEventCallbacks(message_lost=self._lost_counter(topic))
-        self._recorders.append(self.create_subscription(
-            cls, topic, self._writer_for(topic, index), qos, raw=True,  # type: ignore[arg-type]
-            event_callbacks=events))
+        holder: list[Any] = []
+        sub = self.create_subscription(
+            cls, topic, self._writer_for(topic, index, holder), qos,  # type: ignore[arg-type]
+            raw=True, event_callbacks=events)
+        holder.append(sub)
+        self._recorders.append(sub)
         self.get_logger().info(f'recording {topic} [{type_name}]')
 
     def _lost_counter(self, topic: str) -> Callable[[QoSMessageLostInfo], None]:
@@ -196,21 +202,44 @@ class McapLogger(Node):
             self._lost[topic] = int(info.total_count)
         return on_lost
 
-    def _writer_for(self, topic: str, index: int) -> Callable[[bytes, dict[str, int]], None]:
+    def _writer_for(self, topic: str, index: int,
+                    holder: list[Any]) -> Callable[[bytes, dict[str, int]], None]:
+        """The raw callback of one topic.
+
+        The executor hands over one message per wake-up, and its per-message overhead, not the
+        writing, is what limits a Python recorder.  So the callback also takes whatever else
+        is already queued on its subscription (``take_message``, as rclpy's own
+        ``wait_for_message`` does), up to ``DRAIN`` messages.
+
+        The log time is the receive time on the node clock: on sim time, the ROS clock when the
+        message is taken; otherwise the middleware's own reception stamp (``received_timestamp``
+        on the system clock, which is what the node clock reads then), which is both cheaper
+        and closer to the real arrival than the callback's time.
+        """
         clock = self.get_clock()
         counts = self._counts
 
         def on_message(data: bytes, info: dict[str, int]) -> None:
             bag = self._bag
-            if bag is None:
-                return
-            try:
-                bag.write(index, data, clock.now().nanoseconds,
-                          int(info.get('source_timestamp', 0)))
-            except BagError as err:
-                self._fail(err)
-                return
-            counts[topic] += 1
+            taken: Any = (data, info)
+            sim = clock.ros_time_is_active  # type: ignore[attr-defined]
+            n = 0
+            while taken is not None and bag is not None:
+                meta = taken[1]
+                received = 0 if sim else meta.get('received_timestamp', 0)
+                try:
+                    bag.write(index, taken[0], received or clock.now().nanoseconds,
+                              meta.get('source_timestamp', 0))
+                except BagError as err:
+                    self._fail(err)
+                    return
+                n += 1
+                if n >= DRAIN or not holder:
+                    break
+                sub = holder[0]
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+            counts[topic] += n
         return on_message
 
     # -- output -------------------------------------------------------------------------------
