@@ -103,8 +103,8 @@ def throughput(seconds: float, work: Path) -> None:
     for kind in ('float64', 'joint_state'):
         size = payload_bytes(kind)
         print(f'\n-- throughput, {kind} ({size} B serialized), {seconds:g} s per rate')
-        print(f'{"target/s":>9} {"achieved/s":>10} | {"null recv":>9} {"lost":>6} | '
-              f'{"null+drain":>10} {"lost":>6} | {"logger recv":>11} {"lost":>6}')
+        print(f'{"target/s":>9} | ' + ' | '.join(
+            f'{w + " sent/s":>17} {"received":>8} {"lost":>6}' for w in RECEIVERS))
         best = dict.fromkeys(RECEIVERS, 0.0)
         failing = dict.fromkeys(RECEIVERS, 0)
         for rate in RATES:
@@ -115,10 +115,9 @@ def throughput(seconds: float, work: Path) -> None:
                     best[which] = max(best[which], row[which]['achieved'])
                 else:
                     failing[which] += 1
-            print(f'{rate:9d} {row["null"]["achieved"]:10.0f} | {row["null"]["received"]:9.0f} '
-                  f'{row["null"]["lost"]:6.0f} | {row["null+drain"]["received"]:10.0f} '
-                  f'{row["null+drain"]["lost"]:6.0f} | {row["logger"]["received"]:11.0f} '
-                  f'{row["logger"]["lost"]:6.0f}', flush=True)
+            print(f'{rate:9d} | ' + ' | '.join(
+                f'{row[w]["achieved"]:17.0f} {row[w]["received"]:8.0f} {row[w]["lost"]:6.0f}'
+                for w in RECEIVERS), flush=True)
             if min(failing.values()) >= 2:
                 break
         for which in RECEIVERS:

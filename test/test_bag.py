@@ -18,6 +18,7 @@ from rbla_ros.bag import (
     BagError,
     BagWriter,
     DELIMITER,
+    embedded_metadata,
     message_definition,
     parse_qos_profiles,
     Qos,
@@ -159,6 +160,15 @@ def test_split_by_size_gives_numbered_files_in_metadata(tmp_path: Path) -> None:
     assert rosbags_values(tmp_path / 's') == values
 
 
+def test_split_by_duration(tmp_path: Path) -> None:
+    """3000 messages 1 ms apart, files of at most 1 s of log time: three files."""
+    values = [float(i) for i in range(3000)]
+    write_float_bag(tmp_path / 'd', values, max_file_duration_ns=1_000_000_000).close()
+    assert sorted(p.name for p in (tmp_path / 'd').glob('*.mcap')) == [
+        'd_0.mcap', 'd_1.mcap', 'd_2.mcap']
+    assert rosbags_values(tmp_path / 'd') == values
+
+
 def test_existing_directory_is_never_overwritten(tmp_path: Path) -> None:
     (tmp_path / 'old').mkdir()
     (tmp_path / 'old' / 'keep.txt').write_text('x')
@@ -262,6 +272,10 @@ def test_sample_bags_read_with_rosbags_and_mcap_ros2(name: str) -> None:
         summary = reader2.get_summary()
         assert summary is not None and summary.chunk_indexes
         assert {c.compression for c in summary.chunk_indexes} == {'zstd'}
+        assert all(c.message_index_offsets for c in summary.chunk_indexes)
         assert [m.name for m in reader2.iter_metadata()] == ['rosbag2']
         decoded = sum(1 for _ in reader2.iter_decoded_messages())
     assert decoded == counted
+    embedded = embedded_metadata(bag / f'{name}_0.mcap')
+    assert embedded is not None and embedded['version'] == 9
+    assert embedded['message_count'] == counted and embedded['ros_distro'] == 'jazzy'

@@ -184,6 +184,31 @@ def test_sigkill_then_recover(ros: tuple[Any, Any], tmp_path: Path) -> None:
     assert values == [float(i) for i in range(len(values))]
 
 
+def test_sigterm_closes_the_bag(ros: tuple[Any, Any], tmp_path: Path) -> None:
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from rbla_ros.nodes.common import STATE_QOS
+
+    context, executor = ros
+    node = Node('term_source', context=context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64, '/term', STATE_QOS)
+    bag = tmp_path / 'termed'
+    logger = NodeProcess(node_command('mcap_logger', overrides={
+        'output': str(bag), 'topics': ['/term']}, scratch_dir=tmp_path),
+        log_path=tmp_path / 'logger.log')
+    try:
+        assert wait_matched(executor, [pub]), logger.log()
+        _publish_floats(executor, pub, [float(i) for i in range(500)])
+        spin_until(executor, lambda: False, 0.3)
+    finally:
+        code = logger.close(signal.SIGTERM)
+    assert code == 0, logger.log()
+    assert (bag / 'metadata.yaml').is_file() and 'bag closed' in logger.log()
+    assert [m.data for m in rosbags_messages(bag)['/term']] == [float(i) for i in range(500)]
+
+
 def test_full_disk_stops_with_a_clear_error(ros: tuple[Any, Any], tmp_path: Path) -> None:
     """A file-size limit (RLIMIT_FSIZE, so writes fail with EFBIG as on a full disk): the
     logger stops with an error naming the file and exits 1; what was flushed is recovered."""
@@ -311,6 +336,30 @@ def test_replay_plays_a_foreign_bag(ros: tuple[Any, Any], tmp_path: Path) -> Non
     assert only.close() == 0
     assert states == []
     assert floats == [-i / 2.0 for i in range(50, 100)]  # from 0.5 s on
+
+
+def test_replay_loops_until_stopped(ros: tuple[Any, Any], tmp_path: Path) -> None:
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from rbla_ros.nodes.common import STATE_QOS
+
+    _foreign_bag(tmp_path / 'l')
+    context, executor = ros
+    node = Node('loop_sink', context=context)
+    executor.add_node(node)
+    got: list[float] = []
+    node.create_subscription(Float64, '/f', lambda m: got.append(m.data), STATE_QOS)
+    proc = NodeProcess(node_command('bag_replay', overrides={
+        'bag': str(tmp_path / 'l'), 'topics': ['/f'], 'loop': True, 'rate': 10.0,
+        'start_delay_s': 1.0}, scratch_dir=tmp_path), log_path=tmp_path / 'loop.log')
+    try:
+        assert spin_until(executor, lambda: len(got) >= 250, 30), proc.log()
+    finally:
+        code = proc.close()
+    assert code == 0, proc.log()
+    one_pass = [-i / 2.0 for i in range(100)]
+    assert got[:200] == one_pass + one_pass
 
 
 def test_replay_refuses_bad_bags(ros: tuple[Any, Any], tmp_path: Path) -> None:

@@ -17,8 +17,10 @@ from rbla_ros.params import (
     controller_specs,
     defaults,
     load_params_file,
+    LOGGER_PARAMS,
     PLANT_PARAMS,
     plant_specs,
+    REPLAY_PARAMS,
 )
 
 SEDAN_YAML = str(ROOT / 'config' / 'sedan.yaml')
@@ -81,10 +83,19 @@ def test_unknown_parameter_in_node_section(tmp_path: object) -> None:
         load_params_file(str(path), 'plant_emulator', PLANT_PARAMS)
 
 
+def test_recording_yaml_holds_the_defaults() -> None:
+    """config/recording.yaml: every logger and replay parameter at its default (but the
+    empty ``topics`` lists, which rcl's YAML parser cannot read)."""
+    path = str(ROOT / 'config' / 'recording.yaml')
+    for node, specs in (('mcap_logger', LOGGER_PARAMS), ('bag_replay', REPLAY_PARAMS)):
+        listed = [s for s in specs if s.default != []]
+        assert load_params_file(path, node, tuple(listed)) == defaults(tuple(listed))
+
+
 def test_readme_documents_every_parameter_and_topic() -> None:
     readme = (ROOT / 'README.md').read_text(encoding='utf-8')
     documented = set(re.findall(r'^\| `([a-z0-9_.]+)` \|', readme, flags=re.M))
-    for spec in PLANT_PARAMS + CONTROLLER_PARAMS:
+    for spec in PLANT_PARAMS + CONTROLLER_PARAMS + LOGGER_PARAMS + REPLAY_PARAMS:
         assert spec.name in documented, f'README lacks parameter {spec.name}'
     for topic in ('joint_states', 'demand', 'derailleur/gear', 'derailleur/engaged',
                   'rbla/mode', '/diagnostics'):

@@ -7,6 +7,7 @@ import datetime
 import importlib
 from pathlib import Path
 import re
+import sys
 from typing import Any
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
@@ -221,24 +222,27 @@ class McapLogger(Node):
 
         def on_message(data: bytes, info: dict[str, int]) -> None:
             bag = self._bag
+            if bag is None or not holder:
+                return
+            write = bag.write
+            handle, msg_type = holder[0].handle, holder[0].msg_type  # looked up once per wake-up
             taken: Any = (data, info)
             sim = clock.ros_time_is_active  # type: ignore[attr-defined]
             n = 0
-            while taken is not None and bag is not None:
+            while taken is not None:
                 meta = taken[1]
                 received = 0 if sim else meta.get('received_timestamp', 0)
                 try:
-                    bag.write(index, taken[0], received or clock.now().nanoseconds,
-                              meta.get('source_timestamp', 0))
+                    write(index, taken[0], received or clock.now().nanoseconds,
+                          meta.get('source_timestamp', 0))
                 except BagError as err:
                     self._fail(err)
                     return
                 n += 1
-                if n >= DRAIN or not holder:
+                if n >= DRAIN:
                     break
-                sub = holder[0]
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, True)
+                with handle:
+                    taken = handle.take_message(msg_type, True)
             counts[topic] += n
         return on_message
 
@@ -289,7 +293,18 @@ class McapLogger(Node):
         self._diag_pub.publish(msg)
 
     def close(self) -> None:
-        """Finish the bag: last chunk, summary, metadata record and metadata.yaml."""
+        """Finish the bag: last chunk, summary, metadata record and metadata.yaml.
+
+        What the middleware has already received but the executor has not handed over yet is
+        taken and written first, so a SIGINT right after a burst loses nothing of it.
+        """
+        for sub in self._recorders:
+            while self._bag is not None:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                sub.callback(*taken)
         for sub in self._recorders:
             self.destroy_subscription(sub)
         self._recorders.clear()
@@ -300,10 +315,18 @@ class McapLogger(Node):
             metadata = bag.close()
         except BagError as err:
             self.error = self.error or err
-            self.get_logger().error(f'closing the bag failed: {err}')
+            self._say(f'closing the bag failed: {err}', error=True)
             return
-        self.get_logger().info(f'bag closed: {self.bag_path}/, {metadata["message_count"]} '
-                               f'messages on {len(metadata["topics_with_message_count"])} topics')
+        self._say(f'bag closed: {self.bag_path}/, {metadata["message_count"]} messages on '
+                  f'{len(metadata["topics_with_message_count"])} topics')
+
+    def _say(self, text: str, *, error: bool = False) -> None:
+        """Log, or print once a signal has already shut the context (and /rosout) down."""
+        if self.context.ok():
+            (self.get_logger().error if error else self.get_logger().info)(text)
+        else:
+            print(f'[{"ERROR" if error else "INFO"}] [mcap_logger]: {text}', file=sys.stderr,
+                  flush=True)
 
     def destroy_node(self) -> None:
         """Close the bag first, whatever stops the node."""
