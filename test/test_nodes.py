@@ -222,6 +222,9 @@ def test_stale_stream_idles_within_20ms_sim_time(ros: tuple[object, object],
 
     The clock advances 1 ms per step with a 5 ms wall pause, so the controller has time to
     answer each step; the first step at which the idle gear has arrived bounds the latency.
+    From 14 ms on, each step waits up to 200 ms of wall time for the gear: on a loaded
+    2-core machine a 5 ms pause was once too short for the two DDS hops, and what is tested
+    is the sim-time bound, not this machine's wall-clock latency.
     """
     context, executor = ros
     stim = StimulusPlant(context, executor, sim_time=True)
@@ -236,7 +239,10 @@ def test_stale_stream_idles_within_20ms_sim_time(ros: tuple[object, object],
         idle_ns = None
         for _ in range(100):
             stim.tick_clock(1_000_000)
-            stim.spin(0.005)
+            if stim.sim_ns - last_sample_ns < 14_000_000:
+                stim.spin(0.005)
+            else:
+                spin_until(executor, lambda: stim.gears[-1][1] == 1, 0.2)
             if stim.gears[-1][1] == 1:
                 idle_ns = stim.sim_ns
                 break
