@@ -151,22 +151,29 @@ def _publish_floats(executor: Any, pub: Any, values: list[float]) -> None:
         executor.spin_once(timeout_sec=0.0005)
 
 
-def test_sigkill_then_recover(ros: tuple[Any, Any], tmp_path: Path) -> None:
-    """SIGKILL mid-recording; ``rbla_bag recover`` gives a bag rosbags opens.  Everything
-    flushed before the kill is there; only what came after the last flush may be lost."""
+def _float_logger(ros: tuple[Any, Any], tmp_path: Path, topic: str, bag: Path,
+                  **overrides: object) -> tuple[Any, Any, NodeProcess]:
+    """A Float64 publisher here and an mcap_logger recording its topic: (executor, pub, logger)."""
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
     from rbla_ros.nodes.common import STATE_QOS
 
     context, executor = ros
-    node = Node('kill_source', context=context)
+    node = Node(f'source{topic.replace("/", "_")}', context=context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, '/k', STATE_QOS)
-    bag = tmp_path / 'killed'
+    pub = node.create_publisher(Float64, topic, STATE_QOS)
     logger = NodeProcess(node_command('mcap_logger', overrides={
-        'output': str(bag), 'topics': ['/k'], 'flush_period_s': 0.2}, scratch_dir=tmp_path),
+        'output': str(bag), 'topics': [topic], **overrides}, scratch_dir=tmp_path),
         log_path=tmp_path / 'logger.log')
+    return executor, pub, logger
+
+
+def test_sigkill_then_recover(ros: tuple[Any, Any], tmp_path: Path) -> None:
+    """SIGKILL mid-recording; ``rbla_bag recover`` gives a bag rosbags opens.  Everything
+    flushed before the kill is there; only what came after the last flush may be lost."""
+    bag = tmp_path / 'killed'
+    executor, pub, logger = _float_logger(ros, tmp_path, '/k', bag, flush_period_s=0.2)
     try:
         assert wait_matched(executor, [pub]), logger.log()
         _publish_floats(executor, pub, [float(i) for i in range(300)])
@@ -185,19 +192,8 @@ def test_sigkill_then_recover(ros: tuple[Any, Any], tmp_path: Path) -> None:
 
 
 def test_sigterm_closes_the_bag(ros: tuple[Any, Any], tmp_path: Path) -> None:
-    from rclpy.node import Node
-    from std_msgs.msg import Float64
-
-    from rbla_ros.nodes.common import STATE_QOS
-
-    context, executor = ros
-    node = Node('term_source', context=context)
-    executor.add_node(node)
-    pub = node.create_publisher(Float64, '/term', STATE_QOS)
     bag = tmp_path / 'termed'
-    logger = NodeProcess(node_command('mcap_logger', overrides={
-        'output': str(bag), 'topics': ['/term']}, scratch_dir=tmp_path),
-        log_path=tmp_path / 'logger.log')
+    executor, pub, logger = _float_logger(ros, tmp_path, '/term', bag)
     try:
         assert wait_matched(executor, [pub]), logger.log()
         _publish_floats(executor, pub, [float(i) for i in range(500)])
