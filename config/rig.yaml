@@ -32,7 +32,7 @@ plant_emulator:
     publish_rate_hz: 1000.0
     demand_rate_hz: 100.0
     lockstep_timeout_s: 1.0
-    lockstep_subscribers: 1
+    start_subscribers: 1
     max_catchup_steps: 100
     spin_margin_us: 200.0        # spin, not sleep, for the last 200 us before each tick
     realtime_priority: 0         # e.g. 50 for SCHED_FIFO on a rig PC (needs the privilege)

@@ -43,7 +43,7 @@ plant_emulator:
     publish_rate_hz: 1000.0
     demand_rate_hz: 100.0
     lockstep_timeout_s: 1.0
-    lockstep_subscribers: 1
+    start_subscribers: 1
     max_catchup_steps: 100
     spin_margin_us: 200.0
     realtime_priority: 0

@@ -157,9 +157,10 @@ PLANT_LOOP = (
           1.0, 20000.0),
     _spec('lockstep_timeout_s', 1.0, 's',
           'lockstep: wall time to wait for an answer before re-sending the state', 0.01, 60.0),
-    _spec('lockstep_subscribers', 1, '-',
-          'lockstep: joint_states subscribers to wait for before the first step (the '
-          'controller, plus any monitor or logger that must see t = 0)', 1, 1000),
+    _spec('start_subscribers', 1, '-',
+          'joint_states subscribers to wait for before the first step (the controller, plus '
+          'any monitor or logger that must see t = 0); lockstep always, wall and follow with '
+          'wait_for_controller', 1, 1000),
     _spec('max_catchup_steps', 100, '-',
           'most model steps run in one tick to catch up with the clock', 1, 100000),
     _spec('spin_margin_us', 200.0, 'us',
@@ -169,7 +170,8 @@ PLANT_LOOP = (
           'wall: SCHED_FIFO priority of the timing thread (0: normal scheduling)', 0, 99),
     _spec('wait_for_controller', False, '-',
           'wall, follow: hold the plant at t=0 until the first derailleur/gear command '
-          'arrives (lockstep always waits for its controller)'),
+          'arrives and start_subscribers joint_states readers are matched (lockstep always '
+          'waits for its controller)'),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 

@@ -97,6 +97,16 @@ def test_readme_documents_every_parameter_and_topic() -> None:
     documented = set(re.findall(r'^\| `([a-z0-9_.]+)` \|', readme, flags=re.M))
     for spec in PLANT_PARAMS + CONTROLLER_PARAMS + LOGGER_PARAMS + REPLAY_PARAMS:
         assert spec.name in documented, f'README lacks parameter {spec.name}'
+    # ... and says what the node's own descriptor says (the last column of its row).
+    meanings: dict[str, set[str]] = {}  # a name can be in two tables (`topics`)
+    for line in readme.splitlines():
+        cells = re.split(r'(?<!\\)\|', line)
+        if len(cells) == 8 and cells[1].strip().startswith('`'):
+            meanings.setdefault(cells[1].strip().strip('`'), set()).add(
+                cells[6].strip().replace('\\|', '|'))
+    for spec in (PLANT_PARAMS + CONTROLLER_PARAMS + LOGGER_PARAMS + REPLAY_PARAMS
+                 + plant_specs('sedan') + controller_specs('sedan')):
+        assert spec.description in meanings.get(spec.name, set()), spec.name
     for topic in ('joint_states', 'demand', 'derailleur/gear', 'derailleur/engaged',
                   'rbla/mode', '/diagnostics'):
         assert f'| `{topic}` |' in readme, f'README lacks topic {topic}'

@@ -110,7 +110,7 @@ def test_controller_restart_mid_cycle_is_safe(ros: tuple[object, object],
     monitor = RigMonitor('restart_monitor', context=context)
     executor.add_node(monitor)  # type: ignore[attr-defined]
     cycle = _prefix_cycle(tmp_path / 'udds_300.csv', 300)
-    overrides = {'cycle_file': str(cycle), 'lockstep_subscribers': 2}
+    overrides = {'cycle_file': str(cycle), 'start_subscribers': 2}
     ctl_args = dict(params_file=SEDAN_YAML, overrides={'use_sim_time': True},
                     scratch_dir=tmp_path / 'c')
     plant = NodeProcess(node_command('plant_emulator', params_file=SEDAN_YAML,

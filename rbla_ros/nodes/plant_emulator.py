@@ -93,7 +93,8 @@ class PlantEmulator(Node):
         self._spin_margin_ns = int(float(values['spin_margin_us']) * 1000)  # type: ignore
         self._timeout_ns = int(float(values['lockstep_timeout_s']) * 1e9)  # type: ignore
         self._waiting = bool(values['wait_for_controller'])
-        self._min_subscribers = int(values['lockstep_subscribers'])  # type: ignore[arg-type]
+        self._hold_for_readers = self._waiting
+        self._min_subscribers = int(values['start_subscribers'])  # type: ignore[arg-type]
         if model == 'rig':
             self._plant: RigPlant | VehicleModel = RigPlant(RigModel(build_rig(values)),
                                                             build_profile(values))
@@ -175,6 +176,16 @@ class PlantEmulator(Node):
 
     # -- stepping -------------------------------------------------------------------------
 
+    def _held(self) -> bool:
+        """True while wait_for_controller holds the plant at t = 0.
+
+        That is, no gear command yet, or fewer joint_states readers matched than
+        ``start_subscribers`` (a monitor or logger that started with the controller would
+        otherwise miss the first samples).
+        """
+        return self._waiting or (self._hold_for_readers and self._js_pub.get_subscription_count()
+                                 < self._min_subscribers)
+
     def _advance(self, count: int) -> None:
         if self._pending_gear is not None:
             gear, self._pending_gear = self._pending_gear, None
@@ -210,8 +221,11 @@ class PlantEmulator(Node):
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         period = self._dt_ns
         hist, last_bin = self._hist, HIST_BINS - 1
-        while self._running and self._waiting:
-            time.sleep(0.01)
+        if self._held():
+            while self._running and self._held():
+                time.sleep(0.01)
+            self.get_logger().info(f'starting: {self._js_pub.get_subscription_count()} '
+                                   'joint_states readers matched')
         self._t0_ns = self.get_clock().now().nanoseconds
         deadline = time.monotonic_ns() + period
         previous = 0
@@ -248,9 +262,9 @@ class PlantEmulator(Node):
 
     def _follow_tick(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        if self._waiting or self._t0_ns is None:
+        if self._t0_ns is None or self._held():
             self._t0_ns = now_ns - self._steps * self._dt_ns
-            if self._waiting:
+            if self._held():
                 return
         due = (now_ns - self._t0_ns) // self._dt_ns - self._steps
         if due <= 0:

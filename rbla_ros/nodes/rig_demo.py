@@ -64,6 +64,17 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     plant_values.update(overrides)  # type: ignore[arg-type]
     config = build_rig(plant_values)
     duration = build_profile(plant_values).duration_s
+    # The last spring's nodes must have left the graph, or the new plant would count their
+    # readers as its start_subscribers and start before this run's monitor and logger listen.
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and (monitor.count_publishers('joint_states')
+                                           or monitor.count_subscribers('joint_states') > 1):
+        executor.spin_once(timeout_sec=0.05)
+    # Take what the last plant left queued before forgetting it: a stale sample taken after
+    # reset() would start this run's span early and cut the run short.
+    quiet = time.monotonic() + 0.3
+    while time.monotonic() < quiet:
+        executor.spin_once(timeout_sec=0.05)
     monitor.reset()
     tag = f'k{stiffness:g}'.replace('.', 'p')
     logger = (None if bag is None else NodeProcess(
@@ -73,7 +84,9 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
                                           overrides=overrides, scratch_dir=out_dir / tag),
                              log_path=out_dir / f'{tag}_mode_controller.log')
     plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
-                                     overrides={**overrides, 'wait_for_controller': True},
+                                     overrides={**overrides, 'wait_for_controller': True,
+                                                # the controller, the monitor, the logger
+                                                'start_subscribers': 2 if bag is None else 3},
                                      scratch_dir=out_dir / tag),
                         log_path=out_dir / f'{tag}_plant_emulator.log')
     try:
@@ -148,7 +161,9 @@ def main(argv: list[str] | None = None) -> int:
                 bag = None if args.no_bag else new_bag_path(out / 'bags', f'rig_k{k:g}')
                 run = run_spring(k, params_file=params_file, out_dir=out, context=context,
                                  monitor=monitor, executor=executor, bag=bag)
-                print_run(run, run.gear_events[0][0] if run.gear_events else t0)
+                # Times from the plant's first sample (t = 0 of the run; the plant waits for
+                # the monitor, so the monitor has it).
+                print_run(run, float(run.recording.t_s[0]) if len(run.recording.t_s) else t0)
                 if bag is not None:
                     print(f'  recorded: {bag}/ (rbla_bag info {bag})')
                 runs.append(run)

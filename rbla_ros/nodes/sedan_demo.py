@@ -71,7 +71,7 @@ def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: Rig
                      scratch_dir=out_dir / 'controller'),
         log_path=out_dir / 'mode_controller.log')
     plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
-                                     overrides={'lockstep_subscribers': 2 if bag is None else 3,
+                                     overrides={'start_subscribers': 2 if bag is None else 3,
                                                 **(overrides or {})},
                                      scratch_dir=out_dir / 'plant'),
                         log_path=out_dir / 'plant_emulator.log')
