@@ -329,3 +329,38 @@ def test_follow_timing_steps_on_an_external_clock(ros: tuple[object, object],
     assert np.all(np.diff(stamps) > 0)
     assert stamps[-1] <= last_clock + 1e-9
     assert stamps[-1] >= last_clock - 0.011
+
+
+def test_wall_plant_waits_for_start_subscribers(ros: tuple[object, object],
+                                                tmp_path: Path) -> None:
+    """wait_for_controller with start_subscribers 2: a controller alone does not start the
+    plant; it says why on /diagnostics, and starts once a second joint_states reader is there,
+    whose first sample is then the plant's first step."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from rbla_ros.nodes.common import STATE_QOS
+
+    context, executor = ros
+    node = Node('hold_watch', context=context)
+    executor.add_node(node)  # type: ignore[attr-defined]
+    messages: list[str] = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
+        s.message for s in m.status if 'plant_emulator' in s.name), 10)
+    overrides = {'wait_for_controller': True, 'start_subscribers': 2,
+                 'diagnostics_period_s': 0.2}
+    with NodeProcess(node_command('mode_controller', params_file=RIG_YAML),
+                     log_path=tmp_path / 'controller.log'), \
+            NodeProcess(node_command('plant_emulator', params_file=RIG_YAML,
+                                     overrides=overrides, scratch_dir=tmp_path),
+                        log_path=tmp_path / 'plant.log') as plant:
+        assert spin_until(executor, lambda: any(
+            'waiting for 2 joint_states readers (1 matched)' in m for m in messages), 20), \
+            plant.log()
+        stamps: list[int] = []
+        node.create_subscription(JointState, 'joint_states', lambda m: stamps.append(
+            m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), STATE_QOS)
+        assert spin_until(executor, lambda: len(stamps) > 100, 20), plant.log()
+    assert 'starting: 2 joint_states readers matched' in plant.log()
+    assert np.all(np.diff(stamps[:100]) == 1_000_000)  # every step from the first

@@ -181,10 +181,14 @@ class PlantEmulator(Node):
 
         That is, no gear command yet, or fewer joint_states readers matched than
         ``start_subscribers`` (a monitor or logger that started with the controller would
-        otherwise miss the first samples).
+        otherwise miss the first samples).  Once released it stays released: a reader that
+        leaves later does not stop the plant.
         """
-        return self._waiting or (self._hold_for_readers and self._js_pub.get_subscription_count()
+        held = self._waiting or (self._hold_for_readers and self._js_pub.get_subscription_count()
                                  < self._min_subscribers)
+        if not held:
+            self._hold_for_readers = False
+        return held
 
     def _advance(self, count: int) -> None:
         if self._pending_gear is not None:
@@ -392,6 +396,9 @@ class PlantEmulator(Node):
         level = DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK
         if self._waiting:
             message = 'waiting for the controller'
+        elif self._hold_for_readers and self._held():
+            message = (f'waiting for {self._min_subscribers} joint_states readers '
+                       f'({self._js_pub.get_subscription_count()} matched)')
         elif plant.finished:
             message = 'cycle complete'
         elif lost:
