@@ -350,16 +350,18 @@ def test_wall_plant_waits_for_start_subscribers(ros: tuple[object, object],
         s.message for s in m.status if 'plant_emulator' in s.name), 10)
     overrides = {'wait_for_controller': True, 'start_subscribers': 2,
                  'diagnostics_period_s': 0.2}
-    with NodeProcess(node_command('mode_controller', params_file=RIG_YAML),
+    # A topic of its own: readers that earlier tests left in the graph must not count.
+    ns = ['-r', 'joint_states:=/hold_test/joint_states']
+    with NodeProcess(node_command('mode_controller', params_file=RIG_YAML) + ns,
                      log_path=tmp_path / 'controller.log'), \
             NodeProcess(node_command('plant_emulator', params_file=RIG_YAML,
-                                     overrides=overrides, scratch_dir=tmp_path),
+                                     overrides=overrides, scratch_dir=tmp_path) + ns,
                         log_path=tmp_path / 'plant.log') as plant:
         assert spin_until(executor, lambda: any(
             'waiting for 2 joint_states readers (1 matched)' in m for m in messages), 20), \
             plant.log()
         stamps: list[int] = []
-        node.create_subscription(JointState, 'joint_states', lambda m: stamps.append(
+        node.create_subscription(JointState, '/hold_test/joint_states', lambda m: stamps.append(
             m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), STATE_QOS)
         assert spin_until(executor, lambda: len(stamps) > 100, 20), plant.log()
     assert 'starting: 2 joint_states readers matched' in plant.log()

@@ -83,6 +83,11 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     controller = NodeProcess(node_command('mode_controller', params_file=params_file,
                                           overrides=overrides, scratch_dir=out_dir / tag),
                              log_path=out_dir / f'{tag}_mode_controller.log')
+    # The controller's first (latched) gear reaches the monitor before the plant exists, so the
+    # run's gear history starts with it even when discovery is slow.
+    heard = time.monotonic() + STARTUP_TIMEOUT_S
+    while not monitor.gear_commands and time.monotonic() < heard and controller.alive():
+        executor.spin_once(timeout_sec=0.05)
     plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
                                      overrides={**overrides, 'wait_for_controller': True,
                                                 # the controller, the monitor, the logger
