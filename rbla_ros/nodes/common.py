@@ -191,6 +191,9 @@ def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except RCLError:  # a signal's handler shut it down at the same moment: the same end
+            pass
     exit_status = getattr(node, 'exit_status', None)
     return int(exit_status()) if callable(exit_status) else 0
