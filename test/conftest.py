@@ -40,6 +40,18 @@ def ros() -> Iterator[object]:
         rclpy.try_shutdown(context=context)
 
 
+def status_messages(node: object, fragment: str = 'plant_emulator') -> list[str]:
+    """Subscribe ``node`` to /diagnostics; the returned list fills with the messages of the
+    statuses whose name contains ``fragment``."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    messages: list[str] = []
+    node.create_subscription(  # type: ignore[attr-defined]
+        DiagnosticArray, '/diagnostics',
+        lambda m: messages.extend(s.message for s in m.status if fragment in s.name), 10)
+    return messages
+
+
 def spin_until(executor: object, predicate: Callable[[], bool], timeout_s: float) -> bool:
     """Spin ``executor`` until ``predicate()`` or the timeout; return the predicate's value."""
     deadline = time.monotonic() + timeout_s

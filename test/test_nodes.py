@@ -9,7 +9,7 @@ import subprocess
 import sys
 import time
 
-from conftest import RIG_YAML, spin_until
+from conftest import RIG_YAML, spin_until, status_messages
 import numpy as np
 import pytest
 
@@ -336,7 +336,6 @@ def test_wall_plant_waits_for_start_subscribers(ros: tuple[object, object],
     """wait_for_controller with start_subscribers 2: a controller alone does not start the
     plant; it says why on /diagnostics, and starts once a second joint_states reader is there,
     whose first sample is then the plant's first step."""
-    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
@@ -345,9 +344,7 @@ def test_wall_plant_waits_for_start_subscribers(ros: tuple[object, object],
     context, executor = ros
     node = Node('hold_watch', context=context)
     executor.add_node(node)  # type: ignore[attr-defined]
-    messages: list[str] = []
-    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
-        s.message for s in m.status if 'plant_emulator' in s.name), 10)
+    messages = status_messages(node)
     overrides = {'wait_for_controller': True, 'start_subscribers': 2,
                  'diagnostics_period_s': 0.2}
     # A topic of its own: readers that earlier tests left in the graph must not count.

@@ -8,7 +8,7 @@ import signal
 import subprocess
 import time
 
-from conftest import ROOT, spin_until
+from conftest import ROOT, spin_until, status_messages
 import numpy as np
 import pytest
 
@@ -197,16 +197,12 @@ def test_lockstep_handshake_and_lost_answers(ros: tuple[object, object],
 def test_plant_keeps_running_without_controller(ros: tuple[object, object],
                                               tmp_path: Path) -> None:
     """Rig in wall time: the controller leaves; joint_states go on and /diagnostics says so."""
-    from diagnostic_msgs.msg import DiagnosticArray
-
     from rbla_ros.nodes.monitor import RigMonitor
 
     context, executor = ros
     monitor = RigMonitor('leave_monitor', context=context)
     executor.add_node(monitor)  # type: ignore[attr-defined]
-    messages: list[str] = []
-    monitor.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
-        s.message for s in m.status if 'plant_emulator' in s.name), 10)
+    messages = status_messages(monitor)
     rig = str(ROOT / 'config' / 'rig.yaml')
     with NodeProcess(node_command('plant_emulator', params_file=rig),
                      log_path=tmp_path / 'plant.log') as plant:

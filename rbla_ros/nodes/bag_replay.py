@@ -24,7 +24,14 @@ from std_msgs.msg import Header, UInt8
 
 from rbla_ros.bag import bag_topics, BagError, BagMessage, BagTopic, Qos, read_bag, ReadResult
 from rbla_ros.errors import ConfigError
-from rbla_ros.nodes.common import declare_all, LATCHED_QOS, prepare_environment, READY, STATE_QOS
+from rbla_ros.nodes.common import (
+    declare_all,
+    LATCHED_QOS,
+    prepare_environment,
+    READY,
+    stamp_ns,
+    STATE_QOS,
+)
 from rbla_ros.nodes.mcap_logger import message_class
 from rbla_ros.params import REPLAY_PARAMS
 from rbla_ros.replay import (
@@ -58,10 +65,6 @@ def replay_qos(profiles: list[Qos]) -> QoSProfile:
                                    else ReliabilityPolicy.BEST_EFFORT),
                       durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
                                   else DurabilityPolicy.VOLATILE))
-
-
-def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 class BagReplay(Node):
@@ -213,7 +216,7 @@ class BagReplay(Node):
     def _regress_lockstep(self) -> list[Difference] | None:
         self.selected |= {'/rbla/step_ack'}
         messages, _ = self._messages()
-        samples = [(_stamp_ns(deserialize_message(m.data, JointState).header), m.data)
+        samples = [(stamp_ns(deserialize_message(m.data, JointState).header), m.data)
                    for m in messages if m.topic == '/joint_states']
         demands = [m.data for m in messages if m.topic == '/demand']
         recorded: dict[int, int] = {}
@@ -221,7 +224,7 @@ class BagReplay(Node):
             if m.topic == '/rbla/step_ack':
                 ack = deserialize_message(m.data, Header)
                 if ack.frame_id != READY:
-                    recorded.setdefault(_stamp_ns(ack), int(ack.frame_id))
+                    recorded.setdefault(stamp_ns(ack), int(ack.frame_id))
         steps = pair_lockstep(samples, demands)
         answers: dict[int, int] = {}
         ready = threading.Event()
@@ -232,7 +235,7 @@ class BagReplay(Node):
                 ready.set()
                 return
             with got:
-                answers.setdefault(_stamp_ns(msg), int(msg.frame_id))
+                answers.setdefault(stamp_ns(msg), int(msg.frame_id))
                 got.notify_all()
 
         self.create_subscription(Header, 'rbla/step_ack', on_ack, STATE_QOS)

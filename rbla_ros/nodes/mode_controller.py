@@ -23,6 +23,7 @@ from rbla_ros.nodes.common import (
     plain,
     READY,
     run,
+    stamp_ns,
     STATE_QOS,
     status,
 )
@@ -161,7 +162,7 @@ class ModeController(Node):
             return
         speed = msg.velocity[axle]
         angle = msg.position[spring]
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_ns(msg.header)
         self._count_missing(stamp)
         if self._lockstep:
             if not self._announced:

@@ -26,6 +26,7 @@ from rbla_ros.nodes.common import (
     LATCHED_QOS,
     READY,
     run,
+    stamp_ns,
     STATE_QOS,
     status,
 )
@@ -319,7 +320,7 @@ class PlantEmulator(Node):
                 self._counts['ready_resends'] += 1
                 self._lockstep_send()
             return
-        stamp = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+        stamp = stamp_ns(msg)
         if stamp != self._pending_stamp:
             self._counts['stray_acks'] += 1
             return
