@@ -1,0 +1,127 @@
+"""The CAN codec without a bus: DBC round trip, E2E profile 2, and the receive checks.
+
+The CRC is recomputed here from the AUTOSAR E2E profile 2 definition (CRC-8, polynomial 0x2F,
+initial value 0xFF, final XOR 0xFF, over payload bytes 1..7 followed by the data ID), written
+out bit by bit below, not taken from the code under test.
+"""
+
+from __future__ import annotations
+
+import random
+
+from conftest import ROOT
+import pytest
+
+from rbla_ros.can_codec import (
+    CanCodec,
+    CounterCheck,
+    encode_state,
+    FrameError,
+    RigState,
+    StateAssembler,
+)
+
+DBC = ROOT / 'config' / 'rbla_rig.dbc'
+
+
+def crc8_2f(data: bytes) -> int:
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x2F) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+@pytest.fixture(scope='module')
+def codec() -> CanCodec:
+    return CanCodec(DBC)
+
+
+def test_every_signal_round_trips_within_one_scale_step(codec: CanCodec) -> None:
+    rng = random.Random(7)
+    for message in codec.db.messages:
+        for trial in range(50):
+            values = {}
+            for signal in message.signals:
+                if signal.name.endswith(('_CRC', '_Counter')):
+                    continue
+                low, high = float(signal.minimum), float(signal.maximum)
+                values[signal.name] = (low if trial == 0 else high if trial == 1
+                                       else rng.uniform(low, high))
+            frame = codec.encode(message.name, values, counter=trial % 16)
+            name, decoded = codec.decode(frame.frame_id, frame.data)
+            assert name == message.name
+            for signal in message.signals:
+                if signal.name in values:
+                    assert abs(decoded[signal.name] - values[signal.name]) <= signal.scale, \
+                        (message.name, signal.name)
+
+
+def test_profile2_crc_and_data_ids(codec: CanCodec) -> None:
+    """Byte 0 is CRC-8/0x2F over bytes 1..7 and DataIDList[counter] = base + counter."""
+    bases = {'RigStateA': 16, 'RigStateB': 32, 'RigStateC': 48, 'GearCommand': 64,
+             'GearStatus': 80}
+    for name, base in bases.items():
+        message = codec.by_name[name]
+        values = {s.name: 0.0 for s in message.signals if not s.name.endswith(('_CRC',
+                                                                                  '_Counter'))}
+        for counter in range(16):
+            frame = codec.encode(name, values, counter)
+            assert frame.data[1] & 0x0F == counter
+            assert frame.data[0] == crc8_2f(frame.data[1:8] + bytes([(base + counter) % 256]))
+    assert not codec.protected('RigHeartbeat')
+
+
+def test_out_of_range_names_the_signal(codec: CanCodec) -> None:
+    with pytest.raises(FrameError, match='AxleSpeed') as err:
+        codec.encode('RigStateA', {'AxleSpeed': 400.0, 'SpringAngle': 1.0, 'AxleTorque': 0.0})
+    assert err.value.kind == 'range'
+    with pytest.raises(FrameError, match='GearIndex'):
+        codec.encode('GearCommand', {'GearIndex': 16})
+
+
+def test_bad_frames_are_classified(codec: CanCodec) -> None:
+    good = codec.encode('GearCommand', {'GearIndex': 2}, counter=3)
+    flipped = bytearray(good.data)
+    flipped[2] ^= 0x01
+    cases = [(0x7FF, good.data, 'unknown_id'), (good.frame_id, good.data[:7], 'dlc'),
+             (good.frame_id, bytes(flipped), 'crc')]
+    for frame_id, data, kind in cases:
+        with pytest.raises(FrameError) as err:
+            codec.decode(frame_id, data)
+        assert err.value.kind == kind
+
+
+def test_counter_check() -> None:
+    strict = CounterCheck(1)
+    strict.check('GearCommand', 14)
+    strict.check('GearCommand', 15)
+    strict.check('GearCommand', 0)  # wraps
+    with pytest.raises(FrameError, match='repeated'):
+        strict.check('GearCommand', 0)
+    with pytest.raises(FrameError, match='2 frames missing'):
+        strict.check('GearCommand', 3)
+    tolerant = CounterCheck(3)
+    tolerant.check('RigStateA', 1)
+    tolerant.check('RigStateA', 4)  # two lost: within tolerance
+    with pytest.raises(FrameError):
+        tolerant.check('RigStateA', 8)
+    with pytest.raises(Exception, match='counter_tolerance'):
+        CounterCheck(0)
+
+
+def test_state_frames_assemble_into_one_sample(codec: CanCodec) -> None:
+    state = RigState(axle_speed=12.5664, spring_angle=4.7351, axle_torque=-0.73,
+                     axle_angle=78.125, spring_torque=238.91, spring_speed=-3.2,
+                     handle_torque=15.59)
+    assembler = StateAssembler()
+    frames = encode_state(codec, state, counter=9)
+    results = [assembler.add(*codec.decode(f.frame_id, f.data)) for f in reversed(frames)]
+    assert results[:2] == [None, None]
+    got = results[2]
+    assert got is not None
+    assert got.axle_speed == pytest.approx(12.57, abs=0.01)
+    assert got.spring_angle == pytest.approx(4.7351, abs=1e-4)
+    assert got.spring_torque == pytest.approx(238.91, abs=0.01)
+    assert got.handle_torque == pytest.approx(15.59, abs=1e-3)
