@@ -26,12 +26,13 @@ from cantools.database.errors import EncodeError, UnsupportedDatabaseFormatError
 from rbla_ros.errors import RblaError
 
 #: The frames that make up one rig-state sample; they carry the same counter.
-STATE_FRAMES = ('RigStateA', 'RigStateB', 'RigStateC')
+STATE_FRAMES = ('RigStateA', 'RigStateB', 'RigStateC', 'RigStateD')
 #: joint_states value -> signal, per state frame.
 STATE_SIGNALS = {
     'RigStateA': ('AxleSpeed', 'SpringAngle', 'AxleTorque'),
     'RigStateB': ('AxleAngle', 'SpringTorque'),
     'RigStateC': ('SpringSpeed', 'HandleTorque'),
+    'RigStateD': ('Demand', 'SampleTimeUs'),
 }
 COUNTER_MODULO = 16
 
@@ -170,6 +171,8 @@ class RigState:
     spring_torque: float
     spring_speed: float
     handle_torque: float
+    demand: float = 0.0
+    sample_time_us: int = 0
 
     def signals(self) -> dict[str, dict[str, float]]:
         """The values of each state frame."""
@@ -178,11 +181,13 @@ class RigState:
                           'AxleTorque': self.axle_torque},
             'RigStateB': {'AxleAngle': self.axle_angle, 'SpringTorque': self.spring_torque},
             'RigStateC': {'SpringSpeed': self.spring_speed, 'HandleTorque': self.handle_torque},
+            'RigStateD': {'Demand': self.demand,
+                          'SampleTimeUs': self.sample_time_us % (1 << 32)},
         }
 
 
 class StateAssembler:
-    """Puts the A, B and C frames of one sample together by their common counter."""
+    """Puts the A, B, C and D frames of one sample together by their common counter."""
 
     def __init__(self) -> None:
         self._parts: dict[int, dict[str, dict[str, float]]] = {}
@@ -198,11 +203,12 @@ class StateAssembler:
         # A sample older than this one can no longer complete in order.
         self._parts = {c: p for c, p in self._parts.items()
                        if (counter - c) % COUNTER_MODULO > COUNTER_MODULO // 2}
-        a, b, c = (parts[n] for n in STATE_FRAMES)
+        a, b, c, d = (parts[n] for n in STATE_FRAMES)
         return RigState(a['AxleSpeed'], a['SpringAngle'], a['AxleTorque'], b['AxleAngle'],
-                        b['SpringTorque'], c['SpringSpeed'], c['HandleTorque'])
+                        b['SpringTorque'], c['SpringSpeed'], c['HandleTorque'], d['Demand'],
+                        int(d['SampleTimeUs']))
 
 
 def encode_state(codec: CanCodec, state: RigState, counter: int) -> list[Frame]:
-    """The three frames of one sample, all with ``counter``."""
+    """The four frames of one sample, all with ``counter``."""
     return [codec.encode(name, values, counter) for name, values in state.signals().items()]

@@ -254,6 +254,29 @@ REPLAY_PARAMS = (
           0.01, 600.0),
 )
 
+#: can_bridge: the bus, the DBC, which side, and the timing of the frames.
+CAN_BRIDGE_PARAMS = (
+    _spec('interface', 'socketcan', '-', "python-can interface: 'socketcan' (vcan0, can0), "
+          "'virtual', 'udp_multicast', or any other python-can interface"),
+    _spec('channel', 'vcan0', '-', 'python-can channel (vcan0, can0, a multicast group ...)'),
+    _spec('bitrate', 0, 'bit/s', 'bus bitrate to ask for (0: as the interface is set up; '
+          'SocketCAN takes it from ip link)', 0, 8_000_000),
+    _spec('dbc_file', '', '-', "the DBC; '' for the installed config/rbla_rig.dbc"),
+    _spec('side', 'controller', '-', "'controller': frames -> joint_states and engaged, gear "
+          "-> frames; 'rig': the mirror image, in place of the rig's microcontroller"),
+    _spec('tx_period_s', 0.01, 's', 'period of the cyclic gear-command / gear-status frames',
+          0.001, 10.0),
+    _spec('rx_timeout_s', 0.05, 's', 'silence after which nothing is published and '
+          '/diagnostics goes to ERROR', 0.001, 60.0),
+    _spec('counter_tolerance', 1, '-', 'largest accepted E2E counter step (1: no frame may be '
+          'lost)', 1, 15),
+    _spec('reconnect_min_s', 0.1, 's', 'first wait before reopening a failed bus', 0.01, 60.0),
+    _spec('reconnect_max_s', 5.0, 's', 'longest wait between reopening attempts', 0.01, 600.0),
+    _spec('raw_log', '', '-', "also log every frame to this file through python-can ('.log' "
+          "candump, '.blf'); '' for none"),
+    _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
+)
+
 MODELS = ('rig', 'sedan')
 
 

@@ -60,8 +60,8 @@ def test_every_signal_round_trips_within_one_scale_step(codec: CanCodec) -> None
 
 def test_profile2_crc_and_data_ids(codec: CanCodec) -> None:
     """Byte 0 is CRC-8/0x2F over bytes 1..7 and DataIDList[counter] = base + counter."""
-    bases = {'RigStateA': 16, 'RigStateB': 32, 'RigStateC': 48, 'GearCommand': 64,
-             'GearStatus': 80}
+    bases = {'RigStateA': 16, 'RigStateB': 32, 'RigStateC': 48, 'RigStateD': 96,
+             'GearCommand': 64, 'GearStatus': 80}
     for name, base in bases.items():
         message = codec.by_name[name]
         values = {s.name: 0.0 for s in message.signals if not s.name.endswith(('_CRC',
@@ -114,14 +114,15 @@ def test_counter_check() -> None:
 def test_state_frames_assemble_into_one_sample(codec: CanCodec) -> None:
     state = RigState(axle_speed=12.5664, spring_angle=4.7351, axle_torque=-0.73,
                      axle_angle=78.125, spring_torque=238.91, spring_speed=-3.2,
-                     handle_torque=15.59)
+                     handle_torque=15.59, demand=-2.0, sample_time_us=(1 << 32) + 5)
     assembler = StateAssembler()
     frames = encode_state(codec, state, counter=9)
     results = [assembler.add(*codec.decode(f.frame_id, f.data)) for f in reversed(frames)]
-    assert results[:2] == [None, None]
-    got = results[2]
+    assert results[:3] == [None, None, None]
+    got = results[3]
     assert got is not None
     assert got.axle_speed == pytest.approx(12.57, abs=0.01)
     assert got.spring_angle == pytest.approx(4.7351, abs=1e-4)
     assert got.spring_torque == pytest.approx(238.91, abs=0.01)
     assert got.handle_torque == pytest.approx(15.59, abs=1e-3)
+    assert got.demand == pytest.approx(-2.0) and got.sample_time_us == 5  # wrapped at 2^32

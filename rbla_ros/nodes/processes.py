@@ -16,6 +16,7 @@ EXECUTABLES = {
     'mode_controller': 'rbla_ros.nodes.mode_controller',
     'mcap_logger': 'rbla_ros.nodes.mcap_logger',
     'bag_replay': 'rbla_ros.nodes.bag_replay',
+    'can_bridge': 'rbla_ros.nodes.can_bridge',
 }
 
 

@@ -1,0 +1,358 @@
+"""can_bridge: the rig's topics on CAN frames described by config/rbla_rig.dbc (python-can).
+
+``side: controller`` runs beside mode_controller: rig-state frames -> joint_states, gear-status
+frames -> derailleur/engaged, derailleur/gear -> gear-command frames (cyclic, and at once on a
+change).  ``side: rig`` is its mirror image and stands in for the rig's microcontroller, so that
+plant_emulator can sit behind a real CAN hop.
+
+Work in progress for issue 5 (branch wip/issue-5-can).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+import can
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, UInt8
+
+from rbla_ros.can_codec import (
+    CanCodec,
+    CounterCheck,
+    encode_state,
+    FrameError,
+    RigState,
+    STATE_FRAMES,
+    StateAssembler,
+)
+from rbla_ros.errors import ConfigError, RblaError
+from rbla_ros.nodes.common import (
+    declare_all,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    run,
+    STATE_QOS,
+    status,
+)
+from rbla_ros.params import CAN_BRIDGE_PARAMS
+from rbla_ros.paths import config_file
+
+SIDES = ('controller', 'rig')
+DROP_KINDS = ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame', 'range')
+
+
+class CanBridge(Node):
+    """Maps topics to DBC frames and back; never acts on a frame that fails a check."""
+
+    def __init__(self) -> None:
+        super().__init__('can_bridge')
+        v = declare_all(self, CAN_BRIDGE_PARAMS)
+        self._side = str(v['side'])
+        if self._side not in SIDES:
+            raise ConfigError('side', f'{self._side!r} is not one of {", ".join(SIDES)}')
+        dbc = str(v['dbc_file']) or str(config_file('rbla_rig.dbc'))
+        try:
+            self._codec = CanCodec(dbc)
+            self._counters = CounterCheck(int(v['counter_tolerance']))  # type: ignore[arg-type]
+        except RblaError as err:
+            raise ConfigError('dbc_file', str(err)) from err
+        self._bus_args: dict[str, Any] = {'interface': str(v['interface']),
+                                          'channel': str(v['channel'])}
+        if int(v['bitrate']):  # type: ignore[arg-type]
+            self._bus_args['bitrate'] = int(v['bitrate'])  # type: ignore[arg-type]
+        self._tx_period = float(v['tx_period_s'])  # type: ignore[arg-type]
+        self._rx_timeout = float(v['rx_timeout_s'])  # type: ignore[arg-type]
+        self._backoff = (float(v['reconnect_min_s']),  # type: ignore[arg-type]
+                         float(v['reconnect_max_s']))  # type: ignore[arg-type]
+        self._raw_log_path = str(v['raw_log'])
+        self._bus: can.BusABC | None = None
+        self._bus_lock = threading.Lock()
+        self._raw_log: can.Listener | None = None
+        self._counts = {k: 0 for k in DROP_KINDS} | {
+            'rx_frames': 0, 'tx_frames': 0, 'tx_errors': 0, 'reconnects': 0, 'bus_off': 0,
+            'published': 0, 'rx_timeouts': 0}
+        self._tx_counter: dict[str, int] = {}
+        self._last_rx = 0.0
+        self._timed_out = True
+        self._error = ''
+        self._assembler = StateAssembler()
+        self._gear: int | None = None
+        self._engaged: int | None = None
+        self._shifting = 0
+        self._demand = 0.0
+        self._last_demand: float | None = None
+        self._time_base_ns: int | None = None
+        self._last_sample_us = 0
+        self._wraps = 0
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        if self._side == 'controller':
+            self._js_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
+            self._demand_pub = self.create_publisher(Float64, 'demand', STATE_QOS)
+            self._engaged_pub = self.create_publisher(UInt8, 'derailleur/engaged', LATCHED_QOS)
+            self.create_subscription(UInt8, 'derailleur/gear', self._on_gear, LATCHED_QOS)
+            self._js = JointState(name=['axle', 'spring', 'handle'], position=[0.0] * 3,
+                                  velocity=[0.0] * 3, effort=[0.0] * 3)
+        else:
+            self._gear_pub = self.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
+            self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+            self.create_subscription(UInt8, 'derailleur/engaged', self._on_engaged, LATCHED_QOS)
+            self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS)
+        self.create_timer(self._tx_period, self._cyclic, clock=steady)
+        self.create_timer(float(v['diagnostics_period_s']), self._publish_diagnostics,  # type: ignore
+                          clock=steady)
+        self._running = True
+        self._connect()
+        self._rx_thread = threading.Thread(target=self._rx_loop, name='can_rx', daemon=True)
+        self._rx_thread.start()
+        self.get_logger().info(f'can bridge, side {self._side}, {self._bus_args}, DBC {dbc}')
+
+    # -- bus --------------------------------------------------------------------------------
+
+    def _connect(self) -> bool:
+        try:
+            bus = can.Bus(**self._bus_args)
+            bus.set_filters([{'can_id': i, 'can_mask': 0x7FF, 'extended': False}
+                             for i in self._codec.frame_ids])
+        except (can.CanError, OSError, ValueError, ImportError) as err:
+            self._error = f'cannot open {self._bus_args}: {err}'
+            return False
+        if self._raw_log_path and self._raw_log is None:
+            self._raw_log = can.Logger(self._raw_log_path)
+        with self._bus_lock:
+            self._bus = bus
+        self._error = ''
+        return True
+
+    def _drop_bus(self, why: str) -> None:
+        with self._bus_lock:
+            bus, self._bus = self._bus, None
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except (can.CanError, OSError):
+                pass  # it is being replaced because it failed
+        self._error = why
+        self._counters.reset()
+
+    def _send(self, name: str, values: dict[str, float]) -> None:
+        counter = self._tx_counter.get(name, 0)
+        try:
+            frame = self._codec.encode(name, values, counter)
+        except FrameError as err:
+            self._counts['range'] += 1
+            self._error = str(err)
+            return
+        self._tx_counter[name] = (counter + 1) % 16
+        self._send_frame(frame.frame_id, frame.data)
+
+    def _send_frame(self, frame_id: int, data: bytes) -> None:
+        message = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+        with self._bus_lock:
+            bus = self._bus
+        if bus is None:
+            self._counts['tx_errors'] += 1
+            return
+        try:
+            bus.send(message, timeout=0.01)
+        except (can.CanError, OSError) as err:
+            self._counts['tx_errors'] += 1
+            self._drop_bus(f'send failed: {err}')
+            return
+        self._counts['tx_frames'] += 1
+        if self._raw_log is not None:
+            self._raw_log.on_message_received(message)
+
+    def _rx_loop(self) -> None:
+        delay = self._backoff[0]
+        while self._running:
+            with self._bus_lock:
+                bus = self._bus
+            if bus is None:
+                time.sleep(delay)
+                if self._connect():
+                    self._counts['reconnects'] += 1
+                    delay = self._backoff[0]
+                else:
+                    delay = min(2 * delay, self._backoff[1])
+                continue
+            try:
+                message = bus.recv(timeout=0.01)
+            except (can.CanError, OSError) as err:
+                self._drop_bus(f'receive failed: {err}')
+                continue
+            if message is None:
+                self._check_timeout()
+                continue
+            if self._raw_log is not None:
+                self._raw_log.on_message_received(message)
+            self._on_frame(message)
+            self._check_timeout()
+
+    def _check_timeout(self) -> None:
+        if not self._timed_out and time.monotonic() - self._last_rx > self._rx_timeout:
+            self._timed_out = True
+            self._counts['rx_timeouts'] += 1
+            self._assembler = StateAssembler()
+            self._counters.reset()
+            self._time_base_ns = None
+
+    # -- frames -> topics ---------------------------------------------------------------------
+
+    def _on_frame(self, message: can.Message) -> None:
+        if message.is_error_frame:
+            self._counts['error_frame'] += 1
+            if getattr(self._bus, 'state', None) == can.BusState.ERROR:
+                self._counts['bus_off'] += 1
+            return
+        try:
+            name, values = self._codec.decode(message.arbitration_id, bytes(message.data))
+            if self._codec.protected(name):
+                self._counters.check(name, int(values[f'{name}_Counter']))
+        except FrameError as err:
+            self._counts[err.kind] += 1
+            return
+        self._counts['rx_frames'] += 1
+        expected = (STATE_FRAMES + ('GearStatus', 'RigHeartbeat') if self._side == 'controller'
+                    else ('GearCommand', 'ControllerHeartbeat'))
+        if name not in expected:
+            return
+        self._last_rx = time.monotonic()
+        self._timed_out = False
+        if name in STATE_FRAMES:
+            state = self._assembler.add(name, values)
+            if state is not None:
+                self._publish_state(state)
+        elif name == 'GearStatus':
+            engaged = int(values['EngagedGear'])
+            if engaged != self._engaged:
+                self._engaged = engaged
+                self._engaged_pub.publish(UInt8(data=engaged))
+        elif name == 'GearCommand':
+            gear = int(values['GearIndex'])
+            if gear != self._gear:
+                self._gear = gear
+                self._gear_pub.publish(UInt8(data=gear))
+
+    def _sample_stamp_ns(self, sample_us: int) -> int:
+        """The rig's 32-bit microsecond sample time on this node's clock.
+
+        The offset is fixed by the first sample after a start or a timeout; wraps of the
+        32-bit counter (every 71.6 min) are unwrapped.
+        """
+        if self._time_base_ns is None:
+            self._time_base_ns = self.get_clock().now().nanoseconds - sample_us * 1000
+            self._wraps = 0
+        elif sample_us < self._last_sample_us:
+            self._wraps += 1
+        self._last_sample_us = sample_us
+        return self._time_base_ns + (self._wraps * (1 << 32) + sample_us) * 1000
+
+    def _publish_state(self, s: RigState) -> None:
+        js = self._js
+        stamp = self._sample_stamp_ns(s.sample_time_us)
+        js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        js.position = [s.axle_angle, s.spring_angle, s.axle_angle]
+        js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed]
+        js.effort = [s.axle_torque, s.spring_torque, s.handle_torque]
+        self._js_pub.publish(js)
+        self._counts['published'] += 1
+        if s.demand != self._last_demand:
+            self._last_demand = s.demand
+            self._demand_pub.publish(Float64(data=s.demand))
+
+    # -- topics -> frames ---------------------------------------------------------------------
+
+    def _on_gear(self, msg: UInt8) -> None:
+        changed = msg.data != self._gear
+        self._gear = int(msg.data)
+        if changed:
+            self._send('GearCommand', {'GearIndex': self._gear})
+
+    def _on_engaged(self, msg: UInt8) -> None:
+        changed = msg.data != self._engaged
+        self._engaged = int(msg.data)
+        if changed:
+            self._send_status()
+
+    def _send_status(self) -> None:
+        if self._engaged is not None:
+            self._send('GearStatus', {'EngagedGear': self._engaged, 'Shifting': 0, 'Fault': 0})
+
+    def _on_demand(self, msg: Float64) -> None:
+        self._demand = float(msg.data)
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            axle, spring = msg.name.index('axle'), msg.name.index('spring')
+        except ValueError:
+            self._counts['range'] += 1
+            return
+        handle = msg.name.index('handle') if 'handle' in msg.name else None
+        values = [msg.position[axle], msg.velocity[axle], msg.effort[axle],
+                  msg.position[spring], msg.velocity[spring], msg.effort[spring],
+                  msg.effort[handle] if handle is not None else 0.0]
+        if not all(math.isfinite(x) for x in values):
+            self._counts['range'] += 1
+            return
+        state = RigState(axle_speed=values[1], spring_angle=values[3], axle_torque=values[2],
+                         axle_angle=values[0], spring_torque=values[5],
+                         spring_speed=values[4], handle_torque=values[6],
+                         demand=self._demand,
+                         sample_time_us=(msg.header.stamp.sec * 1_000_000
+                                         + msg.header.stamp.nanosec // 1000))
+        counter = self._tx_counter.get('RigState', 0)
+        try:
+            frames = encode_state(self._codec, state, counter)
+        except FrameError as err:
+            self._counts['range'] += 1
+            self._error = str(err)
+            return
+        self._tx_counter['RigState'] = (counter + 1) % 16
+        for frame in frames:
+            self._send_frame(frame.frame_id, frame.data)
+
+    def _cyclic(self) -> None:
+        if self._side == 'controller':
+            if self._gear is not None:
+                self._send('GearCommand', {'GearIndex': self._gear})
+        else:
+            self._send_status()
+
+    # -- diagnostics --------------------------------------------------------------------------
+
+    def _publish_diagnostics(self) -> None:
+        dropped = sum(self._counts[k] for k in DROP_KINDS)
+        if self._bus is None or self._timed_out:
+            level, text = DiagnosticStatus.ERROR, (self._error or
+                                                  f'nothing received for {self._rx_timeout} s')
+        elif dropped or self._counts['bus_off']:
+            level, text = DiagnosticStatus.WARN, f'{dropped} frames dropped'
+        else:
+            level, text = DiagnosticStatus.OK, 'ok'
+        self._diag_pub.publish(status(self, level, text, dict(self._counts)))
+
+    def destroy_node(self) -> None:
+        """Stop the receive thread and close the bus and the raw log."""
+        self._running = False
+        if self._rx_thread.is_alive():
+            self._rx_thread.join(timeout=1.0)
+        self._drop_bus('closed')
+        if self._raw_log is not None:
+            self._raw_log.stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``can_bridge``."""
+    return run(CanBridge, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
