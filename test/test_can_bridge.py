@@ -1,0 +1,67 @@
+"""can_bridge over a real python-can bus between processes, in a network namespace of its own.
+
+ROS-ON-PIP.md: CAN between processes only through a namespace the test makes.  Each test runs
+test/can_scenarios.py inside ``unshare -n`` with loopback multicast set up, and asserts on the
+JSON it writes.  Where namespaces cannot be made, the tests skip and say why.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+from conftest import ROOT
+import pytest
+
+SETUP = ('ip link set lo up && ip link set lo multicast on && '
+         'ip route add 239.0.0.0/8 dev lo && exec {python} {script} {scenario} {out}')
+
+
+def _netns_reason() -> str | None:
+    try:
+        done = subprocess.run(['unshare', '-n', 'true'], capture_output=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        return f'unshare unavailable: {err}'
+    return None if done.returncode == 0 else f'unshare -n refused: {done.stderr.decode()}'
+
+
+def scenario(name: str, tmp_path: Path, timeout_s: float = 120) -> dict[str, object]:
+    reason = _netns_reason()
+    if reason:
+        pytest.skip(reason)
+    out = tmp_path / f'{name}.json'
+    command = SETUP.format(python=sys.executable, script=ROOT / 'test' / 'can_scenarios.py',
+                           scenario=name, out=out)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    done = subprocess.run(['unshare', '-n', 'bash', '-c', command], capture_output=True,
+                          text=True, timeout=timeout_s, env=env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return json.loads(out.read_text(encoding='utf-8'))  # type: ignore[no-any-return]
+
+
+def test_independent_listener_decodes_the_bridge_frames(tmp_path: Path) -> None:
+    """A plain python-can receiver with cantools and the project's DBC sees what was published:
+    every state sample (A to D, one counter), the demand, and the engaged gear."""
+    result = scenario('listener', tmp_path)
+    got = result['got']
+    assert isinstance(got, dict)
+    sent = result['sent']
+    assert isinstance(sent, list)
+    a, b, c, d = (got.get(n, []) for n in ('RigStateA', 'RigStateB', 'RigStateC', 'RigStateD'))
+    assert len(a) == len(b) == len(c) == len(d) == len(sent), result['log']
+    for i, row in enumerate(sent):
+        axle, spring, speed, spring_speed, torque, spring_torque, handle = row
+        assert abs(a[i]['AxleSpeed'] - speed) <= 0.01
+        assert abs(a[i]['SpringAngle'] - spring) <= 1e-4
+        assert abs(a[i]['AxleTorque'] - torque) <= 1e-3
+        assert abs(b[i]['AxleAngle'] - axle) <= 1e-3
+        assert abs(b[i]['SpringTorque'] - spring_torque) <= 0.01
+        assert abs(c[i]['SpringSpeed'] - spring_speed) <= 1e-3
+        assert abs(c[i]['HandleTorque'] - handle) <= 1e-3
+        assert d[i]['Demand'] == pytest.approx(-1.5)
+        assert d[i]['SampleTimeUs'] == (100 * 1_000_000 + i * 1000) % (1 << 32)
+        assert a[i]['RigStateA_Counter'] == d[i]['RigStateD_Counter'] == i % 16
+    assert {s['EngagedGear'] for s in got.get('GearStatus', [])} == {2.0}
