@@ -81,6 +81,72 @@ def listener() -> dict[str, object]:
 
 SCENARIOS = {'listener': listener}
 
+
+def bad_frames() -> dict[str, object]:
+    """A controller-side bridge gets valid samples and one frame of each bad class."""
+    import can
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from rbla_ros.can_codec import CanCodec, encode_state, RigState
+    from rbla_ros.nodes.common import STATE_QOS
+    from rbla_ros.nodes.processes import node_command, NodeProcess
+
+    codec = CanCodec(ROOT / 'config' / 'rbla_rig.dbc')
+    bus = can.Bus(**CAN_ARGS)
+    scratch = Path(tempfile.mkdtemp())
+    bridge = NodeProcess(node_command('can_bridge', overrides={
+        'side': 'controller', 'rx_timeout_s': 5.0, 'diagnostics_period_s': 0.2, **CAN_ARGS},
+        scratch_dir=scratch), log_path=scratch / 'bridge.log')
+    rclpy.init()
+    node = Node('can_sink')
+    speeds: list[float] = []
+    diag: dict[str, str] = {}
+    node.create_subscription(JointState, 'joint_states',
+                             lambda m: speeds.append(m.velocity[0]), STATE_QOS)
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diag.update(
+        {kv.key: kv.value for s in m.status if 'can_bridge' in s.name for kv in s.values}), 10)
+
+    def send(frame_id: int, data: bytes, **kwargs: object) -> None:
+        bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
+                             **kwargs))  # type: ignore[arg-type]
+        time.sleep(0.002)
+
+    def sample(counter: int, speed: float) -> list[tuple[int, bytes]]:
+        state = RigState(speed, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, counter * 1000)
+        return [(f.frame_id, f.data) for f in encode_state(codec, state, counter)]
+
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and not diag:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    for counter in range(5):
+        for frame_id, data in sample(counter, 1.0 + counter):
+            send(frame_id, data)
+    bad = sample(5, 111.11)
+    crc = bytearray(bad[0][1])
+    crc[2] ^= 0xFF  # the AxleSpeed bytes: the CRC no longer matches
+    send(bad[0][0], bytes(crc))
+    for frame_id, data in sample(4, 222.22):  # counter 4 again: repeated
+        send(frame_id, data)
+    send(bad[0][0], bad[0][1][:7])  # DLC 7 for an 8-byte frame
+    send(0x555, bytes(8))  # not in the DBC
+    send(0x0, bytes(8), is_error_frame=True)
+    for counter in range(6, 14):
+        for frame_id, data in sample(counter, 10.0 + counter):
+            send(frame_id, data)
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    bridge.close()
+    bus.shutdown()
+    rclpy.try_shutdown()
+    return {'speeds': speeds, 'diag': diag, 'log': bridge.log()}
+
+
+SCENARIOS['bad_frames'] = bad_frames
+
 if __name__ == '__main__':
     result = SCENARIOS[sys.argv[1]]()
     Path(sys.argv[2]).write_text(json.dumps(result), encoding='utf-8')

@@ -65,3 +65,17 @@ def test_independent_listener_decodes_the_bridge_frames(tmp_path: Path) -> None:
         assert d[i]['SampleTimeUs'] == (100 * 1_000_000 + i * 1000) % (1 << 32)
         assert a[i]['RigStateA_Counter'] == d[i]['RigStateD_Counter'] == i % 16
     assert {s['EngagedGear'] for s in got.get('GearStatus', [])} == {2.0}
+
+
+def test_bad_frames_are_dropped_counted_and_never_published(tmp_path: Path) -> None:
+    """A bad CRC, a repeated counter, a wrong DLC, an unknown ID and an error frame: each is
+    counted on /diagnostics, and no joint_states carries their values (111.11, 222.22)."""
+    result = scenario('bad_frames', tmp_path)
+    speeds = result['speeds']
+    diag = result['diag']
+    assert isinstance(speeds, list) and isinstance(diag, dict)
+    assert not any(abs(s - 111.11) < 0.01 or abs(s - 222.22) < 0.01 for s in speeds)
+    assert speeds[:5] == pytest.approx([1.0, 2.0, 3.0, 4.0, 5.0], abs=0.01), result['log']
+    assert speeds[-1] == pytest.approx(23.0, abs=0.01)  # the valid ones after them do arrive
+    for kind in ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame'):
+        assert int(diag[kind]) >= 1, (kind, diag)

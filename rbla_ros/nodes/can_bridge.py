@@ -118,8 +118,12 @@ class CanBridge(Node):
     def _connect(self) -> bool:
         try:
             bus = can.Bus(**self._bus_args)
-            bus.set_filters([{'can_id': i, 'can_mask': 0x7FF, 'extended': False}
-                             for i in self._codec.frame_ids])
+            if self._bus_args['interface'] == 'socketcan':
+                # Kernel filters on the DBC's IDs: other frames never wake this process.  On
+                # interfaces where filtering would be done in Python anyway, every frame is
+                # taken, so that unknown IDs and error frames are counted, not hidden.
+                bus.set_filters([{'can_id': i, 'can_mask': 0x7FF, 'extended': False}
+                                 for i in self._codec.frame_ids])
         except (can.CanError, OSError, ValueError, ImportError) as err:
             self._error = f'cannot open {self._bus_args}: {err}'
             return False
