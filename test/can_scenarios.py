@@ -147,6 +147,91 @@ def bad_frames() -> dict[str, object]:
 
 SCENARIOS['bad_frames'] = bad_frames
 
+
+def hil() -> dict[str, object]:
+    """The rig profile direct, then over CAN (plant and controller in two ROS domains joined
+    only by the bus), then over CAN again with the rig side's bridge killed mid-brake."""
+    import os
+    import signal
+
+    from rbla_ros.analysis import summarize
+    from rbla_ros.nodes.monitor import monitor_session, spin_until
+    from rbla_ros.nodes.processes import node_command, NodeProcess
+    from rbla_ros.nodes.rig_demo import run_spring
+    from rbla_ros.params import build_profile, build_rig, load_params_file, PLANT_PARAMS
+
+    rig_yaml = str(ROOT / 'config' / 'rig.yaml')
+    k = {'spring_stiffness_n_per_mm': 0.72}
+    values = load_params_file(rig_yaml, 'plant_emulator', PLANT_PARAMS)
+    values.update(k)  # type: ignore[arg-type]
+    config, duration = build_rig(values), build_profile(values).duration_s
+    here = os.environ.get('ROS_DOMAIN_ID', '0')
+    rig_env = {'ROS_DOMAIN_ID': str((int(here) + 1) % 100)}
+    scratch = Path(tempfile.mkdtemp())
+    out: dict[str, object] = {}
+
+    def figures(rec: object, gears: list[tuple[float, int]]) -> dict[str, object]:
+        s = summarize(rec, config)  # type: ignore[arg-type]
+        t0 = float(rec.t_s[0])  # type: ignore[attr-defined]
+        return {'stored_j': s.stored_j, 'released_j': s.released_j,
+                'kinetic_gain_j': s.kinetic_gain_j, 'operator_work_j': s.operator_work_brake_j,
+                'gears': [(t - t0, g) for t, g in gears], 'samples': len(rec.t_s)}  # type: ignore
+
+    with monitor_session('hil_monitor') as (context, monitor, executor):
+        direct = run_spring(0.72, params_file=rig_yaml, out_dir=scratch / 'direct',
+                            context=context, monitor=monitor, executor=executor)
+        out['direct'] = figures(direct.recording, direct.gear_events)
+        for run in ('can', 'killed'):
+            time.sleep(1.0)
+            monitor.reset()
+            tag = scratch / run
+            procs = [
+                NodeProcess(node_command('can_bridge', overrides={'side': 'controller',
+                                                                  **CAN_ARGS},
+                                         scratch_dir=tag / 'b'), log_path=tag / 'bctl.log'),
+                NodeProcess(node_command('mode_controller', params_file=rig_yaml, overrides=k,
+                                         scratch_dir=tag / 'c'), log_path=tag / 'ctl.log'),
+            ]
+            rig_bridge = NodeProcess(node_command('can_bridge', overrides={
+                'side': 'rig', **CAN_ARGS}, scratch_dir=tag / 'r'), log_path=tag / 'brig.log',
+                env=rig_env)
+            plant = NodeProcess(node_command('plant_emulator', params_file=rig_yaml, overrides={
+                **k, 'wait_for_controller': True}, scratch_dir=tag / 'p'),
+                log_path=tag / 'plant.log', env=rig_env)
+            try:
+                if run == 'can':
+                    spin_until(executor, context, procs + [plant, rig_bridge], monitor,
+                               lambda: bool(monitor.rows) and monitor.rows[-1][0]
+                               - monitor.rows[0][0] >= duration + 0.25,
+                               startup_timeout_s=30.0, timeout_s=10 * duration + 60)
+                    out['can'] = figures(monitor.recording(), list(monitor.gear_commands))
+                else:
+                    spin_until(executor, context, procs + [plant, rig_bridge], monitor,
+                               lambda: bool(monitor.gear_commands)
+                               and monitor.gear_commands[-1][1] == 0
+                               and monitor.rows[-1][0] - monitor.rows[0][0] > 3.0,
+                               startup_timeout_s=30.0, timeout_s=60)
+                    killed_at = time.time()
+                    rig_bridge.close(signal.SIGKILL)
+                    count = len(monitor.rows)
+                    end = time.monotonic() + 1.0
+                    while time.monotonic() < end:
+                        executor.spin_once(timeout_sec=0.01)
+                    last_rx = max(t for t, *_ in monitor.rows[count - 1:])
+                    out['killed'] = {
+                        'samples_after_kill': len(monitor.rows) - count,
+                        'last_stamp_after_kill_s': last_rx - killed_at,
+                        'gears_after_kill': [(t - killed_at, g)
+                                             for t, g in monitor.gear_commands if t > killed_at],
+                    }
+            finally:
+                for p in [plant, rig_bridge] + procs:
+                    p.close()
+    return out
+
+
+SCENARIOS['hil'] = hil
+
 if __name__ == '__main__':
     result = SCENARIOS[sys.argv[1]]()
     Path(sys.argv[2]).write_text(json.dumps(result), encoding='utf-8')

@@ -79,3 +79,33 @@ def test_bad_frames_are_dropped_counted_and_never_published(tmp_path: Path) -> N
     assert speeds[-1] == pytest.approx(23.0, abs=0.01)  # the valid ones after them do arrive
     for kind in ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame'):
         assert int(diag[kind]) >= 1, (kind, diag)
+
+
+def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> None:
+    """Plant and controller in two ROS domains joined only by the bus.
+
+    The gear changes are those of the direct run, each within 20 ms, and the energy figures agree
+    within 0.5% (the signals are quantized: 0.01 rad/s, 0.1 mrad, 1 mN·m).  Killing the rig
+    side's bridge mid-brake stops joint_states at once (the bridge publishes only what it
+    receives), and the controller's staleness interlock sends the derailleur to idle.
+    """
+    result = scenario('hil', tmp_path, timeout_s=300)
+    direct, can = result['direct'], result['can']
+    assert isinstance(direct, dict) and isinstance(can, dict)
+    gears_direct = [g for _, g in direct['gears']]
+    gears_can = [g for _, g in can['gears']]
+    assert gears_can == gears_direct, (direct['gears'], can['gears'])
+    # Times from the first brake command: over CAN the monitor is in the controller's domain
+    # and can join the bridge's joint_states a little after the plant starts.
+    def after_brake(gears: list[list[float]]) -> list[float]:
+        brake = next(t for t, g in gears if g == 0)
+        return [t - brake for t, g in gears if t >= brake]
+
+    for t_d, t_c in zip(after_brake(direct['gears']), after_brake(can['gears']), strict=True):
+        assert abs(t_c - t_d) <= 0.02, (direct['gears'], can['gears'])
+    for key in ('stored_j', 'released_j', 'kinetic_gain_j', 'operator_work_j'):
+        assert can[key] == pytest.approx(direct[key], rel=0.005), key
+    killed = result['killed']
+    assert isinstance(killed, dict)
+    assert killed['last_stamp_after_kill_s'] <= 0.05, killed
+    assert [g for _, g in killed['gears_after_kill']][-1:] == [1], killed
