@@ -92,17 +92,16 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     result = scenario('hil', tmp_path, timeout_s=300)
     direct, can = result['direct'], result['can']
     assert isinstance(direct, dict) and isinstance(can, dict)
-    gears_direct = [g for _, g in direct['gears']]
-    gears_can = [g for _, g in can['gears']]
-    assert gears_can == gears_direct, (direct['gears'], can['gears'])
-    # Times from the first brake command: over CAN the monitor is in the controller's domain
-    # and can join the bridge's joint_states a little after the plant starts.
-    def after_brake(gears: list[list[float]]) -> list[float]:
+    # The decisions from the first brake command on, timed from it: the start-up idle is not a
+    # decision, and over CAN the monitor (in the controller's domain) can join a little late.
+    def decisions(gears: list[list[float]]) -> list[tuple[float, int]]:
         brake = next(t for t, g in gears if g == 0)
-        return [t - brake for t, g in gears if t >= brake]
+        return [(t - brake, int(g)) for t, g in gears if t >= brake]
 
-    for t_d, t_c in zip(after_brake(direct['gears']), after_brake(can['gears']), strict=True):
-        assert abs(t_c - t_d) <= 0.02, (direct['gears'], can['gears'])
+    d_direct, d_can = decisions(direct['gears']), decisions(can['gears'])
+    assert [g for _, g in d_can] == [g for _, g in d_direct], (d_direct, d_can)
+    for (t_d, _), (t_c, _) in zip(d_direct, d_can, strict=True):
+        assert abs(t_c - t_d) <= 0.02, (d_direct, d_can)
     for key in ('stored_j', 'released_j', 'kinetic_gain_j', 'operator_work_j'):
         assert can[key] == pytest.approx(direct[key], rel=0.005), key
     killed = result['killed']

@@ -253,8 +253,11 @@ class CanBridge(Node):
         if self._time_base_ns is None:
             self._time_base_ns = self.get_clock().now().nanoseconds - sample_us * 1000
             self._wraps = 0
-        elif sample_us < self._last_sample_us:
-            self._wraps += 1
+        elif sample_us < self._last_sample_us - (1 << 31):
+            self._wraps += 1  # a real wrap; a sample slightly older than the last is not one
+        elif sample_us > self._last_sample_us + (1 << 31):
+            # a late sample from before the last wrap: stamp it there, keep the state
+            return self._time_base_ns + ((self._wraps - 1) * (1 << 32) + sample_us) * 1000
         self._last_sample_us = sample_us
         return self._time_base_ns + (self._wraps * (1 << 32) + sample_us) * 1000
 
