@@ -19,6 +19,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-can</exec_depend>
+  <!-- cantools has no rosdep key either: `pip install cantools==45.1.0`. -->
   <!-- The mcap Python library has no rosdep key: `pip install mcap==1.6.0` (see README). -->
 
   <test_depend>python3-pytest</test_depend>

@@ -108,3 +108,36 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     assert isinstance(killed, dict)
     assert killed['last_stamp_after_kill_s'] <= 0.05, killed
     assert [g for _, g in killed['gears_after_kill']][-1:] == [1], killed
+
+
+def _vcan_reason() -> str | None:
+    if not Path('/sys/class/net/vcan0').exists():
+        return ('no vcan0 here (create it with: modprobe vcan; ip link add dev vcan0 type vcan; '
+                'ip link set up vcan0)')
+    try:
+        import can
+
+        can.Bus(interface='socketcan', channel='vcan0').shutdown()
+    except Exception as err:  # noqa: BLE001 (any reason the socket cannot be opened is the skip)
+        return f'vcan0 exists but cannot be opened: {err}'
+    return None
+
+
+def test_socketcan_vcan0_round_trip() -> None:
+    """On a rig PC with vcan0: a frame the codec builds goes through the kernel and back."""
+    reason = _vcan_reason()
+    if reason:
+        pytest.skip(reason)
+    import can
+
+    from rbla_ros.can_codec import CanCodec
+
+    codec = CanCodec(ROOT / 'config' / 'rbla_rig.dbc')
+    frame = codec.encode('GearCommand', {'GearIndex': 2}, counter=7)
+    with can.Bus(interface='socketcan', channel='vcan0', receive_own_messages=True) as bus:
+        bus.set_filters([{'can_id': frame.frame_id, 'can_mask': 0x7FF, 'extended': False}])
+        bus.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,
+                             is_extended_id=False))
+        got = bus.recv(timeout=1.0)
+    assert got is not None
+    assert codec.decode(got.arbitration_id, bytes(got.data))[1]['GearIndex'] == 2
