@@ -13,6 +13,7 @@ from rbla_ros.params import (
     build_policy,
     build_rig,
     build_vehicle,
+    CAN_BRIDGE_PARAMS,
     CONTROLLER_PARAMS,
     controller_specs,
     defaults,
@@ -95,7 +96,8 @@ def test_recording_yaml_holds_the_defaults() -> None:
 def test_readme_documents_every_parameter_and_topic() -> None:
     readme = (ROOT / 'README.md').read_text(encoding='utf-8')
     documented = set(re.findall(r'^\| `([a-z0-9_.]+)` \|', readme, flags=re.M))
-    for spec in PLANT_PARAMS + CONTROLLER_PARAMS + LOGGER_PARAMS + REPLAY_PARAMS:
+    for spec in (PLANT_PARAMS + CONTROLLER_PARAMS + LOGGER_PARAMS + REPLAY_PARAMS
+                 + CAN_BRIDGE_PARAMS):
         assert spec.name in documented, f'README lacks parameter {spec.name}'
     # ... and says what the node's own descriptor says (the last column of its row).
     meanings: dict[str, set[str]] = {}  # a name can be in two tables (`topics`)
@@ -105,7 +107,7 @@ def test_readme_documents_every_parameter_and_topic() -> None:
             meanings.setdefault(cells[1].strip().strip('`'), set()).add(
                 cells[6].strip().replace('\\|', '|'))
     for spec in (PLANT_PARAMS + CONTROLLER_PARAMS + LOGGER_PARAMS + REPLAY_PARAMS
-                 + plant_specs('sedan') + controller_specs('sedan')):
+                 + CAN_BRIDGE_PARAMS + plant_specs('sedan') + controller_specs('sedan')):
         assert spec.description in meanings.get(spec.name, set()), spec.name
     for topic in ('joint_states', 'demand', 'derailleur/gear', 'derailleur/engaged',
                   'rbla/mode', '/diagnostics'):
