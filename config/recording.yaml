@@ -29,3 +29,4 @@ bag_replay:
     start_delay_s: 0.5
     regression_tolerance_s: 0.05
     answer_timeout_s: 5.0
+    report_file: ''               # regression: every decision, recorded and replayed, as CSV

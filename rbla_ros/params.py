@@ -252,6 +252,8 @@ REPLAY_PARAMS = (
           'before it is a difference', 0.0, 60.0),
     _spec('answer_timeout_s', 5.0, 's', 'lock-step bags: how long to wait for each answer',
           0.01, 600.0),
+    _spec('report_file', '', '-', "regression: also write every recorded and replayed gear "
+          "decision to this CSV (source,t_s,gear); '' for none"),
 )
 
 MODELS = ('rig', 'sedan')

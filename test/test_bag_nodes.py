@@ -411,13 +411,19 @@ def test_sample_bags_replay_with_no_difference(bag: str, params: str,
         **overrides, 'use_sim_time': True}, scratch_dir=tmp_path), log_path=tmp_path / 'c.log')
     try:
         replay = NodeProcess(node_command('bag_replay', overrides={
-            'bag': str(BAGS / bag), 'mode': 'regression'}, scratch_dir=tmp_path / 'r'),
+            'bag': str(BAGS / bag), 'mode': 'regression',
+            'report_file': str(tmp_path / 'report.csv')}, scratch_dir=tmp_path / 'r'),
             log_path=tmp_path / 'replay.log')
         code = finish(replay, 120)
     finally:
         controller.close()
     assert code == 0, replay.log() + controller.log()
     assert 'no difference' in replay.log()
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / 'report.csv', encoding='utf-8')))
+    gears = {s: [r['gear'] for r in rows if r['source'] == s] for s in ('recorded', 'replayed')}
+    assert gears['recorded'] and gears['recorded'] == gears['replayed']
 
 
 def test_regression_reports_a_changed_controller(tmp_path: Path) -> None:
@@ -427,7 +433,8 @@ def test_regression_reports_a_changed_controller(tmp_path: Path) -> None:
         log_path=tmp_path / 'c.log')
     try:
         replay = NodeProcess(node_command('bag_replay', overrides={
-            'bag': str(BAGS / 'sedan_udds_300s'), 'mode': 'regression'},
+            'bag': str(BAGS / 'sedan_udds_300s'), 'mode': 'regression',
+            'report_file': str(tmp_path / 'report.csv')},
             scratch_dir=tmp_path / 'r'), log_path=tmp_path / 'replay.log')
         code = finish(replay, 120)
     finally:
@@ -436,3 +443,13 @@ def test_regression_reports_a_changed_controller(tmp_path: Path) -> None:
     assert code == 1, log
     assert 'difference(s) in the lock-step answers' in log
     assert 't = ' in log and 'recorded gear' in log and 'replayed gear' in log
+    # The report holds every decision: one recorded and one replayed answer per stamp (3001
+    # states, 0 to 300 s every 0.1 s), and the stamps where they differ are those listed.
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / 'report.csv', encoding='utf-8')))
+    by = {s: {r['t_s']: r['gear'] for r in rows if r['source'] == s}
+          for s in ('recorded', 'replayed')}
+    assert len(by['recorded']) == len(by['replayed']) == 3001
+    differing = sum(1 for t in by['recorded'] if by['recorded'][t] != by['replayed'][t])
+    assert f'{differing} difference(s)' in log

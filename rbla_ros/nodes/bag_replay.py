@@ -7,6 +7,7 @@ controller answered (regression).
 
 from __future__ import annotations
 
+import csv
 import sys
 import threading
 import time
@@ -97,6 +98,8 @@ class BagReplay(Node):
         self.start_delay_s = float(values['start_delay_s'])  # type: ignore[arg-type]
         self.tolerance_ns = int(float(values['regression_tolerance_s']) * 1e9)  # type: ignore
         self.answer_timeout_s = float(values['answer_timeout_s'])  # type: ignore[arg-type]
+        self.report_file = str(values['report_file'])
+        self.decisions: list[tuple[str, int, int]] = []
         self.bag_error: BagError | None = None
         self._clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
         self._clock_msg = Clock()
@@ -209,9 +212,22 @@ class BagReplay(Node):
         else:
             print(f'bag_replay: {self.compared} {kind} of {self.path} compared, no difference')
         sys.stdout.flush()
+        if self.report_file:
+            self._write_report()
         if self.bag_error is not None:
             return 3
         return 1 if differences else 0
+
+    def _write_report(self) -> None:
+        """The decisions compared, recorded and replayed, as CSV rows ``source,t_s,gear``."""
+        try:
+            with open(self.report_file, 'w', newline='', encoding='utf-8') as handle:
+                out = csv.writer(handle)
+                out.writerow(['source', 't_s', 'gear'])
+                out.writerows((s, f'{t * 1e-9:.6f}', g) for s, t, g in self.decisions)
+        except OSError as err:
+            print(f'bag_replay: cannot write report_file {self.report_file}: {err.strerror}',
+                  file=sys.stderr)
 
     def _regress_lockstep(self) -> list[Difference] | None:
         self.selected |= {'/rbla/step_ack'}
@@ -262,6 +278,9 @@ class BagReplay(Node):
             self.published += 1
         self.compared = sum(1 for s in steps if s.stamp_ns in recorded)
         start = steps[0].stamp_ns if steps else 0
+        for source, gears in (('recorded', recorded), ('replayed', answers)):
+            self.decisions += [(source, s.stamp_ns - start, gears[s.stamp_ns])
+                               for s in steps if s.stamp_ns in gears]
         return compare_answers(recorded, answers, start, (s.stamp_ns for s in steps))
 
     def _regress_wall(self) -> list[Difference] | None:
@@ -303,6 +322,8 @@ class BagReplay(Node):
         with lock:
             changes = gear_changes(replayed)
         self.compared = max(len(recorded), len(changes))
+        for source, events in (('recorded', recorded), ('replayed', changes)):
+            self.decisions += [(source, t - first, gear) for t, gear in events]
         return compare_changes(recorded, changes, first, self.tolerance_ns)
 
 
