@@ -219,6 +219,8 @@ class BagTopic:
     type_hash: str = ''
     message_count: int = 0
     serialization_format: str = MESSAGE_ENCODING
+    #: The schema text, where it was read from a channel's schema record ('' otherwise).
+    definition: str = ''
 
     def to_yaml(self) -> dict[str, Any]:
         """One ``topics_with_message_count`` entry."""
@@ -562,7 +564,8 @@ def _records(file: Path, result: ReadResult) -> Iterator[Any]:
                         record.topic, schema.name if schema else '',
                         parse_qos_profiles(record.metadata.get('offered_qos_profiles', '')),
                         record.metadata.get('topic_type_hash', ''),
-                        serialization_format=record.message_encoding)
+                        serialization_format=record.message_encoding,
+                        definition=schema.data.decode() if schema else '')
                     by_name[record.topic] = topic
                     result.topics[_channel_key(file, record.id)] = topic
                 elif isinstance(record, Footer):
@@ -662,8 +665,7 @@ def recover(source: Path, output: Path | None = None) -> Recovery:
             index = indexes.get(message.topic)
             if index is None:
                 topic = next(t for t in result.topics.values() if t.name == message.topic)
-                index = writer.add_topic(topic.name, topic.type,
-                                         _definition_in(file, topic.name), topic.qos,
+                index = writer.add_topic(topic.name, topic.type, topic.definition, topic.qos,
                                          topic.type_hash)
                 indexes[message.topic] = index
             writer.write(index, message.data, message.log_time_ns, message.publish_time_ns)
@@ -677,19 +679,6 @@ def recover(source: Path, output: Path | None = None) -> Recovery:
 def _file_index(path: Path) -> tuple[int, str]:
     match = re.search(r'_(\d+)\.mcap$', path.name)
     return (int(match.group(1)) if match else -1, path.name)
-
-
-def _definition_in(file: Path, topic: str) -> str:
-    """The schema text of ``topic``'s channel in ``file`` (read again, since it is rare)."""
-    schemas: dict[int, Schema] = {}
-    result = ReadResult()
-    for record in _records(file, result):
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel) and record.topic == topic:
-            schema = schemas.get(record.schema_id)
-            return schema.data.decode() if schema else ''
-    return ''
 
 
 def embedded_metadata(file: Path) -> dict[str, Any] | None:

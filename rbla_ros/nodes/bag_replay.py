@@ -14,7 +14,6 @@ import time
 from typing import Any
 
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -30,6 +29,7 @@ from rbla_ros.nodes.common import (
     LATCHED_QOS,
     prepare_environment,
     READY,
+    shutdown,
     stamp_ns,
     STATE_QOS,
 )
@@ -346,13 +346,9 @@ def main(args: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 0
     finally:
-        # A SIGINT has rclpy's handler shut the context down while this runs, so shutting
-        # down here may find it done already (RCLError): that is the same end.  The spinning
-        # thread must be joined before the interpreter exits, or the C++ side aborts.
-        try:
-            rclpy.try_shutdown()
-        except RCLError:
-            pass
+        # The spinning thread must be joined before the interpreter exits, or the C++ side
+        # aborts.
+        shutdown()
         executor.shutdown(timeout_sec=2.0)
         if spinner is not None:
             spinner.join(timeout=2.0)

@@ -169,6 +169,18 @@ def spin(node: Node) -> None:
         executor.shutdown()
 
 
+def shutdown() -> None:
+    """Shut the default context down once, whoever comes first.
+
+    A SIGINT has rclpy's own handler shut the context down, and that can race the caller's
+    ``try_shutdown``, which then raises RCLError: the same end, not an error.
+    """
+    try:
+        rclpy.try_shutdown()
+    except RCLError:
+        pass
+
+
 def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
     """The Jazzy main() idiom, plus a clear refusal for invalid parameters.
 
@@ -197,9 +209,6 @@ def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
-        try:
-            rclpy.try_shutdown()
-        except RCLError:  # a signal's handler shut it down at the same moment: the same end
-            pass
+        shutdown()
     exit_status = getattr(node, 'exit_status', None)
     return int(exit_status()) if callable(exit_status) else 0
