@@ -49,6 +49,7 @@ setup(
             'bag_replay = rbla_ros.nodes.bag_replay:main',
             'rbla_bag = rbla_ros.bagtool:main',
             'can_bridge = rbla_ros.nodes.can_bridge:main',
+            'can_hop = rbla_ros.nodes.can_hop:main',
         ],
     },
 )

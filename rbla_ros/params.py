@@ -276,6 +276,9 @@ CAN_BRIDGE_PARAMS = (
     _spec('reconnect_max_s', 5.0, 's', 'longest wait between reopening attempts', 0.01, 600.0),
     _spec('raw_log', '', '-', "also log every frame to this file through python-can ('.log' "
           "candump, '.blf'); '' for none"),
+    _spec('heartbeat_period_s', 0.1, 's', "period of this side's heartbeat frame", 0.01, 10.0),
+    _spec('kernel_filters', True, '-', 'on socketcan, filter to the DBC IDs in the kernel (then '
+          'unknown IDs are not seen, so not counted); false: filter and count in the bridge'),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 

@@ -16,28 +16,18 @@ import sys
 from conftest import ROOT
 import pytest
 
-SETUP = ('ip link set lo up && ip link set lo multicast on && '
-         'ip route add 239.0.0.0/8 dev lo && exec {python} {script} {scenario} {out}')
-
-
-def _netns_reason() -> str | None:
-    try:
-        done = subprocess.run(['unshare', '-n', 'true'], capture_output=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired) as err:
-        return f'unshare unavailable: {err}'
-    return None if done.returncode == 0 else f'unshare -n refused: {done.stderr.decode()}'
+from rbla_ros.nodes.processes import NETNS_MARK, netns_command, netns_unavailable
 
 
 def scenario(name: str, tmp_path: Path, timeout_s: float = 120) -> dict[str, object]:
-    reason = _netns_reason()
+    reason = netns_unavailable()
     if reason:
         pytest.skip(reason)
     out = tmp_path / f'{name}.json'
-    command = SETUP.format(python=sys.executable, script=ROOT / 'test' / 'can_scenarios.py',
-                           scenario=name, out=out)
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    done = subprocess.run(['unshare', '-n', 'bash', '-c', command], capture_output=True,
-                          text=True, timeout=timeout_s, env=env)
+    command = netns_command([sys.executable, str(ROOT / 'test' / 'can_scenarios.py'), name,
+                             str(out)])
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', **{NETNS_MARK: '1'})
+    done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s, env=env)
     assert done.returncode == 0, done.stdout + done.stderr
     return json.loads(out.read_text(encoding='utf-8'))  # type: ignore[no-any-return]
 

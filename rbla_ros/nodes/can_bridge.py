@@ -5,7 +5,9 @@ frames -> derailleur/engaged, derailleur/gear -> gear-command frames (cyclic, an
 change).  ``side: rig`` is its mirror image and stands in for the rig's microcontroller, so that
 plant_emulator can sit behind a real CAN hop.
 
-Work in progress for issue 5 (branch wip/issue-5-can).
+Every received frame is checked (DLC, known ID, E2E profile 2 CRC and counter) before it is
+acted on; failures are dropped and counted per kind on /diagnostics.  Each side also sends a
+heartbeat and reports the other side's.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import can
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -43,15 +45,25 @@ from rbla_ros.nodes.common import (
 from rbla_ros.params import CAN_BRIDGE_PARAMS
 from rbla_ros.paths import config_file
 
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
 SIDES = ('controller', 'rig')
 DROP_KINDS = ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame', 'range')
+#: SocketCAN error class bit for bus-off in an error frame's ID (linux/can/error.h CAN_ERR_BUSOFF).
+CAN_ERR_BUSOFF = 0x40
+#: Heartbeat State values, as in the DBC's VAL_ table.
+STARTING, RUNNING, DEGRADED, FAULT = range(4)
+HEARTBEAT_STATES = ('starting', 'running', 'degraded', 'fault')
 
 
 class CanBridge(Node):
     """Maps topics to DBC frames and back; never acts on a frame that fails a check."""
 
-    def __init__(self) -> None:
-        super().__init__('can_bridge')
+    def __init__(self, *, context: Context | None = None, name: str = 'can_bridge',
+                 parameter_overrides: list[Parameter] | None = None) -> None:
+        super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         v = declare_all(self, CAN_BRIDGE_PARAMS)
         self._side = str(v['side'])
         if self._side not in SIDES:
@@ -71,12 +83,23 @@ class CanBridge(Node):
         self._backoff = (float(v['reconnect_min_s']),  # type: ignore[arg-type]
                          float(v['reconnect_max_s']))  # type: ignore[arg-type]
         self._raw_log_path = str(v['raw_log'])
+        self._kernel_filters = bool(v['kernel_filters'])
+        own, peer = (('ControllerHeartbeat', 'RigHeartbeat') if self._side == 'controller'
+                     else ('RigHeartbeat', 'ControllerHeartbeat'))
+        self._heartbeat_name, self._peer_heartbeat = own, peer
+        self._alive = 0
+        self._peer_state: int | None = None
+        self._peer_seen = 0.0
+        self._peer_fault = 0
+        self._drops_seen = 0
+        self._bus_off = False
         self._bus: can.BusABC | None = None
         self._bus_lock = threading.Lock()
         self._raw_log: can.Listener | None = None
+        self._log_lock = threading.Lock()  # the RX thread and the executor both log
         self._counts = {k: 0 for k in DROP_KINDS} | {
             'rx_frames': 0, 'tx_frames': 0, 'tx_errors': 0, 'reconnects': 0, 'bus_off': 0,
-            'published': 0, 'rx_timeouts': 0}
+            'published': 0, 'rx_timeouts': 0, 'peer_faults': 0}
         self._tx_counter: dict[str, int] = {}
         self._last_rx = 0.0
         self._timed_out = True
@@ -107,6 +130,8 @@ class CanBridge(Node):
         self.create_timer(self._tx_period, self._cyclic, clock=steady)
         self.create_timer(float(v['diagnostics_period_s']), self._publish_diagnostics,  # type: ignore
                           clock=steady)
+        self.create_timer(float(v['heartbeat_period_s']), self._heartbeat,  # type: ignore[arg-type]
+                          clock=steady)
         self._running = True
         self._connect()
         self._rx_thread = threading.Thread(target=self._rx_loop, name='can_rx', daemon=True)
@@ -118,10 +143,11 @@ class CanBridge(Node):
     def _connect(self) -> bool:
         try:
             bus = can.Bus(**self._bus_args)
-            if self._bus_args['interface'] == 'socketcan':
-                # Kernel filters on the DBC's IDs: other frames never wake this process.  On
-                # interfaces where filtering would be done in Python anyway, every frame is
-                # taken, so that unknown IDs and error frames are counted, not hidden.
+            if self._bus_args['interface'] == 'socketcan' and self._kernel_filters:
+                # Kernel filters on the DBC's IDs: other frames never wake this process (error
+                # frames still do; python-can asks for all of them).  On interfaces where
+                # filtering would be done in Python anyway, and with kernel_filters false,
+                # every frame is taken, so that unknown IDs are counted, not hidden.
                 bus.set_filters([{'can_id': i, 'can_mask': 0x7FF, 'extended': False}
                                  for i in self._codec.frame_ids])
         except (can.CanError, OSError, ValueError, ImportError) as err:
@@ -170,8 +196,12 @@ class CanBridge(Node):
             self._drop_bus(f'send failed: {err}')
             return
         self._counts['tx_frames'] += 1
+        self._log(message)
+
+    def _log(self, message: can.Message) -> None:
         if self._raw_log is not None:
-            self._raw_log.on_message_received(message)
+            with self._log_lock:
+                self._raw_log.on_message_received(message)
 
     def _rx_loop(self) -> None:
         delay = self._backoff[0]
@@ -194,8 +224,7 @@ class CanBridge(Node):
             if message is None:
                 self._check_timeout()
                 continue
-            if self._raw_log is not None:
-                self._raw_log.on_message_received(message)
+            self._log(message)
             self._on_frame(message)
             self._check_timeout()
 
@@ -212,8 +241,9 @@ class CanBridge(Node):
     def _on_frame(self, message: can.Message) -> None:
         if message.is_error_frame:
             self._counts['error_frame'] += 1
-            if getattr(self._bus, 'state', None) == can.BusState.ERROR:
+            if message.arbitration_id & CAN_ERR_BUSOFF:
                 self._counts['bus_off'] += 1
+                self._bus_off = True
             return
         try:
             name, values = self._codec.decode(message.arbitration_id, bytes(message.data))
@@ -223,10 +253,16 @@ class CanBridge(Node):
             self._counts[err.kind] += 1
             return
         self._counts['rx_frames'] += 1
-        expected = (STATE_FRAMES + ('GearStatus', 'RigHeartbeat') if self._side == 'controller'
-                    else ('GearCommand', 'ControllerHeartbeat'))
+        self._bus_off = False  # a frame arrived, so the controller is on the bus again
+        if name == self._peer_heartbeat:
+            self._peer_state = int(values[f'{name}_State'])
+            self._peer_seen = time.monotonic()
+            return
+        expected = (STATE_FRAMES + ('GearStatus',) if self._side == 'controller'
+                    else ('GearCommand',))
         if name not in expected:
             return
+        # Only frames that carry data keep the link alive: a heartbeat alone is not a sample.
         self._last_rx = time.monotonic()
         self._timed_out = False
         if name in STATE_FRAMES:
@@ -234,6 +270,10 @@ class CanBridge(Node):
             if state is not None:
                 self._publish_state(state)
         elif name == 'GearStatus':
+            if values['Fault'] and not self._peer_fault:
+                self._counts['peer_faults'] += 1
+            self._peer_fault = int(values['Fault'])
+            self._shifting = int(values['Shifting'])
             engaged = int(values['EngagedGear'])
             if engaged != self._engaged:
                 self._engaged = engaged
@@ -289,8 +329,27 @@ class CanBridge(Node):
             self._send_status()
 
     def _send_status(self) -> None:
+        # The rig's view: a shift is under way while the engaged gear is not the commanded one;
+        # a fault while no valid command has arrived for the RX timeout.
         if self._engaged is not None:
-            self._send('GearStatus', {'EngagedGear': self._engaged, 'Shifting': 0, 'Fault': 0})
+            shifting = int(self._gear is not None and self._gear != self._engaged)
+            self._send('GearStatus', {'EngagedGear': self._engaged, 'Shifting': shifting,
+                                      'Fault': int(self._gear is not None and self._timed_out)})
+
+    def _own_state(self) -> int:
+        if self._bus_off:
+            return FAULT
+        if self._last_rx == 0.0:
+            return STARTING
+        dropped = sum(self._counts[k] for k in DROP_KINDS)
+        degraded = self._timed_out or dropped != self._drops_seen
+        self._drops_seen = dropped
+        return DEGRADED if degraded else RUNNING
+
+    def _heartbeat(self) -> None:
+        self._send(self._heartbeat_name, {f'{self._heartbeat_name}_Alive': self._alive,
+                                          f'{self._heartbeat_name}_State': self._own_state()})
+        self._alive = (self._alive + 1) % 256
 
     def _on_demand(self, msg: Float64) -> None:
         self._demand = float(msg.data)
@@ -336,14 +395,26 @@ class CanBridge(Node):
 
     def _publish_diagnostics(self) -> None:
         dropped = sum(self._counts[k] for k in DROP_KINDS)
+        peer_age = time.monotonic() - self._peer_seen if self._peer_seen else None
         if self._bus is None or self._timed_out:
             level, text = DiagnosticStatus.ERROR, (self._error or
                                                   f'nothing received for {self._rx_timeout} s')
+        elif self._bus_off:
+            level, text = DiagnosticStatus.ERROR, 'bus-off'
+        elif self._peer_fault or self._peer_state == FAULT:
+            level, text = DiagnosticStatus.WARN, 'the other side reports a fault'
         elif dropped or self._counts['bus_off']:
             level, text = DiagnosticStatus.WARN, f'{dropped} frames dropped'
         else:
             level, text = DiagnosticStatus.OK, 'ok'
-        self._diag_pub.publish(status(self, level, text, dict(self._counts)))
+        values: dict[str, object] = dict(self._counts)
+        values['peer_heartbeat'] = ('never' if self._peer_state is None
+                                    else HEARTBEAT_STATES[self._peer_state])
+        values['peer_heartbeat_age_s'] = 'never' if peer_age is None else f'{peer_age:.3f}'
+        if self._side == 'controller':
+            values['rig_shifting'] = self._shifting
+            values['rig_fault'] = self._peer_fault
+        self._diag_pub.publish(status(self, level, text, values))
 
     def destroy_node(self) -> None:
         """Stop the receive thread and close the bus and the raw log."""
@@ -352,7 +423,8 @@ class CanBridge(Node):
             self._rx_thread.join(timeout=1.0)
         self._drop_bus('closed')
         if self._raw_log is not None:
-            self._raw_log.stop()
+            with self._log_lock:
+                self._raw_log.stop()
         super().destroy_node()
 
 

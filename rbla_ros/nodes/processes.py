@@ -17,6 +17,7 @@ EXECUTABLES = {
     'mcap_logger': 'rbla_ros.nodes.mcap_logger',
     'bag_replay': 'rbla_ros.nodes.bag_replay',
     'can_bridge': 'rbla_ros.nodes.can_bridge',
+    'can_hop': 'rbla_ros.nodes.can_hop',
 }
 
 
@@ -109,3 +110,31 @@ class NodeProcess:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+#: Set in the environment of a command that ``netns_command`` wraps.
+NETNS_MARK = 'RBLA_IN_NETNS'
+#: Inside the new namespace: loopback up, with multicast (DDS and udp_multicast CAN need it).
+NETNS_SETUP = ('ip link set lo up && ip link set lo multicast on && '
+               'ip route add 239.0.0.0/8 dev lo && exec "$@"')
+
+
+def netns_command(argv: list[str]) -> list[str]:
+    """``argv`` run in a network namespace of its own, with multicast on its loopback.
+
+    ROS-ON-PIP.md: CAN between processes (udp_multicast) goes only through a namespace that
+    the caller makes, so that no frame reaches the machine's network.  ``unshare -n`` needs
+    root (or CAP_SYS_ADMIN); the caller sets ``NETNS_MARK`` in the environment.
+    """
+    return ['unshare', '-n', 'bash', '-c', NETNS_SETUP, 'bash', *argv]
+
+
+def netns_unavailable() -> str | None:
+    """Why ``netns_command`` cannot work here, or None if it can."""
+    try:
+        done = subprocess.run(['unshare', '-n', 'true'], capture_output=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        return f'unshare unavailable: {err}'
+    if done.returncode:
+        return f'unshare -n refused: {done.stderr.decode(errors="replace").strip()}'
+    return None

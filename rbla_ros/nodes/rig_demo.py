@@ -4,6 +4,13 @@ For each spring, ``plant_emulator`` and ``mode_controller`` run as separate proc
 is cranked in the brake gear until the controller stops at the spring limit, held in idle, then
 let go in the launch gear until the spring is empty.  A monitor node records joint_states and the
 gear topics; the demo prints the energy summary and writes the Fig. 10 plot.
+
+With ``--can MODE`` the plant and the controller are in two ROS domains and only a CAN bus joins
+them (the HIL topology): ``plant_emulator`` + ``can_bridge side:=rig`` on one domain,
+``mode_controller`` + ``can_bridge side:=controller`` (and the monitor and logger) on the other.
+MODE is ``virtual`` (both bridge sides in one ``can_hop`` process on a python-can virtual bus),
+``udp_multicast`` (two bridge processes; the demo re-runs itself in a network namespace of its
+own) or ``socketcan`` (two bridge processes on ``--can-channel``, vcan0 by default, on a rig PC).
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ import argparse
 from dataclasses import dataclass
 import os
 from pathlib import Path
+import subprocess
 import sys
 import time
 
@@ -22,7 +30,15 @@ from rbla_ros.analysis import brake_torque_line, RigRecording, RigSummary, summa
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import prepare_environment
 from rbla_ros.nodes.monitor import monitor_session, RigMonitor, spin_until
-from rbla_ros.nodes.processes import new_bag_path, node_command, NodeProcess
+from rbla_ros.nodes.processes import (
+    EXECUTABLES,
+    NETNS_MARK,
+    netns_command,
+    netns_unavailable,
+    new_bag_path,
+    node_command,
+    NodeProcess,
+)
 from rbla_ros.params import build_profile, build_rig, load_params_file, PLANT_PARAMS
 from rbla_ros.paths import config_file
 
@@ -30,6 +46,38 @@ from rbla_ros.paths import config_file
 PAPER_SPRINGS = (0.36, 0.72, 1.44)
 #: Seconds allowed for discovery and start-up before the profile must be running.
 STARTUP_TIMEOUT_S = 30.0
+#: --can modes, and the default channel of each.
+CAN_MODES = {'virtual': 'rbla_can_hop', 'udp_multicast': '239.74.163.2', 'socketcan': 'vcan0'}
+
+
+@dataclass(frozen=True)
+class CanHop:
+    """The CAN hop between the plant's ROS domain and the controller's."""
+
+    mode: str
+    channel: str
+    rig_domain: int
+
+    @staticmethod
+    def for_here(mode: str, channel: str | None) -> CanHop:
+        """The hop with the rig on the domain after this process's ROS_DOMAIN_ID."""
+        here = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+        return CanHop(mode, channel or CAN_MODES[mode], (here + 1) % 100)
+
+    def processes(self, out_dir: Path, tag: str) -> list[NodeProcess]:
+        """The bridge processes: one can_hop, or a can_bridge for each side."""
+        here = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+        if self.mode == 'virtual':
+            argv = [sys.executable, '-m', EXECUTABLES['can_hop'], '--rig-domain',
+                    str(self.rig_domain), '--controller-domain', str(here),
+                    '--channel', self.channel]
+            return [NodeProcess(argv, log_path=out_dir / f'{tag}_can_hop.log')]
+        bus = {'interface': self.mode, 'channel': self.channel}
+        return [NodeProcess(node_command('can_bridge', overrides={'side': side, **bus},
+                                         scratch_dir=out_dir / tag / side),
+                            log_path=out_dir / f'{tag}_can_bridge_{side}.log', env=env)
+                for side, env in (('controller', None),
+                                  ('rig', {'ROS_DOMAIN_ID': str(self.rig_domain)}))]
 
 
 @dataclass(frozen=True)
@@ -49,10 +97,13 @@ class SpringRun:
 
 def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
                context: Context, monitor: RigMonitor, executor: SingleThreadedExecutor,
-               extra: dict[str, object] | None = None, bag: Path | None = None) -> SpringRun:
+               extra: dict[str, object] | None = None, bag: Path | None = None,
+               hop: CanHop | None = None) -> SpringRun:
     """Run the brake-hold-launch profile once with one spring and analyse it.
 
     With ``bag``, an ``mcap_logger`` records the whole run there (started first, stopped last).
+    With ``hop``, the plant is on the hop's rig domain and only the CAN bridges join it to the
+    controller; the monitor and the logger see what the controller sees.
 
     Raises:
         RuntimeError: if a node fails to start or exits early, with its log.
@@ -80,6 +131,7 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     logger = (None if bag is None else NodeProcess(
         node_command('mcap_logger', overrides={'output': str(bag)}, scratch_dir=out_dir / tag),
         log_path=out_dir / f'{tag}_mcap_logger.log'))
+    bridges = [] if hop is None else hop.processes(out_dir, tag)
     controller = NodeProcess(node_command('mode_controller', params_file=params_file,
                                           overrides=overrides, scratch_dir=out_dir / tag),
                              log_path=out_dir / f'{tag}_mode_controller.log')
@@ -88,21 +140,25 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     heard = time.monotonic() + STARTUP_TIMEOUT_S
     while not monitor.gear_commands and time.monotonic() < heard and controller.alive():
         executor.spin_once(timeout_sec=0.05)
+    # Its joint_states readers: the controller, the monitor and the logger; over CAN only the
+    # rig-side bridge, which is all the plant's domain holds.
+    readers = 1 if hop is not None else 2 if bag is None else 3
     plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
                                      overrides={**overrides, 'wait_for_controller': True,
-                                                # the controller, the monitor, the logger
-                                                'start_subscribers': 2 if bag is None else 3},
+                                                'start_subscribers': readers},
                                      scratch_dir=out_dir / tag),
-                        log_path=out_dir / f'{tag}_plant_emulator.log')
+                        log_path=out_dir / f'{tag}_plant_emulator.log',
+                        env=None if hop is None else {'ROS_DOMAIN_ID': str(hop.rig_domain)})
+    nodes = [controller, plant] + bridges
     try:
-        spin_until(executor, context, [controller, plant], monitor,
+        spin_until(executor, context, nodes, monitor,
                    lambda: monitor.rows[-1][0] - monitor.rows[0][0] >= duration + 0.25,
                    startup_timeout_s=STARTUP_TIMEOUT_S, timeout_s=10 * duration + 60)
     finally:
-        codes = (plant.close(), controller.close(), logger.close() if logger else 0)
+        codes = tuple(p.close() for p in nodes) + (logger.close() if logger else 0,)
     if any(codes):
-        raise RuntimeError(f'a node exited with {codes}:\n{plant.log()}\n{controller.log()}'
-                           + (f'\n{logger.log()}' if logger else ''))
+        raise RuntimeError(f'a node exited with {codes}:\n'
+                           + '\n'.join(p.log() for p in nodes + ([logger] if logger else [])))
     rec = monitor.recording()
     g = config.transmission.spring_rate(config.transmission.brake_gear)
     return SpringRun(stiffness, config.drag_torque_nm, summarize(rec, config),
@@ -145,8 +201,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--out', default='out/rig_demo', help='output folder for logs and plot')
     parser.add_argument('--no-bag', action='store_true',
                         help='do not record the runs (default: one bag per spring in OUT/bags)')
+    parser.add_argument('--can', choices=sorted(CAN_MODES), default=None,
+                        help='HIL topology: plant and controller on two ROS domains, joined '
+                             'only by CAN of this kind (default: a direct topic link)')
+    parser.add_argument('--can-channel', default=None,
+                        help='CAN channel (defaults: ' + ', '.join(
+                            f'{m} {c}' for m, c in CAN_MODES.items()) + ')')
     args = parser.parse_args(argv)
     prepare_environment()
+    if args.can == 'udp_multicast' and os.environ.get(NETNS_MARK) != '1':
+        # udp_multicast between processes only inside a namespace of our own (ROS-ON-PIP.md).
+        reason = netns_unavailable()
+        if reason:
+            print(f'rig_demo: --can udp_multicast needs a network namespace: {reason}; '
+                  'use --can virtual', file=sys.stderr)
+            return 2
+        again = sys.argv[1:] if argv is None else argv
+        command = netns_command([sys.executable, '-m', 'rbla_ros.nodes.rig_demo', *again])
+        print('rig_demo: re-running in a new network namespace for udp_multicast', flush=True)
+        return subprocess.run(command, env=dict(os.environ, **{NETNS_MARK: '1'})).returncode
+    hop = None if args.can is None else CanHop.for_here(args.can, args.can_channel)
     try:
         params_file = args.params_file or str(config_file('rig.yaml'))
         springs = [float(k) for k in args.springs.split(',') if k.strip()]
@@ -157,6 +231,9 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f'rig_demo: params {params_file}, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, '
           f'discovery {os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
+    if hop is not None:
+        print(f'rig_demo: over CAN ({hop.mode}, channel {hop.channel}): plant on '
+              f'ROS_DOMAIN_ID={hop.rig_domain}, no direct topic link to the controller')
     runs = []
     try:
         with monitor_session('rig_monitor') as (context, monitor, executor):
@@ -165,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
                 t0 = time.time()
                 bag = None if args.no_bag else new_bag_path(out / 'bags', f'rig_k{k:g}')
                 run = run_spring(k, params_file=params_file, out_dir=out, context=context,
-                                 monitor=monitor, executor=executor, bag=bag)
+                                 monitor=monitor, executor=executor, bag=bag, hop=hop)
                 # Times from the plant's first sample (t = 0 of the run; the plant waits for
                 # the monitor, so the monitor has it).
                 print_run(run, float(run.recording.t_s[0]) if len(run.recording.t_s) else t0)
