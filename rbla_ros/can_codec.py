@@ -81,6 +81,10 @@ class CanCodec:
         """Every identifier the DBC describes (the receive filters)."""
         return sorted(self.by_id)
 
+    def sent_by(self, node: str) -> set[int]:
+        """The identifiers of the frames that DBC node ``node`` transmits."""
+        return {m.frame_id for m in self.db.messages if node in m.senders}
+
     def protected(self, name: str) -> bool:
         """True if ``name`` carries an E2E CRC and counter."""
         return name in self.data_ids
@@ -212,3 +216,49 @@ class StateAssembler:
 def encode_state(codec: CanCodec, state: RigState, counter: int) -> list[Frame]:
     """The four frames of one sample, all with ``counter``."""
     return [codec.encode(name, values, counter) for name, values in state.signals().items()]
+
+
+class SampleClock:
+    """The rig's 32-bit microsecond sample time (RigStateD.SampleTimeUs) on the receiver's clock.
+
+    A sample is stamped with its own sample time (unwrapped: the step from the last sample is
+    taken modulo 2^32, so the wrap every 71.6 min is seamless) plus an offset between the two
+    clocks.  The offset is the smallest ``arrival - sample time`` seen: the sample that came
+    through fastest, so one delayed by a busy bus or host does not shift the stamps of the
+    ones after it.  It may rise by ``drift_ppm`` of elapsed time, which follows a rig clock
+    that runs slow.  A step of more than ``max_step_us`` either way is not a step of a running
+    rig (it restarted, or its clock was set) and starts afresh, as does ``reset()`` after an RX
+    timeout.
+    """
+
+    WRAP = 1 << 32
+
+    def __init__(self, max_step_us: int, drift_ppm: float = 200.0) -> None:
+        self.max_step_us = max_step_us
+        self.drift = drift_ppm * 1e-6
+        self._last_raw: int | None = None
+        self._unwrapped_us = 0
+        self._offset_ns = 0
+        self.reanchors = 0
+
+    def reset(self) -> None:
+        """Forget the rig's clock: the next sample starts afresh."""
+        self._last_raw = None
+
+    def stamp_ns(self, sample_us: int, now_ns: int) -> int:
+        """The stamp, in ns on the receiver's clock, of the sample taken at ``sample_us``."""
+        if self._last_raw is not None:
+            step = (sample_us - self._last_raw) % self.WRAP
+            if step >= self.WRAP // 2:
+                step -= self.WRAP  # an older sample than the last
+            if abs(step) <= self.max_step_us:
+                sample_ns = (self._unwrapped_us + step) * 1000
+                if step > 0:
+                    self._last_raw, self._unwrapped_us = sample_us, self._unwrapped_us + step
+                    self._offset_ns += round(step * 1000 * self.drift)
+                self._offset_ns = min(self._offset_ns, now_ns - sample_ns)
+                return sample_ns + self._offset_ns
+            self.reanchors += 1
+        self._last_raw, self._unwrapped_us = sample_us, sample_us
+        self._offset_ns = now_ns - sample_us * 1000
+        return now_ns

@@ -36,9 +36,14 @@ def listener() -> dict[str, object]:
 
     db = cantools.database.load_file(str(ROOT / 'config' / 'rbla_rig.dbc'))
     bus = can.Bus(**CAN_ARGS)
+    # Received in a thread from the start: a socket left unread for the whole run overflows.
+    reader = can.BufferedReader()
+    notifier = can.Notifier(bus, [reader])
     scratch = Path(tempfile.mkdtemp())
-    bridge = NodeProcess(node_command('can_bridge', overrides={'side': 'rig', **CAN_ARGS},
-                                      scratch_dir=scratch), log_path=scratch / 'bridge.log')
+    raw_log = scratch / 'raw.log'
+    bridge = NodeProcess(node_command('can_bridge', overrides={
+        'side': 'rig', 'raw_log': str(raw_log), 'heartbeat_period_s': 0.05, **CAN_ARGS},
+        scratch_dir=scratch), log_path=scratch / 'bridge.log')
     rclpy.init()
     node = Node('can_source')
     js = node.create_publisher(JointState, 'joint_states', STATE_QOS)
@@ -62,21 +67,26 @@ def listener() -> dict[str, object]:
         sent.append([0.1 * i, 0.05 * i, 0.3 * i, -0.01 * i, 0.02 * i, 1.5 * i, 0.01 * i])
         time.sleep(0.005)
     got: dict[str, list[dict[str, float]]] = {}
-    end = time.monotonic() + 2.0
-    while time.monotonic() < end:
-        frame = bus.recv(timeout=0.1)
-        if frame is None:
-            continue
+    frames: list[list[object]] = []
+    time.sleep(1.0)
+    code = bridge.close()  # stopped first, so the listener has heard all that it logged
+    time.sleep(0.3)
+    notifier.stop()
+    while (frame := reader.get_message(timeout=0.0)) is not None:
+        frames.append([frame.arbitration_id, frame.data.hex()])
         try:
             message = db.get_message_by_frame_id(frame.arbitration_id)
         except KeyError:
             continue
         got.setdefault(message.name, []).append(
-            {k: float(v) for k, v in message.decode(frame.data).items()})
-    bridge.close()
+            {k: float(v) for k, v in message.decode(frame.data, decode_choices=False).items()})
     bus.shutdown()
     rclpy.try_shutdown()
-    return {'sent': sent, 'got': got, 'log': bridge.log()}
+    # The bridge's raw log, read back with python-can's own candump reader.
+    logged = [[m.arbitration_id, m.data.hex()] for m in can.LogReader(str(raw_log))]
+    return {'sent': sent, 'got': got, 'frames': frames, 'logged': logged,
+            'raw_log_head': raw_log.read_text(encoding='utf-8').splitlines()[:3],
+            'exit_code': code, 'log': bridge.log()}
 
 
 SCENARIOS = {'listener': listener}
@@ -231,6 +241,98 @@ def hil() -> dict[str, object]:
 
 
 SCENARIOS['hil'] = hil
+
+
+def reconnect() -> dict[str, object]:
+    """Two controller-side bridges: one on a SocketCAN interface that does not exist, one on
+    udp_multicast whose loopback is taken down for a second while samples flow, then brought up."""
+    import subprocess
+    import threading
+
+    import can
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    import yaml
+
+    from rbla_ros.can_codec import CanCodec, encode_state, RigState
+    from rbla_ros.nodes.common import STATE_QOS
+    from rbla_ros.nodes.processes import node_command, NodeProcess
+
+    codec = CanCodec(ROOT / 'config' / 'rbla_rig.dbc')
+    scratch = Path(tempfile.mkdtemp())
+    common = {'side': 'controller', 'reconnect_min_s': 0.05, 'reconnect_max_s': 0.4,
+              'heartbeat_period_s': 0.02, 'rx_timeout_s': 0.2, 'diagnostics_period_s': 0.1}
+    procs = []
+    for name, bus_args in (('can_bridge_nosuch', {'interface': 'socketcan',
+                                                  'channel': 'nosuch0'}),
+                           ('can_bridge_udp', CAN_ARGS)):
+        params = scratch / f'{name}.yaml'
+        params.write_text(yaml.safe_dump({'/**': {'ros__parameters': {**common, **bus_args}}}),
+                          encoding='utf-8')
+        argv = node_command('can_bridge') + ['--params-file', str(params),
+                                             '-r', f'__node:={name}']
+        procs.append(NodeProcess(argv, log_path=scratch / f'{name}.log'))
+    rclpy.init()
+    node = Node('can_reconnect_probe')
+    stamps: list[float] = []
+    diag: dict[str, list[tuple[float, int, str, dict[str, str]]]] = {}
+    node.create_subscription(JointState, 'joint_states',
+                             lambda m: stamps.append(time.monotonic()), STATE_QOS)
+
+    def on_diag(m: DiagnosticArray) -> None:
+        for s in m.status:
+            diag.setdefault(s.name.rsplit('/', 1)[-1], []).append(
+                (time.monotonic(), int.from_bytes(s.level, 'little'), s.message,
+                 {kv.key: kv.value for kv in s.values}))
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    bus = can.Bus(**CAN_ARGS)
+    running = True
+
+    def feed() -> None:
+        counter = 0
+        while running:
+            state = RigState(1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, counter * 5000)
+            for f in encode_state(codec, state, counter % 16):
+                try:
+                    bus.send(can.Message(arbitration_id=f.frame_id, data=f.data,
+                                         is_extended_id=False))
+                except (can.CanError, OSError):
+                    pass  # the loopback is down: the bridge is what is under test
+            counter += 1
+            time.sleep(0.005)
+
+    def spin(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.02)
+
+    feeder = threading.Thread(target=feed, daemon=True)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and len(diag) < 2:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    feeder.start()
+    spin(1.5)
+    down_at = time.monotonic()
+    subprocess.run(['ip', 'link', 'set', 'lo', 'down'], check=True)
+    spin(1.0)
+    up_at = time.monotonic()
+    subprocess.run('ip link set lo up && ip link set lo multicast on && '
+                   'ip route add 239.0.0.0/8 dev lo', shell=True, check=True)
+    spin(2.5)
+    running = False
+    feeder.join()
+    alive = [p.alive() for p in procs]
+    codes = [p.close() for p in procs]
+    bus.shutdown()
+    rclpy.try_shutdown()
+    return {'down_at': down_at, 'up_at': up_at, 'stamps': stamps, 'diag': diag, 'alive': alive,
+            'codes': codes, 'log': '\n'.join(p.log() for p in procs)}
+
+
+SCENARIOS['reconnect'] = reconnect
 
 if __name__ == '__main__':
     result = SCENARIOS[sys.argv[1]]()

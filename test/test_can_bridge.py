@@ -32,10 +32,17 @@ def scenario(name: str, tmp_path: Path, timeout_s: float = 120) -> dict[str, obj
     return json.loads(out.read_text(encoding='utf-8'))  # type: ignore[no-any-return]
 
 
-def test_independent_listener_decodes_the_bridge_frames(tmp_path: Path) -> None:
+@pytest.fixture(scope='module')
+def listener_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """One rig-side bridge run, heard by an independent listener (two tests read it)."""
+    return scenario('listener', tmp_path_factory.mktemp('listener'))
+
+
+def test_independent_listener_decodes_the_bridge_frames(
+        listener_run: dict[str, object]) -> None:
     """A plain python-can receiver with cantools and the project's DBC sees what was published:
     every state sample (A to D, one counter), the demand, and the engaged gear."""
-    result = scenario('listener', tmp_path)
+    result = listener_run
     got = result['got']
     assert isinstance(got, dict)
     sent = result['sent']
@@ -55,6 +62,28 @@ def test_independent_listener_decodes_the_bridge_frames(tmp_path: Path) -> None:
         assert d[i]['SampleTimeUs'] == (100 * 1_000_000 + i * 1000) % (1 << 32)
         assert a[i]['RigStateA_Counter'] == d[i]['RigStateD_Counter'] == i % 16
     assert {s['EngagedGear'] for s in got.get('GearStatus', [])} == {2.0}
+    # Heartbeats every 50 ms, Alive counting up by one; State stays 'starting' (0): no
+    # controller is on this bus, so no gear command ever arrived.
+    beats = got.get('RigHeartbeat', [])
+    assert len(beats) >= 10
+    alive = [int(b['RigHeartbeat_Alive']) for b in beats]
+    assert all((b - a) % 256 == 1 for a, b in zip(alive, alive[1:])), alive
+    assert {b['RigHeartbeat_State'] for b in beats} == {0.0}
+
+
+def test_raw_log_is_the_bus_traffic_in_candump_format(listener_run: dict[str, object]) -> None:
+    """The bridge's raw_log (candump .log through python-can's Logger), read back with
+    python-can's LogReader, holds exactly the frames the independent listener heard, in order,
+    each once (udp_multicast loops a sender's frames back; they are not logged again)."""
+    result = listener_run
+    assert result['exit_code'] == 0, result['log']
+    frames, logged = result['frames'], result['logged']
+    assert isinstance(frames, list) and len(frames) > 200
+    assert logged == frames
+    head = result['raw_log_head']
+    assert isinstance(head, list)
+    # candump -l: "(seconds.micro) interface ID#DATA", and T for a transmitted frame.
+    assert head[0].startswith('(') and ' 701#' in head[0] and head[0].endswith(' T'), head
 
 
 def test_bad_frames_are_dropped_counted_and_never_published(tmp_path: Path) -> None:
@@ -98,6 +127,33 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     assert isinstance(killed, dict)
     assert killed['last_stamp_after_kill_s'] <= 0.05, killed
     assert [g for _, g in killed['gears_after_kill']][-1:] == [1], killed
+
+
+def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -> None:
+    """A SocketCAN channel that does not exist: the bridge stays up, reports ERROR with the
+    reason and keeps retrying.  A bus that fails mid-run (the namespace's loopback taken down for
+    1 s while samples flow): nothing is published while it is down, the bridge reopens the bus
+    within the backoff (0.05 s doubling to 0.4 s) once it is back, and samples flow again."""
+    result = scenario('reconnect', tmp_path)
+    assert result['alive'] == [True, True] and result['codes'] == [0, 0], result['log']
+    diag = result['diag']
+    assert isinstance(diag, dict)
+    nosuch = diag['can_bridge_nosuch']
+    assert all(level == 2 and 'cannot open' in text and 'nosuch0' in text
+               for _, level, text, _ in nosuch[2:])
+    assert int(nosuch[-1][3]['connect_failures']) >= 5  # retried, with backoff
+    assert int(nosuch[-1][3]['published']) == 0
+    down, up = result['down_at'], result['up_at']
+    assert isinstance(down, float) and isinstance(up, float)
+    stamps = result['stamps']
+    assert isinstance(stamps, list)
+    assert not [t for t in stamps if down + 0.05 < t < up]  # nothing while the bus is down
+    after = [t - up for t in stamps if t > up]
+    assert after and after[0] < 1.0 and len(after) > 100, after[:3]
+    udp = diag['can_bridge_udp']
+    assert any(level == 2 for t, level, _, _ in udp if down < t < up)
+    last = udp[-1][3]
+    assert int(last['reconnects']) >= 1 and udp[-1][1] == 0, udp[-1]
 
 
 def _vcan_reason() -> str | None:

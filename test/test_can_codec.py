@@ -18,6 +18,7 @@ from rbla_ros.can_codec import (
     encode_state,
     FrameError,
     RigState,
+    SampleClock,
     StateAssembler,
 )
 
@@ -39,7 +40,19 @@ def codec() -> CanCodec:
 
 
 def test_every_signal_round_trips_within_one_scale_step(codec: CanCodec) -> None:
+    """encode -> python-can virtual bus -> decode, for every signal of every frame: the
+    minimum, the maximum and 48 random values each, back within one scale step."""
+    import can
+
     rng = random.Random(7)
+    with can.Bus(interface='virtual', channel='round_trip') as tx, \
+            can.Bus(interface='virtual', channel='round_trip') as rx:
+        _round_trips(codec, rng, tx, rx)
+
+
+def _round_trips(codec: CanCodec, rng: random.Random, tx: object, rx: object) -> None:
+    import can
+
     for message in codec.db.messages:
         for trial in range(50):
             values = {}
@@ -50,7 +63,11 @@ def test_every_signal_round_trips_within_one_scale_step(codec: CanCodec) -> None
                 values[signal.name] = (low if trial == 0 else high if trial == 1
                                        else rng.uniform(low, high))
             frame = codec.encode(message.name, values, counter=trial % 16)
-            name, decoded = codec.decode(frame.frame_id, frame.data)
+            tx.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,  # type: ignore
+                                is_extended_id=False))
+            got = rx.recv(timeout=1.0)  # type: ignore[attr-defined]
+            assert got is not None and got.arbitration_id == frame.frame_id
+            name, decoded = codec.decode(got.arbitration_id, bytes(got.data))
             assert name == message.name
             for signal in message.signals:
                 if signal.name in values:
@@ -126,3 +143,38 @@ def test_state_frames_assemble_into_one_sample(codec: CanCodec) -> None:
     assert got.spring_torque == pytest.approx(238.91, abs=0.01)
     assert got.handle_torque == pytest.approx(15.59, abs=1e-3)
     assert got.demand == pytest.approx(-2.0) and got.sample_time_us == 5  # wrapped at 2^32
+
+
+def test_sample_clock_wraps_late_samples_and_jumps() -> None:
+    """Stamps follow the rig's clock: +1 ms per 1000 us, across the 2^32 us wrap; an older
+    sample lands before the last; a 10 s jump (beyond the 50 ms limit) re-anchors on now.
+    drift_ppm 0 here, so the offset only ever falls."""
+    clock = SampleClock(max_step_us=50_000, drift_ppm=0.0)
+    now = 5_000_000_000
+    assert clock.stamp_ns(4_000, now) == now  # first: the receiver's time
+    assert clock.stamp_ns(5_000, now + 1_000_007) == now + 1_000_000  # arrived 7 ns later
+    wrap = SampleClock(max_step_us=50_000, drift_ppm=0.0)
+    wrap.stamp_ns((1 << 32) - 500, now)
+    assert wrap.stamp_ns(500, now + 1_000_000) == now + 1_000_000  # 1000 us across the wrap
+    assert wrap.stamp_ns((1 << 32) - 1500, now + 1_000_000) == now - 1_000_000  # late, older
+    assert wrap.stamp_ns(1_500, now + 2_000_000) == now + 2_000_000  # the late one moved nothing
+    assert wrap.stamp_ns(1_500 + 10_000_000, now + 99) == now + 99  # a jump: re-anchored
+    assert wrap.reanchors == 1
+    wrap.reset()
+    assert wrap.stamp_ns(1_501 + 10_000_000, now + 123) == now + 123
+
+
+def test_sample_clock_takes_the_fastest_arrival_as_the_offset() -> None:
+    """Samples every 1 ms with transport delays 0.4, 30 (a stall), 0.2 and 0.5 ms.  The first
+    fixes offset = now - t at 0.4 ms latency; the stalled one must not move it (stamp = its
+    sample time + 0.4 ms); the 0.2 ms one lowers it to 0.2 ms, which then holds.  With 200 ppm
+    drift allowance the offset may also rise 0.2 us per 1 ms step: derived stamps below."""
+    base = 10_000_000_000
+    clock = SampleClock(max_step_us=50_000, drift_ppm=200.0)
+    delays_ns = (400_000, 30_000_000, 200_000, 500_000)
+    stamps = [clock.stamp_ns(1000 * i, base + 1_000_000 * i + d)
+              for i, d in enumerate(delays_ns)]
+    assert stamps[0] == base + 400_000
+    assert stamps[1] == base + 1_000_000 + 400_000 + 200  # the stall ignored; +0.2 us drift
+    assert stamps[2] == base + 2_000_000 + 200_000  # the faster one wins
+    assert stamps[3] == base + 3_000_000 + 200_000 + 200

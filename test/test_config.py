@@ -93,6 +93,16 @@ def test_recording_yaml_holds_the_defaults() -> None:
         assert load_params_file(path, node, tuple(listed)) == defaults(tuple(listed))
 
 
+def test_can_bridge_yaml_lists_every_parameter_at_its_default() -> None:
+    """config/can_bridge.yaml names each can_bridge parameter once, at its default."""
+    import yaml
+
+    doc = yaml.safe_load((ROOT / 'config' / 'can_bridge.yaml').read_text(encoding='utf-8'))
+    listed = doc['can_bridge']['ros__parameters']
+    assert set(listed) == {s.name for s in CAN_BRIDGE_PARAMS}
+    assert listed == defaults(CAN_BRIDGE_PARAMS)
+
+
 def test_readme_documents_every_parameter_and_topic() -> None:
     readme = (ROOT / 'README.md').read_text(encoding='utf-8')
     documented = set(re.findall(r'^\| `([a-z0-9_.]+)` \|', readme, flags=re.M))

@@ -30,6 +30,7 @@ from rbla_ros.can_codec import (
     encode_state,
     FrameError,
     RigState,
+    SampleClock,
     STATE_FRAMES,
     StateAssembler,
 )
@@ -87,11 +88,15 @@ class CanBridge(Node):
         own, peer = (('ControllerHeartbeat', 'RigHeartbeat') if self._side == 'controller'
                      else ('RigHeartbeat', 'ControllerHeartbeat'))
         self._heartbeat_name, self._peer_heartbeat = own, peer
+        # Frames this side sends.  A bus that loops them back (udp_multicast does) must not
+        # feed them to this side's own checks, or log them twice.
+        self._own_ids = self._codec.sent_by('CONTROLLER' if self._side == 'controller' else 'RIG')
         self._alive = 0
         self._peer_state: int | None = None
         self._peer_seen = 0.0
         self._peer_fault = 0
         self._drops_seen = 0
+        self._reported: dict[str, int] = {}
         self._bus_off = False
         self._bus: can.BusABC | None = None
         self._bus_lock = threading.Lock()
@@ -99,7 +104,8 @@ class CanBridge(Node):
         self._log_lock = threading.Lock()  # the RX thread and the executor both log
         self._counts = {k: 0 for k in DROP_KINDS} | {
             'rx_frames': 0, 'tx_frames': 0, 'tx_errors': 0, 'reconnects': 0, 'bus_off': 0,
-            'published': 0, 'rx_timeouts': 0, 'peer_faults': 0}
+            'published': 0, 'rx_timeouts': 0, 'peer_faults': 0, 'echoes': 0,
+            'connect_failures': 0, 'clock_reanchors': 0}
         self._tx_counter: dict[str, int] = {}
         self._last_rx = 0.0
         self._timed_out = True
@@ -110,9 +116,8 @@ class CanBridge(Node):
         self._shifting = 0
         self._demand = 0.0
         self._last_demand: float | None = None
-        self._time_base_ns: int | None = None
-        self._last_sample_us = 0
-        self._wraps = 0
+        # Rig sample time -> this node's clock; a step beyond the RX timeout re-anchors.
+        self._sample_clock = SampleClock(int(self._rx_timeout * 1e6))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         if self._side == 'controller':
@@ -133,7 +138,8 @@ class CanBridge(Node):
         self.create_timer(float(v['heartbeat_period_s']), self._heartbeat,  # type: ignore[arg-type]
                           clock=steady)
         self._running = True
-        self._connect()
+        if not self._connect():
+            self.get_logger().warning(f'{self._error}; retrying with backoff')
         self._rx_thread = threading.Thread(target=self._rx_loop, name='can_rx', daemon=True)
         self._rx_thread.start()
         self.get_logger().info(f'can bridge, side {self._side}, {self._bus_args}, DBC {dbc}')
@@ -152,6 +158,7 @@ class CanBridge(Node):
                                  for i in self._codec.frame_ids])
         except (can.CanError, OSError, ValueError, ImportError) as err:
             self._error = f'cannot open {self._bus_args}: {err}'
+            self._counts['connect_failures'] += 1
             return False
         if self._raw_log_path and self._raw_log is None:
             self._raw_log = can.Logger(self._raw_log_path)
@@ -170,6 +177,8 @@ class CanBridge(Node):
                 pass  # it is being replaced because it failed
         self._error = why
         self._counters.reset()
+        if self._running:
+            self.get_logger().warning(f'{why}; reconnecting with backoff')
 
     def _send(self, name: str, values: dict[str, float]) -> None:
         counter = self._tx_counter.get(name, 0)
@@ -183,7 +192,9 @@ class CanBridge(Node):
         self._send_frame(frame.frame_id, frame.data)
 
     def _send_frame(self, frame_id: int, data: bytes) -> None:
-        message = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+        message = can.Message(timestamp=time.time(), arbitration_id=frame_id, data=data,
+                              is_extended_id=False, is_rx=False,
+                              channel=self._bus_args['channel'])
         with self._bus_lock:
             bus = self._bus
         if bus is None:
@@ -209,20 +220,26 @@ class CanBridge(Node):
             with self._bus_lock:
                 bus = self._bus
             if bus is None:
+                self._check_timeout()
                 time.sleep(delay)
                 if self._connect():
                     self._counts['reconnects'] += 1
                     delay = self._backoff[0]
+                    self.get_logger().info(f'bus open again: {self._bus_args}')
                 else:
                     delay = min(2 * delay, self._backoff[1])
                 continue
             try:
                 message = bus.recv(timeout=0.01)
             except (can.CanError, OSError) as err:
-                self._drop_bus(f'receive failed: {err}')
+                if bus is self._bus:  # not one that a failed send has just closed
+                    self._drop_bus(f'receive failed: {err}')
                 continue
             if message is None:
                 self._check_timeout()
+                continue
+            if message.arbitration_id in self._own_ids and not message.is_error_frame:
+                self._counts['echoes'] += 1
                 continue
             self._log(message)
             self._on_frame(message)
@@ -234,7 +251,7 @@ class CanBridge(Node):
             self._counts['rx_timeouts'] += 1
             self._assembler = StateAssembler()
             self._counters.reset()
-            self._time_base_ns = None
+            self._sample_clock.reset()
 
     # -- frames -> topics ---------------------------------------------------------------------
 
@@ -284,26 +301,9 @@ class CanBridge(Node):
                 self._gear = gear
                 self._gear_pub.publish(UInt8(data=gear))
 
-    def _sample_stamp_ns(self, sample_us: int) -> int:
-        """The rig's 32-bit microsecond sample time on this node's clock.
-
-        The offset is fixed by the first sample after a start or a timeout; wraps of the
-        32-bit counter (every 71.6 min) are unwrapped.
-        """
-        if self._time_base_ns is None:
-            self._time_base_ns = self.get_clock().now().nanoseconds - sample_us * 1000
-            self._wraps = 0
-        elif sample_us < self._last_sample_us - (1 << 31):
-            self._wraps += 1  # a real wrap; a sample slightly older than the last is not one
-        elif sample_us > self._last_sample_us + (1 << 31):
-            # a late sample from before the last wrap: stamp it there, keep the state
-            return self._time_base_ns + ((self._wraps - 1) * (1 << 32) + sample_us) * 1000
-        self._last_sample_us = sample_us
-        return self._time_base_ns + (self._wraps * (1 << 32) + sample_us) * 1000
-
     def _publish_state(self, s: RigState) -> None:
         js = self._js
-        stamp = self._sample_stamp_ns(s.sample_time_us)
+        stamp = self._sample_clock.stamp_ns(s.sample_time_us, self.get_clock().now().nanoseconds)
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
         js.position = [s.axle_angle, s.spring_angle, s.axle_angle]
         js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed]
@@ -407,6 +407,13 @@ class CanBridge(Node):
             level, text = DiagnosticStatus.WARN, f'{dropped} frames dropped'
         else:
             level, text = DiagnosticStatus.OK, 'ok'
+        self._counts['clock_reanchors'] = self._sample_clock.reanchors
+        new = {k: self._counts[k] - self._reported.get(k, 0) for k in DROP_KINDS + ('rx_timeouts',)}
+        if any(new.values()):
+            self.get_logger().warning(
+                'dropped since the last report: ' + ', '.join(f'{n} {k}' for k, n in new.items() if n)
+                + (f' (last error: {self._error})' if self._error else ''))
+            self._reported = dict(self._counts)
         values: dict[str, object] = dict(self._counts)
         values['peer_heartbeat'] = ('never' if self._peer_state is None
                                     else HEARTBEAT_STATES[self._peer_state])
