@@ -188,6 +188,19 @@ def hil() -> dict[str, object]:
                 'gears': [(t - t0, g) for t, g in gears], 'samples': len(rec.t_s)}  # type: ignore
 
     with monitor_session('hil_monitor') as (context, monitor, executor):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        # On a failure the bridge's and the controller's last statuses go into the error.
+        statuses: dict[str, str] = {}
+        monitor.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.update(
+            {s.name: f'{s.message} {[(kv.key, kv.value) for kv in s.values]}'
+             for s in m.status}), 10)
+
+        def explain(err: RuntimeError) -> RuntimeError:
+            tail = [round(r[0], 4) for r in monitor.rows[-5:]]
+            return RuntimeError(f'{err}\nmonitor: {len(monitor.rows)} rows, first stamp '
+                                f'{monitor.rows[0][0] if monitor.rows else None}, last {tail}, '
+                                f'now {time.time():.3f}\nstatuses: {statuses}')
         direct = run_spring(0.72, params_file=rig_yaml, out_dir=scratch / 'direct',
                             context=context, monitor=monitor, executor=executor)
         out['direct'] = figures(direct.recording, direct.gear_events)
@@ -210,10 +223,13 @@ def hil() -> dict[str, object]:
                 log_path=tag / 'plant.log', env=rig_env)
             try:
                 if run == 'can':
-                    spin_until(executor, context, procs + [plant, rig_bridge], monitor,
-                               lambda: bool(monitor.rows) and monitor.rows[-1][0]
-                               - monitor.rows[0][0] >= duration + 0.25,
-                               startup_timeout_s=30.0, timeout_s=10 * duration + 60)
+                    try:
+                        spin_until(executor, context, procs + [plant, rig_bridge], monitor,
+                                   lambda: bool(monitor.rows) and monitor.rows[-1][0]
+                                   - monitor.rows[0][0] >= duration + 0.25,
+                                   startup_timeout_s=30.0, timeout_s=3 * duration + 30)
+                    except RuntimeError as err:
+                        raise explain(err) from err
                     out['can'] = figures(monitor.recording(), list(monitor.gear_commands))
                 else:
                     spin_until(executor, context, procs + [plant, rig_bridge], monitor,

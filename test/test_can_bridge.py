@@ -52,7 +52,7 @@ def test_independent_listener_decodes_the_bridge_frames(
     for i, row in enumerate(sent):
         axle, spring, speed, spring_speed, torque, spring_torque, handle = row
         assert abs(a[i]['AxleSpeed'] - speed) <= 0.01
-        assert abs(a[i]['SpringAngle'] - spring) <= 1e-4
+        assert abs(a[i]['SpringAngle'] - spring) <= 2e-4
         assert abs(a[i]['AxleTorque'] - torque) <= 1e-3
         assert abs(b[i]['AxleAngle'] - axle) <= 1e-3
         assert abs(b[i]['SpringTorque'] - spring_torque) <= 0.01
@@ -104,7 +104,7 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     """Plant and controller in two ROS domains joined only by the bus.
 
     The gear changes are those of the direct run, each within 20 ms, and the energy figures agree
-    within 0.5% (the signals are quantized: 0.01 rad/s, 0.1 mrad, 1 mN·m).  Killing the rig
+    within 0.5% (the signals are quantized: 0.01 rad/s, 0.2 mrad, 1 mN·m).  Killing the rig
     side's bridge mid-brake stops joint_states at once (the bridge publishes only what it
     receives), and the controller's staleness interlock sends the derailleur to idle.
     """

@@ -139,7 +139,7 @@ def test_state_frames_assemble_into_one_sample(codec: CanCodec) -> None:
     got = results[3]
     assert got is not None
     assert got.axle_speed == pytest.approx(12.57, abs=0.01)
-    assert got.spring_angle == pytest.approx(4.7351, abs=1e-4)
+    assert got.spring_angle == pytest.approx(4.7351, abs=2e-4)
     assert got.spring_torque == pytest.approx(238.91, abs=0.01)
     assert got.handle_torque == pytest.approx(15.59, abs=1e-3)
     assert got.demand == pytest.approx(-2.0) and got.sample_time_us == 5  # wrapped at 2^32

@@ -279,9 +279,11 @@ class CanBridge(Node):
                     else ('GearCommand',))
         if name not in expected:
             return
-        # Only frames that carry data keep the link alive: a heartbeat alone is not a sample.
-        self._last_rx = time.monotonic()
-        self._timed_out = False
+        # Only the frames this side exists for keep the link alive: rig state on the controller
+        # side, gear commands on the rig side.  A heartbeat or a gear status alone is no sample.
+        if name != 'GearStatus':
+            self._last_rx = time.monotonic()
+            self._timed_out = False
         if name in STATE_FRAMES:
             state = self._assembler.add(name, values)
             if state is not None:
