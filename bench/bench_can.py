@@ -325,8 +325,9 @@ def summary(results: dict[str, dict[str, object]]) -> None:
                 ok = [r for r in rows if r['who'] == who and r[lost] == 0]
                 best = max(ok, key=lambda r: r['fps']) if ok else None
                 at_target = next(r for r in rows if r['who'] == who and r['fps'] == 7407)
-                print(f'  {kind:13s} {direction:15s} {who:15s}: 0 loss up to '
-                      f'{best["fps"] if best else "none"} frames/s; at 7407: lost {at_target[lost]}, '
+                top = best['fps'] if best else 'none'
+                print(f'  {kind:13s} {direction:15s} {who:15s}: 0 loss up to {top} frames/s; '
+                      f'at 7407: lost {at_target[lost]}, '
                       f'CPU {at_target["cpu_us_per_frame"]:.1f} us/frame')
             lat = out[direction + '_latency']
             assert isinstance(lat, list)
@@ -342,7 +343,7 @@ def main() -> int:
         result = run_kind(sys.argv[2], seconds)
         Path(sys.argv[3]).write_text(json.dumps(result), encoding='utf-8')
         return 0
-    from rbla_ros.nodes.processes import NETNS_MARK, netns_command, netns_unavailable
+    from rbla_ros.nodes.processes import netns_command, NETNS_MARK, netns_unavailable
 
     print(f'can_bridge vs bare python-can, {seconds:g} s per rate', flush=True)
     results: dict[str, dict[str, object]] = {}

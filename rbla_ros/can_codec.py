@@ -223,19 +223,22 @@ class SampleClock:
 
     A sample is stamped with its own sample time (unwrapped: the step from the last sample is
     taken modulo 2^32, so the wrap every 71.6 min is seamless) plus an offset between the two
-    clocks.  The offset is the smallest ``arrival - sample time`` seen: the sample that came
-    through fastest, so one delayed by a busy bus or host does not shift the stamps of the
-    ones after it.  It may rise by ``drift_ppm`` of elapsed time, which follows a rig clock
-    that runs slow.  A step of more than ``max_step_us`` either way is not a step of a running
-    rig (it restarted, or its clock was set) and starts afresh, as does ``reset()`` after an RX
-    timeout.
+    clocks.  The offset tends to the smallest ``arrival - sample time`` seen: the sample that
+    came through fastest, so one delayed by a busy bus or host does not shift the stamps of
+    the ones after it.  It moves there by at most ``slew`` of each sample step, so the stamp
+    intervals stay within that fraction of the rig's own (a consumer that judges lost samples
+    from stamp intervals is not misled), and it may rise by ``drift_ppm`` of elapsed time,
+    which follows a rig clock that runs slow.  A step of more than ``max_step_us`` either way
+    is not a step of a running rig (it restarted, or its clock was set) and starts afresh, as
+    does ``reset()`` after an RX timeout.
     """
 
     WRAP = 1 << 32
 
-    def __init__(self, max_step_us: int, drift_ppm: float = 200.0) -> None:
+    def __init__(self, max_step_us: int, drift_ppm: float = 200.0, slew: float = 0.1) -> None:
         self.max_step_us = max_step_us
         self.drift = drift_ppm * 1e-6
+        self.slew = slew
         self._last_raw: int | None = None
         self._unwrapped_us = 0
         self._offset_ns = 0
@@ -256,7 +259,9 @@ class SampleClock:
                 if step > 0:
                     self._last_raw, self._unwrapped_us = sample_us, self._unwrapped_us + step
                     self._offset_ns += round(step * 1000 * self.drift)
-                self._offset_ns = min(self._offset_ns, now_ns - sample_ns)
+                    excess = self._offset_ns - (now_ns - sample_ns)
+                    if excess > 0:
+                        self._offset_ns -= min(excess, round(step * 1000 * self.slew))
                 return sample_ns + self._offset_ns
             self.reanchors += 1
         self._last_raw, self._unwrapped_us = sample_us, sample_us

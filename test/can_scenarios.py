@@ -180,12 +180,14 @@ def hil() -> dict[str, object]:
     scratch = Path(tempfile.mkdtemp())
     out: dict[str, object] = {}
 
-    def figures(rec: object, gears: list[tuple[float, int]]) -> dict[str, object]:
+    def figures(rec: object, gears: list[tuple[float, int]],
+                engaged: list[tuple[float, int]]) -> dict[str, object]:
         s = summarize(rec, config)  # type: ignore[arg-type]
         t0 = float(rec.t_s[0])  # type: ignore[attr-defined]
         return {'stored_j': s.stored_j, 'released_j': s.released_j,
                 'kinetic_gain_j': s.kinetic_gain_j, 'operator_work_j': s.operator_work_brake_j,
-                'gears': [(t - t0, g) for t, g in gears], 'samples': len(rec.t_s)}  # type: ignore
+                'gears': [(t - t0, g) for t, g in gears],
+                'engaged': [(t - t0, g) for t, g in engaged], 'samples': len(rec.t_s)}  # type: ignore
 
     with monitor_session('hil_monitor') as (context, monitor, executor):
         from diagnostic_msgs.msg import DiagnosticArray
@@ -203,7 +205,7 @@ def hil() -> dict[str, object]:
                                 f'now {time.time():.3f}\nstatuses: {statuses}')
         direct = run_spring(0.72, params_file=rig_yaml, out_dir=scratch / 'direct',
                             context=context, monitor=monitor, executor=executor)
-        out['direct'] = figures(direct.recording, direct.gear_events)
+        out['direct'] = figures(direct.recording, direct.gear_events, direct.engaged_events)
         for run in ('can', 'killed'):
             time.sleep(1.0)
             monitor.reset()
@@ -230,7 +232,9 @@ def hil() -> dict[str, object]:
                                    startup_timeout_s=30.0, timeout_s=3 * duration + 30)
                     except RuntimeError as err:
                         raise explain(err) from err
-                    out['can'] = figures(monitor.recording(), list(monitor.gear_commands))
+                    out['can'] = figures(monitor.recording(), list(monitor.gear_commands),
+                                         list(monitor.engaged))
+                    out['can']['statuses'] = dict(statuses)  # type: ignore[index]
                 else:
                     spin_until(executor, context, procs + [plant, rig_bridge], monitor,
                                lambda: bool(monitor.gear_commands)

@@ -16,7 +16,7 @@ import sys
 from conftest import ROOT
 import pytest
 
-from rbla_ros.nodes.processes import NETNS_MARK, netns_command, netns_unavailable
+from rbla_ros.nodes.processes import netns_command, NETNS_MARK, netns_unavailable
 
 
 def scenario(name: str, tmp_path: Path, timeout_s: float = 120) -> dict[str, object]:
@@ -67,7 +67,7 @@ def test_independent_listener_decodes_the_bridge_frames(
     beats = got.get('RigHeartbeat', [])
     assert len(beats) >= 10
     alive = [int(b['RigHeartbeat_Alive']) for b in beats]
-    assert all((b - a) % 256 == 1 for a, b in zip(alive, alive[1:])), alive
+    assert all((b - a) % 256 == 1 for a, b in zip(alive, alive[1:], strict=False)), alive
     assert {b['RigHeartbeat_State'] for b in beats} == {0.0}
 
 
@@ -111,15 +111,20 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     result = scenario('hil', tmp_path, timeout_s=300)
     direct, can = result['direct'], result['can']
     assert isinstance(direct, dict) and isinstance(can, dict)
-    # The decisions from the first brake command on, timed from it: the start-up idle is not a
-    # decision, and over CAN the monitor (in the controller's domain) can join a little late.
-    def decisions(gears: list[list[float]]) -> list[tuple[float, int]]:
-        brake = next(t for t, g in gears if g == 0)
-        return [(t - brake, int(g)) for t, g in gears if t >= brake]
+    # The decisions from the first brake command on (the start-up idle is not a decision).
+    # They are timed from the brake gear's engagement, not from its command: the shift takes
+    # half an axle turn of chain travel from wherever the axle is when the command lands, so a
+    # command a millisecond later can engage tens of milliseconds later, and every later
+    # decision moves with it (the README's "Same decisions over CAN" has the figures).
+    def decisions(fig: dict[str, list[list[float]]]) -> list[tuple[float, int]]:
+        command = next(t for t, g in fig['gears'] if g == 0)
+        engaged = next((t for t, g in fig['engaged'] if g == 0 and t >= command), None)
+        assert engaged is not None, fig
+        return [(t - engaged, int(g)) for t, g in fig['gears'] if t >= command]
 
-    d_direct, d_can = decisions(direct['gears']), decisions(can['gears'])
-    assert [g for _, g in d_can] == [g for _, g in d_direct], (d_direct, d_can)
-    for (t_d, _), (t_c, _) in zip(d_direct, d_can, strict=True):
+    d_direct, d_can = decisions(direct), decisions(can)  # type: ignore[arg-type]
+    assert [g for _, g in d_can] == [g for _, g in d_direct], (d_direct, d_can, can['statuses'])
+    for (t_d, _), (t_c, _) in zip(d_direct[1:], d_can[1:], strict=True):
         assert abs(t_c - t_d) <= 0.02, (d_direct, d_can)
     for key in ('stored_j', 'released_j', 'kinetic_gain_j', 'operator_work_j'):
         assert can[key] == pytest.approx(direct[key], rel=0.005), key

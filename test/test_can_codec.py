@@ -164,17 +164,20 @@ def test_sample_clock_wraps_late_samples_and_jumps() -> None:
     assert wrap.stamp_ns(1_501 + 10_000_000, now + 123) == now + 123
 
 
-def test_sample_clock_takes_the_fastest_arrival_as_the_offset() -> None:
-    """Samples every 1 ms with transport delays 0.4, 30 (a stall), 0.2 and 0.5 ms.  The first
-    fixes offset = now - t at 0.4 ms latency; the stalled one must not move it (stamp = its
-    sample time + 0.4 ms); the 0.2 ms one lowers it to 0.2 ms, which then holds.  With 200 ppm
-    drift allowance the offset may also rise 0.2 us per 1 ms step: derived stamps below."""
+def test_sample_clock_slews_to_the_fastest_arrival() -> None:
+    """Samples every 1 ms; the first arrives 2.5 ms late, the rest 0.2 ms late, and one in
+    the middle is stalled by 30 ms.  The offset starts at 2.5 ms and falls by at most 10% of a
+    step (0.1 ms) per sample, less the 200 ppm drift allowance (+0.2 us per step): 0.0998 ms a
+    sample, so after 23 samples it is at the floor, 0.2 ms.  The stall moves nothing.  Every
+    stamp interval is within 1 ms - 0.0998 ms and 1 ms + 0.2 us."""
     base = 10_000_000_000
-    clock = SampleClock(max_step_us=50_000, drift_ppm=200.0)
-    delays_ns = (400_000, 30_000_000, 200_000, 500_000)
-    stamps = [clock.stamp_ns(1000 * i, base + 1_000_000 * i + d)
-              for i, d in enumerate(delays_ns)]
-    assert stamps[0] == base + 400_000
-    assert stamps[1] == base + 1_000_000 + 400_000 + 200  # the stall ignored; +0.2 us drift
-    assert stamps[2] == base + 2_000_000 + 200_000  # the faster one wins
-    assert stamps[3] == base + 3_000_000 + 200_000 + 200
+    clock = SampleClock(max_step_us=50_000, drift_ppm=200.0, slew=0.1)
+    delays = [2_500_000] + [200_000] * 39
+    delays[30] = 30_000_000
+    stamps = [clock.stamp_ns(1000 * i, base + 1_000_000 * i + d) for i, d in enumerate(delays)]
+    assert stamps[0] == base + 2_500_000
+    assert stamps[1] == base + 1_000_000 + 2_500_000 + 200 - 100_000
+    assert stamps[24] - (base + 24_000_000) == 200_000  # 2.3 ms / 0.0998 ms = 23.05 steps
+    assert stamps[31] - (base + 31_000_000) == 200_000  # the stalled one moved nothing
+    gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    assert min(gaps) >= 1_000_000 - 99_800 and max(gaps) <= 1_000_200

@@ -97,6 +97,8 @@ class CanBridge(Node):
         self._peer_fault = 0
         self._drops_seen = 0
         self._reported: dict[str, int] = {}
+        self._last_sample_ns = 0  # monotonic time of the last sample bridged, either way
+        self._max_gap_ns = 0
         self._bus_off = False
         self._bus: can.BusABC | None = None
         self._bus_lock = threading.Lock()
@@ -303,15 +305,23 @@ class CanBridge(Node):
                 self._gear = gear
                 self._gear_pub.publish(UInt8(data=gear))
 
+    def _sample_bridged(self) -> None:
+        now = time.monotonic_ns()
+        if self._last_sample_ns and not self._timed_out:
+            self._max_gap_ns = max(self._max_gap_ns, now - self._last_sample_ns)
+        self._last_sample_ns = now
+
     def _publish_state(self, s: RigState) -> None:
         js = self._js
-        stamp = self._sample_clock.stamp_ns(s.sample_time_us, self.get_clock().now().nanoseconds)
+        now_ns = self.get_clock().now().nanoseconds
+        stamp = self._sample_clock.stamp_ns(s.sample_time_us, now_ns)
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
         js.position = [s.axle_angle, s.spring_angle, s.axle_angle]
         js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed]
         js.effort = [s.axle_torque, s.spring_torque, s.handle_torque]
         self._js_pub.publish(js)
         self._counts['published'] += 1
+        self._sample_bridged()
         if s.demand != self._last_demand:
             self._last_demand = s.demand
             self._demand_pub.publish(Float64(data=s.demand))
@@ -385,6 +395,7 @@ class CanBridge(Node):
         self._tx_counter['RigState'] = (counter + 1) % 16
         for frame in frames:
             self._send_frame(frame.frame_id, frame.data)
+        self._sample_bridged()
 
     def _cyclic(self) -> None:
         if self._side == 'controller':
@@ -410,16 +421,19 @@ class CanBridge(Node):
         else:
             level, text = DiagnosticStatus.OK, 'ok'
         self._counts['clock_reanchors'] = self._sample_clock.reanchors
-        new = {k: self._counts[k] - self._reported.get(k, 0) for k in DROP_KINDS + ('rx_timeouts',)}
+        new = {k: self._counts[k] - self._reported.get(k, 0)
+               for k in DROP_KINDS + ('rx_timeouts',)}
         if any(new.values()):
             self.get_logger().warning(
-                'dropped since the last report: ' + ', '.join(f'{n} {k}' for k, n in new.items() if n)
+                'dropped since the last report: '
+                + ', '.join(f'{n} {k}' for k, n in new.items() if n)
                 + (f' (last error: {self._error})' if self._error else ''))
             self._reported = dict(self._counts)
         values: dict[str, object] = dict(self._counts)
         values['peer_heartbeat'] = ('never' if self._peer_state is None
                                     else HEARTBEAT_STATES[self._peer_state])
         values['peer_heartbeat_age_s'] = 'never' if peer_age is None else f'{peer_age:.3f}'
+        values['max_sample_gap_ms'] = f'{self._max_gap_ns * 1e-6:.2f}'
         if self._side == 'controller':
             values['rig_shifting'] = self._shifting
             values['rig_fault'] = self._peer_fault

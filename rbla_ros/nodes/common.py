@@ -13,7 +13,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -145,6 +145,10 @@ def status(node: Node, level: bytes, message: str,
     return msg
 
 
+#: rclpy's error when a taken message cannot be converted to its Python type.
+UNCONVERTIBLE = 'Unable to convert call argument'
+
+
 def spin(node: Node) -> None:
     """Spin ``node`` until shutdown, on the executor the node asks for.
 
@@ -156,15 +160,29 @@ def spin(node: Node) -> None:
     ``lockstep_timeout_s`` and the controller answers it again.  The controller, whose safety
     rests on its watchdog and its answers, always keeps the default executor.  EventsExecutor's
     ``spin()`` does not return control here, so it is driven by ``spin_once``.
+
+    A received message that rclpy cannot convert to Python (rclpy then raises RuntimeError
+    "Unable to convert call argument '0'" out of the executor) is dropped with an error in the
+    log, instead of taking the node down: the controller was seen to die of it twice in some
+    thirty runs on this machine, with no faulty publisher found.  Its watchdog covers the gap.
     """
-    if not getattr(node, 'events_executor', False):
-        rclpy.spin(node)
-        return
-    executor = EventsExecutor(context=node.context)
+    executor: Any
+    if getattr(node, 'events_executor', False):
+        executor = EventsExecutor(context=node.context)
+    else:
+        executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
+    dropped = 0
     try:
         while node.context.ok():
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RuntimeError as err:
+                if UNCONVERTIBLE not in str(err):
+                    raise
+                dropped += 1
+                node.get_logger().error(f'dropped a received message that rclpy could not '
+                                        f'convert ({dropped} so far): {err}')
     finally:
         executor.shutdown()
 

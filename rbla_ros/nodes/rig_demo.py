@@ -32,8 +32,8 @@ from rbla_ros.nodes.common import prepare_environment
 from rbla_ros.nodes.monitor import monitor_session, RigMonitor, spin_until
 from rbla_ros.nodes.processes import (
     EXECUTABLES,
-    NETNS_MARK,
     netns_command,
+    NETNS_MARK,
     netns_unavailable,
     new_bag_path,
     node_command,
