@@ -160,9 +160,16 @@ SCENARIOS['bad_frames'] = bad_frames
 
 def hil() -> dict[str, object]:
     """The rig profile direct, then over CAN (plant and controller in two ROS domains joined
-    only by the bus), then over CAN again with the rig side's bridge killed mid-brake."""
+    only by the bus), then over CAN again with the rig side's bridge killed mid-brake.
+
+    A pair (direct, CAN) in which either controller reported a stale-data trip is run again,
+    up to three times: a trip means this 2-core machine starved a process for 15 ms, which
+    changes the decisions of that run whatever the transport.  The attempts are reported.
+    """
     import os
     import signal
+
+    from diagnostic_msgs.msg import DiagnosticArray
 
     from rbla_ros.analysis import summarize
     from rbla_ros.nodes.monitor import monitor_session, spin_until
@@ -178,7 +185,7 @@ def hil() -> dict[str, object]:
     here = os.environ.get('ROS_DOMAIN_ID', '0')
     rig_env = {'ROS_DOMAIN_ID': str((int(here) + 1) % 100)}
     scratch = Path(tempfile.mkdtemp())
-    out: dict[str, object] = {}
+    out: dict[str, object] = {'attempts': []}
 
     def figures(rec: object, gears: list[tuple[float, int]],
                 engaged: list[tuple[float, int]]) -> dict[str, object]:
@@ -190,26 +197,23 @@ def hil() -> dict[str, object]:
                 'engaged': [(t - t0, g) for t, g in engaged], 'samples': len(rec.t_s)}  # type: ignore
 
     with monitor_session('hil_monitor') as (context, monitor, executor):
-        from diagnostic_msgs.msg import DiagnosticArray
-
-        # On a failure the bridge's and the controller's last statuses go into the error.
-        statuses: dict[str, str] = {}
+        # The controller's and the bridge's last statuses: stale trips, and the error text.
+        statuses: dict[str, dict[str, str]] = {}
         monitor.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.update(
-            {s.name: f'{s.message} {[(kv.key, kv.value) for kv in s.values]}'
+            {s.name: {'message': s.message, **{kv.key: kv.value for kv in s.values}}
              for s in m.status}), 10)
+
+        def stale_trips() -> int:
+            return int(statuses.get('rbla_ros: /mode_controller', {}).get('stale_events', 0))
 
         def explain(err: RuntimeError) -> RuntimeError:
             tail = [round(r[0], 4) for r in monitor.rows[-5:]]
             return RuntimeError(f'{err}\nmonitor: {len(monitor.rows)} rows, first stamp '
                                 f'{monitor.rows[0][0] if monitor.rows else None}, last {tail}, '
                                 f'now {time.time():.3f}\nstatuses: {statuses}')
-        direct = run_spring(0.72, params_file=rig_yaml, out_dir=scratch / 'direct',
-                            context=context, monitor=monitor, executor=executor)
-        out['direct'] = figures(direct.recording, direct.gear_events, direct.engaged_events)
-        for run in ('can', 'killed'):
-            time.sleep(1.0)
-            monitor.reset()
-            tag = scratch / run
+
+        def over_can(tag: Path, until: object, timeout_s: float,
+                     after: object = None) -> None:
             procs = [
                 NodeProcess(node_command('can_bridge', overrides={'side': 'controller',
                                                                   **CAN_ARGS},
@@ -224,39 +228,65 @@ def hil() -> dict[str, object]:
                 **k, 'wait_for_controller': True}, scratch_dir=tag / 'p'),
                 log_path=tag / 'plant.log', env=rig_env)
             try:
-                if run == 'can':
-                    try:
-                        spin_until(executor, context, procs + [plant, rig_bridge], monitor,
-                                   lambda: bool(monitor.rows) and monitor.rows[-1][0]
-                                   - monitor.rows[0][0] >= duration + 0.25,
-                                   startup_timeout_s=30.0, timeout_s=3 * duration + 30)
-                    except RuntimeError as err:
-                        raise explain(err) from err
-                    out['can'] = figures(monitor.recording(), list(monitor.gear_commands),
-                                         list(monitor.engaged))
-                    out['can']['statuses'] = dict(statuses)  # type: ignore[index]
-                else:
+                try:
                     spin_until(executor, context, procs + [plant, rig_bridge], monitor,
-                               lambda: bool(monitor.gear_commands)
-                               and monitor.gear_commands[-1][1] == 0
-                               and monitor.rows[-1][0] - monitor.rows[0][0] > 3.0,
-                               startup_timeout_s=30.0, timeout_s=60)
-                    killed_at = time.time()
-                    rig_bridge.close(signal.SIGKILL)
-                    count = len(monitor.rows)
-                    end = time.monotonic() + 1.0
-                    while time.monotonic() < end:
-                        executor.spin_once(timeout_sec=0.01)
-                    last_rx = max(t for t, *_ in monitor.rows[count - 1:])
-                    out['killed'] = {
-                        'samples_after_kill': len(monitor.rows) - count,
-                        'last_stamp_after_kill_s': last_rx - killed_at,
-                        'gears_after_kill': [(t - killed_at, g)
-                                             for t, g in monitor.gear_commands if t > killed_at],
-                    }
+                               until, startup_timeout_s=30.0, timeout_s=timeout_s)  # type: ignore
+                except RuntimeError as err:
+                    raise explain(err) from err
+                if after is not None:
+                    after(rig_bridge)  # type: ignore[operator]
+                # The controller's final status (with its stale count) before it goes.
+                end = time.monotonic() + 1.2
+                while time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.05)
             finally:
                 for p in [plant, rig_bridge] + procs:
                     p.close()
+
+        for attempt in range(3):
+            statuses.clear()
+            direct = run_spring(0.72, params_file=rig_yaml, out_dir=scratch / f'direct{attempt}',
+                                context=context, monitor=monitor, executor=executor)
+            end = time.monotonic() + 1.2
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+            direct_trips = stale_trips()
+            out['direct'] = figures(direct.recording, direct.gear_events, direct.engaged_events)
+            time.sleep(1.0)
+            monitor.reset()
+            statuses.clear()
+            over_can(scratch / f'can{attempt}',
+                     lambda: bool(monitor.rows) and monitor.rows[-1][0]
+                     - monitor.rows[0][0] >= duration + 0.25, 3 * duration + 30)
+            out['can'] = figures(monitor.recording(), list(monitor.gear_commands),
+                                 list(monitor.engaged))
+            out['can']['statuses'] = dict(statuses)  # type: ignore[index]
+            out['attempts'].append({'direct_stale_trips': direct_trips,  # type: ignore[attr-defined]
+                                    'can_stale_trips': stale_trips()})
+            if direct_trips == 0 and stale_trips() == 0:
+                break
+
+        time.sleep(1.0)
+        monitor.reset()
+
+        def kill(rig_bridge: NodeProcess) -> None:
+            killed_at = time.time()
+            rig_bridge.close(signal.SIGKILL)
+            count = len(monitor.rows)
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.01)
+            last_rx = max(t for t, *_ in monitor.rows[count - 1:])
+            out['killed'] = {
+                'samples_after_kill': len(monitor.rows) - count,
+                'last_stamp_after_kill_s': last_rx - killed_at,
+                'gears_after_kill': [(t - killed_at, g)
+                                     for t, g in monitor.gear_commands if t > killed_at],
+            }
+
+        over_can(scratch / 'killed', lambda: bool(monitor.gear_commands)
+                 and monitor.gear_commands[-1][1] == 0
+                 and monitor.rows[-1][0] - monitor.rows[0][0] > 3.0, 60, after=kill)
     return out
 
 

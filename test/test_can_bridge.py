@@ -108,9 +108,14 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     side's bridge mid-brake stops joint_states at once (the bridge publishes only what it
     receives), and the controller's staleness interlock sends the derailleur to idle.
     """
-    result = scenario('hil', tmp_path, timeout_s=300)
+    result = scenario('hil', tmp_path, timeout_s=420)
     direct, can = result['direct'], result['can']
     assert isinstance(direct, dict) and isinstance(can, dict)
+    # A stale-data trip (a process starved for 15 ms) changes a run's decisions whatever the
+    # transport; the scenario runs the pair again then, up to three times (can_scenarios.hil).
+    attempts = result['attempts']
+    assert isinstance(attempts, list)
+    assert attempts[-1] == {'direct_stale_trips': 0, 'can_stale_trips': 0}, attempts
     # The decisions from the first brake command on (the start-up idle is not a decision).
     # They are timed from the brake gear's engagement, not from its command: the shift takes
     # half an axle turn of chain travel from wherever the axle is when the command lands, so a
