@@ -76,7 +76,9 @@ class Bench:
         from rclpy.context import Context
 
         from rbla_ros.can_codec import CanCodec
+        from rbla_ros.nodes.common import prepare_environment
 
+        prepare_environment()  # the venv's ament index, for the installed DBC
         self.kind = kind
         self.bus_args = ({'interface': 'virtual', 'channel': 'bench_can'} if kind == 'virtual'
                          else {'interface': 'udp_multicast', 'channel': GROUP})
