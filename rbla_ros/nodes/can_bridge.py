@@ -13,6 +13,7 @@ heartbeat and reports the other side's.
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from typing import Any, TYPE_CHECKING
@@ -42,6 +43,8 @@ from rbla_ros.nodes.common import (
     run,
     STATE_QOS,
     status,
+    SWITCH_INTERVAL_S,
+    take_queued,
 )
 from rbla_ros.params import CAN_BRIDGE_PARAMS
 from rbla_ros.paths import config_file
@@ -52,6 +55,8 @@ if TYPE_CHECKING:
 
 SIDES = ('controller', 'rig')
 DROP_KINDS = ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame', 'range')
+#: Queued joint_states samples taken per wake-up on the rig side (see ``take_queued``).
+DRAIN = 64
 #: SocketCAN error class bit for bus-off in an error frame's ID (linux/can/error.h CAN_ERR_BUSOFF).
 CAN_ERR_BUSOFF = 0x40
 #: Heartbeat State values, as in the DBC's VAL_ table.
@@ -131,7 +136,8 @@ class CanBridge(Node):
                                   velocity=[0.0] * 3, effort=[0.0] * 3)
         else:
             self._gear_pub = self.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
-            self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+            self._state_sub = self.create_subscription(JointState, 'joint_states',
+                                                       self._on_state, STATE_QOS)
             self.create_subscription(UInt8, 'derailleur/engaged', self._on_engaged, LATCHED_QOS)
             self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS)
         self.create_timer(self._tx_period, self._cyclic, clock=steady)
@@ -139,6 +145,9 @@ class CanBridge(Node):
                           clock=steady)
         self.create_timer(float(v['heartbeat_period_s']), self._heartbeat,  # type: ignore[arg-type]
                           clock=steady)
+        # The receive thread and the executor share the GIL: at CPython's default 5 ms switch
+        # interval a frame can wait that long behind a callback.
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._running = True
         if not self._connect():
             self.get_logger().warning(f'{self._error}; retrying with backoff')
@@ -367,6 +376,11 @@ class CanBridge(Node):
         self._demand = float(msg.data)
 
     def _on_state(self, msg: JointState) -> None:
+        self._bridge_state(msg)
+        for queued, _ in take_queued(self._state_sub, DRAIN):
+            self._bridge_state(queued)
+
+    def _bridge_state(self, msg: JointState) -> None:
         try:
             axle, spring = msg.name.index('axle'), msg.name.index('spring')
         except ValueError:

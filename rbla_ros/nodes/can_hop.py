@@ -26,7 +26,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.can_bridge import CanBridge
-from rbla_ros.nodes.common import prepare_environment
+from rbla_ros.nodes.common import prepare_environment, SWITCH_INTERVAL_S
 from rbla_ros.params import CAN_BRIDGE_PARAMS, load_params_file
 
 
@@ -55,9 +55,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     # Four threads share one GIL here (two executors, two receive threads).  At CPython's
     # default 5 ms switch interval a frame could wait that long for a busy thread to yield,
-    # a third of the controller's 15 ms staleness limit; 0.2 ms keeps the hop's added delay
-    # well under a millisecond.
-    sys.setswitchinterval(0.0002)
+    # a third of the controller's 15 ms staleness limit.
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import array
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 import os
 import sys
 from typing import Any, TypeVar
@@ -143,6 +143,28 @@ def status(node: Node, level: bytes, message: str,
     item.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     msg.status = [item]
     return msg
+
+
+#: GIL switch interval for nodes with a second thread on the data path [s].  CPython's
+#: default of 5 ms lets one thread hold the GIL for up to 5 ms while the other has work due.
+SWITCH_INTERVAL_S = 1e-4
+
+
+def take_queued(subscription: Any, limit: int) -> Iterator[Any]:
+    """What is already queued on ``subscription``, up to ``limit`` messages, without a wake-up.
+
+    The executor hands over one message per wake-up, and in Python its per-message overhead,
+    not the callback's work, is what limits a busy subscriber.  So a callback can take the rest
+    of the queue itself (``take_message``, as rclpy's own ``wait_for_message`` does).  Yields
+    what ``take_message`` returns: ``(message, info)``, the message raw if the subscription is.
+    """
+    handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
+    for _ in range(limit):
+        with handle:
+            taken = handle.take_message(msg_type, raw)
+        if taken is None:
+            return
+        yield taken
 
 
 #: rclpy's error when a taken message cannot be converted to its Python type.

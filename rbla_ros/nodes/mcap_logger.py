@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 import datetime
 import importlib
+import itertools
 from pathlib import Path
 import re
 import sys
@@ -24,7 +25,7 @@ from rclpy.qos import (
 
 from rbla_ros.bag import BagError, BagWriter, message_definition, Qos
 from rbla_ros.errors import ConfigError
-from rbla_ros.nodes.common import declare_all, DIAGNOSTICS_QOS, run
+from rbla_ros.nodes.common import declare_all, DIAGNOSTICS_QOS, run, take_queued
 from rbla_ros.params import LOGGER_PARAMS
 
 #: At most this many queued messages are taken per callback (see ``_writer_for``).
@@ -225,24 +226,18 @@ class McapLogger(Node):
             if bag is None or not holder:
                 return
             write = bag.write
-            handle, msg_type = holder[0].handle, holder[0].msg_type  # looked up once per wake-up
-            taken: Any = (data, info)
             sim = clock.ros_time_is_active  # type: ignore[attr-defined]
             n = 0
-            while taken is not None:
-                meta = taken[1]
+            for payload, meta in itertools.chain(((data, info),),
+                                                 take_queued(holder[0], DRAIN - 1)):
                 received = 0 if sim else meta.get('received_timestamp', 0)
                 try:
-                    write(index, taken[0], received or clock.now().nanoseconds,
+                    write(index, payload, received or clock.now().nanoseconds,
                           meta.get('source_timestamp', 0))
                 except BagError as err:
                     self._fail(err)
                     return
                 n += 1
-                if n >= DRAIN:
-                    break
-                with handle:
-                    taken = handle.take_message(msg_type, True)
             counts[topic] += n
         return on_message
 
@@ -299,10 +294,8 @@ class McapLogger(Node):
         taken and written first, so a SIGINT right after a burst loses nothing of it.
         """
         for sub in self._recorders:
-            while self._bag is not None:
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, True)
-                if taken is None:
+            for taken in take_queued(sub, 1 << 62):
+                if self._bag is None:
                     break
                 sub.callback(*taken)
         for sub in self._recorders:

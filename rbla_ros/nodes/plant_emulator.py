@@ -29,6 +29,7 @@ from rbla_ros.nodes.common import (
     stamp_ns,
     STATE_QOS,
     status,
+    SWITCH_INTERVAL_S,
 )
 from rbla_ros.params import build_profile, build_rig, build_vehicle, check_plant_rates, plant_specs
 from rbla_ros.rig import check_gear, RigModel, RigPlant
@@ -37,9 +38,6 @@ from rbla_ros.vehicle import ACCOUNT_LABELS, VehicleModel
 TIMINGS = ('wall', 'lockstep', 'follow')
 #: Period-error histogram: 1 us bins up to 20 ms; the last bin holds everything beyond.
 HIST_BINS = 20001
-#: GIL switch interval while the real-time thread runs [s].  CPython's default of 5 ms lets the
-#: executor thread hold the GIL for up to 5 ms after the timing thread's deadline.
-SWITCH_INTERVAL_S = 1e-4
 #: prctl option that sets this thread's timer slack [ns] (linux/prctl.h).
 PR_SET_TIMERSLACK = 29
 
