@@ -68,6 +68,15 @@ def paced(rate_hz: float, seconds: float, action: object) -> int:
     return i
 
 
+def paced_window(rate_hz: float, seconds: float, action: object,
+                 pid: int) -> tuple[int, float, float]:
+    """``paced()``, then 0.5 s for the last to arrive: (count, CPU s of ``pid``, wall s)."""
+    cpu0, t0 = cpu_s(pid), time.perf_counter()
+    sent = paced(rate_hz, seconds, action)
+    time.sleep(0.5)
+    return sent, cpu_s(pid) - cpu0, time.perf_counter() - t0
+
+
 class Bench:
     """One bus kind: builds the bridge (in this process or as a process) and the probes."""
 
@@ -88,12 +97,13 @@ class Bench:
         self.scratch = Path(tempfile.mkdtemp())
 
     def samples(self, n: int) -> list[list[tuple[int, bytes]]]:
-        """``n`` valid rig-state samples, prepacked (counter i mod 16, sample time i ms)."""
+        """``n`` valid rig-state samples, prepacked: counter i mod 16, sample time i ms, and
+        the axle angle i mrad, by which the receiver tells which sample it got."""
         from rbla_ros.can_codec import encode_state, RigState
 
         out = []
         for i in range(n):
-            state = RigState(1.0 + (i % 100) / 100, 1.0, 0.1, 0.2, 3.0, 0.1, 0.0, 0.0,
+            state = RigState(1.0 + (i % 100) / 100, 1.0, 0.1, 0.001 * i, 3.0, 0.1, 0.0, 0.0,
                              (i * 1000) % (1 << 32))
             out.append([(f.frame_id, f.data) for f in encode_state(self.codec, state, i % 16)])
         return out
@@ -153,7 +163,7 @@ class Bench:
         samples = self.samples(int(rate * seconds) + 1)
         tx = can.Bus(**self.bus_args)
         sent_at: dict[int, float] = {}
-        got: list[float] = []
+        got: dict[int, float] = {}  # sample index -> arrival
         if bare:
             rx = can.Bus(**self.bus_args)
             frames = 0
@@ -165,15 +175,15 @@ class Bench:
                     if m is not None:
                         frames += 1
                         if m.arbitration_id == samples[0][-1][0]:
-                            got.append(time.perf_counter())
+                            got[len(got)] = time.perf_counter()  # no loss: in order
             pid, close = os.getpid(), rx.shutdown
         else:
             bridge, pid, close = self.start_bridge('controller')
             node = Node(f'bench_sink_{int(fps)}', context=self.context)
             executor = SingleThreadedExecutor(context=self.context)
             executor.add_node(node)
-            node.create_subscription(JointState, 'joint_states',
-                                     lambda m: got.append(time.perf_counter()), STATE_QOS)
+            node.create_subscription(JointState, 'joint_states', lambda m: got.__setitem__(
+                round(m.position[0] * 1000), time.perf_counter()), STATE_QOS)
             deadline = time.monotonic() + 20
             while node.count_publishers('joint_states') == 0 and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
@@ -191,11 +201,7 @@ class Bench:
                 tx.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
             sent_at[i] = time.perf_counter()
 
-        cpu0, t0 = cpu_s(pid), time.perf_counter()
-        sent = paced(rate, seconds, send)
-        time.sleep(0.5)
-        cpu = cpu_s(pid) - cpu0
-        wall = time.perf_counter() - t0
+        sent, cpu, wall = paced_window(rate, seconds, send, pid)
         running = False
         taker.join()
         received = len(got)
@@ -203,9 +209,10 @@ class Bench:
                   'received_samples': received, 'lost_samples': sent - received,
                   'cpu_us_per_frame': 1e6 * cpu / max(1, sent * FRAMES_PER_SAMPLE),
                   'frames_per_s': sent * FRAMES_PER_SAMPLE / (wall - 0.5)}
-        if latency and received == sent:
-            delays = [1e6 * (got[i] - sent_at[i]) for i in range(sent)]
-            result |= {'p50_us': percentile(delays, 0.5), 'p99_us': percentile(delays, 0.99)}
+        if latency:
+            delays = [1e6 * (got[i] - sent_at[i]) for i in got if i in sent_at]
+            result |= {'p50_us': percentile(delays, 0.5), 'p99_us': percentile(delays, 0.99),
+                       'matched': len(delays)}
         tx.shutdown()
         close()  # type: ignore[operator]
         if not bare:
@@ -226,7 +233,7 @@ class Bench:
         rate = fps / FRAMES_PER_SAMPLE
         rx = can.Bus(**self.bus_args)
         last_id = self.codec.by_name['RigStateD'].frame_id
-        arrived: list[float] = []
+        arrived: dict[int, float] = {}  # sample index -> arrival of its last frame
         frames = 0
         running = True
 
@@ -237,16 +244,19 @@ class Bench:
                 if m is not None and m.arbitration_id < 0x700:
                     frames += 1
                     if m.arbitration_id == last_id:
-                        arrived.append(time.perf_counter())
+                        now = time.perf_counter()
+                        index = len(arrived) if bare else int(self.codec.decode(
+                            last_id, bytes(m.data))[1]['SampleTimeUs']) // 1000
+                        arrived[index] = now
 
-        published_at: list[float] = []
+        published_at: dict[int, float] = {}
         if bare:
             tx = can.Bus(**self.bus_args)
             packed = self.samples(16)
             pid, close = os.getpid(), tx.shutdown
 
             def send(i: int) -> None:
-                published_at.append(time.perf_counter())
+                published_at[i] = time.perf_counter()
                 for frame_id, data in packed[i % 16]:
                     tx.send(can.Message(arbitration_id=frame_id, data=data,
                                         is_extended_id=False))
@@ -263,16 +273,12 @@ class Bench:
             def send(i: int) -> None:
                 stamp = i * 1_000_000
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-                published_at.append(time.perf_counter())
+                published_at[i] = time.perf_counter()
                 pub.publish(msg)
         time.sleep(0.5)
         taker = threading.Thread(target=take, daemon=True)
         taker.start()
-        cpu0, t0 = cpu_s(pid), time.perf_counter()
-        sent = paced(rate, seconds, send)
-        time.sleep(0.5)
-        cpu = cpu_s(pid) - cpu0
-        wall = time.perf_counter() - t0
+        sent, cpu, wall = paced_window(rate, seconds, send, pid)
         running = False
         taker.join()
         expected = sent * FRAMES_PER_SAMPLE
@@ -280,9 +286,10 @@ class Bench:
                   'lost_frames': expected - frames,
                   'cpu_us_per_frame': 1e6 * cpu / max(1, expected),
                   'frames_per_s': expected / (wall - 0.5)}
-        if latency and len(arrived) == sent:
-            delays = [1e6 * (a - p) for a, p in zip(arrived, published_at, strict=True)]
-            result |= {'p50_us': percentile(delays, 0.5), 'p99_us': percentile(delays, 0.99)}
+        if latency:
+            delays = [1e6 * (arrived[i] - published_at[i]) for i in arrived if i in published_at]
+            result |= {'p50_us': percentile(delays, 0.5), 'p99_us': percentile(delays, 0.99),
+                       'matched': len(delays)}
         rx.shutdown()
         close()  # type: ignore[operator]
         if not bare:
