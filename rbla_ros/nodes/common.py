@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import array
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 import os
 import sys
 from typing import Any, TypeVar
@@ -13,7 +13,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -145,6 +145,32 @@ def status(node: Node, level: bytes, message: str,
     return msg
 
 
+#: GIL switch interval for nodes with a second thread on the data path [s].  CPython's
+#: default of 5 ms lets one thread hold the GIL for up to 5 ms while the other has work due.
+SWITCH_INTERVAL_S = 1e-4
+
+
+def take_queued(subscription: Any, limit: int) -> Iterator[Any]:
+    """What is already queued on ``subscription``, up to ``limit`` messages, without a wake-up.
+
+    The executor hands over one message per wake-up, and in Python its per-message overhead,
+    not the callback's work, is what limits a busy subscriber.  So a callback can take the rest
+    of the queue itself (``take_message``, as rclpy's own ``wait_for_message`` does).  Yields
+    what ``take_message`` returns: ``(message, info)``, the message raw if the subscription is.
+    """
+    handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
+    for _ in range(limit):
+        with handle:
+            taken = handle.take_message(msg_type, raw)
+        if taken is None:
+            return
+        yield taken
+
+
+#: rclpy's error when a taken message cannot be converted to its Python type.
+UNCONVERTIBLE = 'Unable to convert call argument'
+
+
 def spin(node: Node) -> None:
     """Spin ``node`` until shutdown, on the executor the node asks for.
 
@@ -156,15 +182,29 @@ def spin(node: Node) -> None:
     ``lockstep_timeout_s`` and the controller answers it again.  The controller, whose safety
     rests on its watchdog and its answers, always keeps the default executor.  EventsExecutor's
     ``spin()`` does not return control here, so it is driven by ``spin_once``.
+
+    A received message that rclpy cannot convert to Python (rclpy then raises RuntimeError
+    "Unable to convert call argument '0'" out of the executor) is dropped with an error in the
+    log, instead of taking the node down: the controller was seen to die of it twice in some
+    thirty runs on this machine, with no faulty publisher found.  Its watchdog covers the gap.
     """
-    if not getattr(node, 'events_executor', False):
-        rclpy.spin(node)
-        return
-    executor = EventsExecutor(context=node.context)
+    executor: Any
+    if getattr(node, 'events_executor', False):
+        executor = EventsExecutor(context=node.context)
+    else:
+        executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
+    dropped = 0
     try:
         while node.context.ok():
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RuntimeError as err:
+                if UNCONVERTIBLE not in str(err):
+                    raise
+                dropped += 1
+                node.get_logger().error(f'dropped a received message that rclpy could not '
+                                        f'convert ({dropped} so far): {err}')
     finally:
         executor.shutdown()
 
