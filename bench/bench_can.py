@@ -68,6 +68,13 @@ def paced(rate_hz: float, seconds: float, action: object) -> int:
     return i
 
 
+def latency_figures(start: dict[int, float], end: dict[int, float]) -> dict[str, float]:
+    """p50 / p99 of end - start [us] over the sample indices in both, and how many those are."""
+    delays = [1e6 * (end[i] - start[i]) for i in end if i in start]
+    return {'p50_us': percentile(delays, 0.5), 'p99_us': percentile(delays, 0.99),
+            'matched': len(delays)}
+
+
 def paced_window(rate_hz: float, seconds: float, action: object,
                  pid: int) -> tuple[int, float, float]:
     """``paced()``, then 0.5 s for the last to arrive: (count, CPU s of ``pid``, wall s)."""
@@ -210,9 +217,7 @@ class Bench:
                   'cpu_us_per_frame': 1e6 * cpu / max(1, sent * FRAMES_PER_SAMPLE),
                   'frames_per_s': sent * FRAMES_PER_SAMPLE / (wall - 0.5)}
         if latency:
-            delays = [1e6 * (got[i] - sent_at[i]) for i in got if i in sent_at]
-            result |= {'p50_us': percentile(delays, 0.5), 'p99_us': percentile(delays, 0.99),
-                       'matched': len(delays)}
+            result |= latency_figures(sent_at, got)
         tx.shutdown()
         close()  # type: ignore[operator]
         if not bare:
@@ -287,9 +292,7 @@ class Bench:
                   'cpu_us_per_frame': 1e6 * cpu / max(1, expected),
                   'frames_per_s': expected / (wall - 0.5)}
         if latency:
-            delays = [1e6 * (arrived[i] - published_at[i]) for i in arrived if i in published_at]
-            result |= {'p50_us': percentile(delays, 0.5), 'p99_us': percentile(delays, 0.99),
-                       'matched': len(delays)}
+            result |= latency_figures(published_at, arrived)
         rx.shutdown()
         close()  # type: ignore[operator]
         if not bare:
