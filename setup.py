@@ -48,6 +48,7 @@ setup(
             'mcap_logger = rbla_ros.nodes.mcap_logger:main',
             'bag_replay = rbla_ros.nodes.bag_replay:main',
             'rbla_bag = rbla_ros.bagtool:main',
+            'rbla_design = rbla_ros.designtool:main',
             'can_bridge = rbla_ros.nodes.can_bridge:main',
             'can_hop = rbla_ros.nodes.can_hop:main',
         ],

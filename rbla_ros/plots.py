@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -11,6 +12,9 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 from rbla_ros.analysis import RigRecording, TorqueLine  # noqa: E402
+from rbla_ros.cycle import DriveCycle  # noqa: E402
+from rbla_ros.design import LaunchResponse  # noqa: E402
+from rbla_ros.epa import CycleResult  # noqa: E402
 
 
 def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> Path:
@@ -42,18 +46,52 @@ def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> 
 
 def fig7(rec: RigRecording, wheel_radius_m: float, path: Path) -> Path:
     """Speed, spring angle and mode over the drive cycle, as in the paper's Fig. 7."""
-    t = rec.t_s
-    modes = rec.modes()
+    return _activity(rec.t_s, rec.axle_speed * wheel_radius_m * 3.6, rec.spring_angle,
+                     rec.modes(), 'RBLA activity over the EPA city cycle (cf. paper Fig. 7)',
+                     path)
+
+
+def fig7_cycle(cycle: DriveCycle, result: CycleResult, path: Path) -> Path:
+    """Fig. 7 from ``rbla_design cycle``: the trace, the spring angle and the mode per step."""
+    code = {'brake': 1, 'idle': 0, 'launch': -1}
+    return _activity(cycle.t_s, cycle.v_m_s * 3.6, result.theta,
+                     [code[m] for m in result.mode],
+                     'RBLA activity over the EPA city cycle, §5 evaluation (cf. paper Fig. 7)',
+                     path)
+
+
+def fig4(lr: LaunchResponse, path: Path) -> Path:
+    """Position, velocity and acceleration of the launch (8)-(15), as in the paper's Fig. 4."""
+    import numpy as np
+
+    t = np.linspace(0.0, lr.time_to_top_speed, 200)
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 6.5), dpi=110, sharex=True)
+    for ax, f, label in ((axes[0], lr.position, 'position [m]'),
+                         (axes[1], lr.velocity, 'velocity [m/s]'),
+                         (axes[2], lr.acceleration, 'acceleration [m/s²]')):
+        ax.plot(t, [f(x) for x in t], lw=1.2)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[2].set_xlabel('time [s]')
+    axes[0].set_title('Launch assist response, Eqs. (8)-(15) (cf. paper Fig. 4)')
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _activity(t: Any, speed_kmh: Any, theta: Any, modes: Any, title: str, path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(9.0, 6.5), dpi=110, sharex=True,
                              gridspec_kw={'height_ratios': [2, 2, 1]})
-    axes[0].plot(t, rec.axle_speed * wheel_radius_m * 3.6, lw=0.8)
+    axes[0].plot(t, speed_kmh, lw=0.8)
     axes[0].set_ylabel('speed [km/h]')
-    axes[1].plot(t, rec.spring_angle, lw=0.8, color='tab:green')
+    axes[1].plot(t, theta, lw=0.8, color='tab:green')
     axes[1].set_ylabel('spring angle θ_s [rad]')
     axes[2].step(t, modes, where='post', lw=0.8, color='tab:red')
     axes[2].set_yticks([-1, 0, 1], ['launch', 'idle', 'brake'])
     axes[2].set_xlabel('cycle time [s]')
-    axes[0].set_title('RBLA activity over the EPA city cycle (cf. paper Fig. 7)')
+    axes[0].set_title(title)
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.tight_layout()

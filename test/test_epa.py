@@ -1,0 +1,135 @@
+"""The §5 cycle evaluation against E from the trace and against hand-worked tiny cycles."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import ROOT
+import numpy as np
+import pytest
+
+from rbla_ros.cycle import DriveCycle, load_cycle
+from rbla_ros.design import InertiaInputs
+from rbla_ros.epa import (
+    check_design,
+    Design,
+    evaluate,
+    load_design,
+    size_spring,
+    TABLE1,
+    Vehicle,
+)
+from rbla_ros.errors import ConfigError
+
+#: No rotating parts, so J = 0 and the spring's acceleration is R_s (R_A - R_B) k / (2 m r_w).
+BARE = Vehicle(mass_kg=1000.0, wheel_radius_m=0.5, eta0_mpg=20.0,
+               inertia=InertiaInputs(j_w=0.0, j_d=0.0, d_a1=0.0, d_b1=0.0, d_s1=0.0))
+#: R_A 2, R_BL 1, R_BB 3, R_s 1: with r_w = 0.5 the spring turns R_s (R_A - R_B) / (2 r_w) =
+#: -1 rad per metre in RB and +1 rad/m in LA.  The coil sizes only enter the mass.
+TOY = Design(ra=2.0, rb_l=1.0, rb_b=3.0, rs=1.0, theta_smax=100.0, n_a=50.0, d_s=0.01,
+             d_coil=0.1)
+
+
+def cycle(t: list[float], v: list[float]) -> DriveCycle:
+    return DriveCycle(np.asarray(t, dtype=np.float64), np.asarray(v, dtype=np.float64))
+
+
+def test_e_for_1150_kg_is_the_trace_sum_exactly() -> None:
+    """E (19) from udds.csv, read here with the csv module and summed in order: equal in
+    floating point to ``cycle``'s E, and 2413.19 kJ (the sedan demo's figure)."""
+    import csv
+
+    rows = [line for line in (ROOT / 'rbla_ros' / 'data' / 'udds.csv').read_text(
+        encoding='utf-8').splitlines() if line and not line.startswith('#')]
+    v = [float(r['speed_mph']) * 0.44704 for r in csv.DictReader(rows)]
+    e = 0.0
+    for i in range(1, len(v)):
+        if v[i] > v[i - 1]:
+            e += 0.5 * 1150.0 * (v[i] ** 2 - v[i - 1] ** 2)
+    assert len(v) == 1370
+    assert evaluate(TABLE1, load_cycle()).e_j == e
+    assert e == pytest.approx(2413.19e3, abs=10.0)
+
+
+def test_brake_to_stop_then_launch_by_hand() -> None:
+    """v = 2, 1, 0, 1, 2 m/s at t = 0..4 s, m = 1000 kg, k = 1 N·m/rad (so weak that (22) and
+    (25) always apply: the spring's acceleration is k theta / 1000 <= 0.002 m/s^2 < 1).
+
+    RB: dx = 1.5 then 0.5 m (21), theta = 1.5 then 2.0 rad (22).
+    LA: dx = 0.5 then 1.5 m, theta = 1.5 then 0 rad (25); x_c = 0.5 then 1.5 m/s (28).
+    E = 1/2 1000 ((1 - 0) + (4 - 1)) = 2000 J (19); E_L = 1/2 1000 (0.25 + (2.25 - 0.25)) =
+    1125 J (29); the spring released 1/2 k (2^2 - 0) = 2 J.  eta = 20 (1 + 1125/2000) = 31.25.
+    """
+    r = evaluate(TOY, cycle([0, 1, 2, 3, 4], [2, 1, 0, 1, 2]), BARE, k_theta=1.0)
+    assert r.mode == ['idle', 'brake', 'brake', 'launch', 'launch']
+    assert r.theta == pytest.approx([0.0, 1.5, 2.0, 1.5, 0.0])
+    assert r.x_c_dot == pytest.approx([0.0, 0.0, 0.0, 0.5, 1.5])
+    assert r.e_j == pytest.approx(2000.0)
+    assert r.e_l_j == pytest.approx(1125.0)
+    assert r.spring_released_j == pytest.approx(2.0) and r.spring_absorbed_j == pytest.approx(2.0)
+    assert r.eta_mpg == pytest.approx(31.25)
+
+
+def test_a_stiff_spring_stops_short_and_the_limit_clamps() -> None:
+    """k = 1000 N·m/rad: the spring's acceleration is 1 m/s^2 per rad (J = 0).
+
+    v = 1, 0.5, 1: RB with dx = 0.75 m would give theta = 0.75 rad (22) and 0.75 m/s^2 (23),
+    more than the trace's 0.5, so theta = 0.5 rad, where (23) equals it (24).  LA: (25) gives
+    0.5 - 0.75 < 0, so theta = 0 and x_c = 0.5 m/s (28); E = E_L = 1/2 1000 0.5^2... E is
+    1/2 1000 (1 - 0.25) = 375 J, E_L = 1/2 1000 (0.25 - 0) = 125 J = the 125 J released.
+    A weak spring (k = 1) with theta_smax = 1 rad and v = 3, 0, 0: (22) gives 1.5 rad, clamped
+    to 1; then at rest the spring holds (idle).
+    """
+    r = evaluate(TOY, cycle([0, 1, 2], [1.0, 0.5, 1.0]), BARE, k_theta=1000.0)
+    assert r.theta == pytest.approx([0.0, 0.5, 0.0])
+    assert r.x_c_dot == pytest.approx([0.0, 0.0, 0.5])
+    assert r.e_j == pytest.approx(375.0) and r.e_l_j == pytest.approx(125.0)
+    assert r.spring_released_j == pytest.approx(125.0)
+    capped = Design(**{**TOY.__dict__, 'theta_smax': 1.0})
+    r = evaluate(capped, cycle([0, 1, 2], [3.0, 0.0, 0.0]), BARE, k_theta=1.0)
+    assert r.theta == pytest.approx([0.0, 1.0, 1.0])
+    assert r.mode == ['idle', 'brake', 'idle']
+
+
+def test_table1_spring_sizing() -> None:
+    """Table 1, ASTM A228 (E = 196.5 GPa): k = d^4 E / (64 D N) = 0.0174^4 196.5e9 /
+    (64 0.202 53) = 26.29 N·m/rad (16); C = 202/17.4 = 11.61; K_i = (4C^2 - C - 1) /
+    (4C (C - 1)) = 1.0687 (18); OD = D + d = 219.4 mm; L = N_a d = 922.2 mm."""
+    s = size_spring(TABLE1)
+    assert s.k_theta == pytest.approx(0.0174 ** 4 * 196.5e9 / (64 * 0.202 * 53))
+    assert s.k_theta == pytest.approx(26.29, abs=0.01)
+    assert s.index == pytest.approx(11.609, abs=1e-3) and s.k_i == pytest.approx(1.0687, abs=1e-4)
+    assert s.outer_diameter_m == pytest.approx(0.2194) and s.length_m == pytest.approx(0.9222)
+
+
+def design_file(tmp_path: Path, text: str) -> str:
+    path = tmp_path / 'design.yaml'
+    path.write_text(text, encoding='utf-8')
+    return str(path)
+
+
+GOOD = ('design: {R_A: 2.23, R_BL: 2.04, R_BB: 3.35, R_s: 0.34, theta_smax: 18.8, N_a: 53,'
+        ' d_s: 17.4, D_s: 202}\n')
+
+
+@pytest.mark.parametrize(('text', 'name'), [
+    (GOOD.replace(' N_a: 53,', ''), 'N_a'),  # missing
+    (GOOD.replace('d_s: 17.4', 'd_s: 25'), 'd_s'),  # out of bounds
+    (GOOD.replace('R_BL: 2.04', 'R_BL: 2.5'), 'R_BL < R_A < R_BB'),  # broken constraint
+    (GOOD.replace('D_s: 202', 'D_s: 60'), '4 <= C <= 12'),  # C = 3.4
+    (GOOD.replace('theta_smax: 18.8', 'theta_smax: 30'), 'sigma <= limit'),  # 1630 MPa
+    (GOOD.replace('R_s: 0.34', 'R_s: fast'), 'R_s'),  # not a number
+    (GOOD + 'material: unobtainium\n', 'material'),
+    ('design: 3\n', 'design'),
+])
+def test_bad_design_files_name_what_is_wrong(tmp_path: Path, text: str, name: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        load_design(design_file(tmp_path, text))
+    assert err.value.name == name, str(err.value)
+
+
+def test_the_table1_file_loads() -> None:
+    design, material, vehicle = load_design(str(ROOT / 'config' / 'table1.yaml'))
+    assert design == TABLE1 and material.name == 'ASTM A228 steel'
+    assert vehicle.mass_kg == 1150.0
+    check_design(design, material)
