@@ -27,6 +27,7 @@ from rbla_ros.epa import (
     MATERIALS,
     size_spring,
     TABLE1,
+    VARIABLES,
     Vehicle,
 )
 from rbla_ros.errors import ConfigError
@@ -88,7 +89,8 @@ def _cycle(args: argparse.Namespace) -> int:
             ('E_L, KE attributed to the spring (29)', f'{r.e_l_j / 1e3:.2f} kJ '
              f'({100 * r.e_l_j / r.e_j:.2f}% of E)'),
             ('spring energy released, 1/2 k (th_i-1^2 - th_i^2)',
-             f'{r.spring_released_j / 1e3:.2f} kJ ({100 * r.spring_released_j / r.e_j:.2f}% of E)'),
+             f'{r.spring_released_j / 1e3:.2f} kJ '
+             f'({100 * r.spring_released_j / r.e_j:.2f}% of E)'),
             ('spring energy absorbed in RB', f'{r.spring_absorbed_j / 1e3:.2f} kJ'),
             ('eta (30)', f'{r.eta0_mpg:g} -> {r.eta_mpg:.2f} mpg ({100 * r.gain:+.2f}%)'),
             ('m_d (spring + six 25 mm gears)', f'{r.m_d_kg:.1f} kg'),
@@ -101,6 +103,41 @@ def _cycle(args: argparse.Namespace) -> int:
         from rbla_ros.plots import fig7_cycle
 
         print(f'plot: {fig7_cycle(cycle, r, Path(args.png))}')
+    return 0
+
+
+def _optimize(args: argparse.Namespace) -> int:
+    from rbla_ros.optimize import optimize, Problem
+
+    _, material, vehicle = _design_from(args)
+    problem = Problem(load_cycle(args.cycle_file or None), vehicle, material, args.measure)
+    table1 = problem.eta_obj(TABLE1)
+    print(f"differential evolution over Table 1's bounds: popsize {args.popsize} x 8, up to "
+          f'{args.maxiter} generations, seed {args.seed}, objective (31) by {args.measure}',
+          flush=True)
+
+    def progress(generation: int, best: float, evaluations: int) -> None:
+        if generation == 1 or generation % args.every == 0 or generation == args.maxiter:
+            print(f'  generation {generation:4d}/{args.maxiter}: best eta_obj {-best:8.4f} mpg, '
+                  f'{evaluations} evaluations', flush=True)
+
+    out = optimize(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
+                   progress=progress)
+    best = problem.eta_obj(out.design)
+    print(f'\n{"variable":12s} {"Table 1":>10s} {"optimum":>10s}  bounds')
+    found = out.design.table_units()
+    for v in VARIABLES:
+        print(f'{v.name + " [" + v.unit + "]":12s} {v.table1:10.4g} {found[v.name]:10.4g}  '
+              f'[{v.low:g}, {v.high:g}]')
+    for label, (paper, released) in (('Table 1', table1), ('optimum', best)):
+        print(f'{label:8s}: eta_obj {paper:.3f} mpg by (29), {released:.3f} mpg by the spring '
+              'energy released')
+    print(f'{out.evaluations} evaluations in {out.wall_s:.1f} s')
+    if args.png:
+        from rbla_ros.plots import convergence
+
+        reference = table1[0 if args.measure == 'paper' else 1]
+        print(f'plot: {convergence([-b for b in out.history], reference, Path(args.png))}')
     return 0
 
 
@@ -120,14 +157,24 @@ def parser() -> argparse.ArgumentParser:
     launch.add_argument('--png', help='write position, velocity and acceleration to this PNG')
     spring = sub.add_parser('spring', help='torsion spring sizing (16)-(18)')
     spring.add_argument('design', nargs='?', help='design file (default: Table 1)')
-    spring.add_argument('--material', choices=sorted(MATERIALS), help='override the file\'s')
+    spring.add_argument('--material', choices=sorted(MATERIALS), help="override the file's")
     cyc = sub.add_parser('cycle', help='the EPA city-cycle evaluation (19)-(31)')
     cyc.add_argument('design', help='design file, e.g. config/table1.yaml')
-    cyc.add_argument('--material', choices=sorted(MATERIALS), help='override the file\'s')
+    cyc.add_argument('--material', choices=sorted(MATERIALS), help="override the file's")
     cyc.add_argument('--cycle-file', default='', help="time_s,speed_mph CSV ('' = the UDDS)")
     cyc.add_argument('--rb-attributed', choices=('hold', 'zero'), default='hold',
                      help='x_c (28) during RB, which §5 leaves open (default: %(default)s)')
     cyc.add_argument('--png', help='write the Fig. 7 plot to this PNG')
+    opt = sub.add_parser('optimize', help="the eight variables under Table 1's bounds (§5)")
+    opt.add_argument('--material', choices=sorted(MATERIALS), default='A228')
+    opt.add_argument('--cycle-file', default='', help="time_s,speed_mph CSV ('' = the UDDS)")
+    opt.add_argument('--measure', choices=('paper', 'released'), default='paper',
+                     help='E_L in (30)-(31): (29) as printed, or the spring energy released')
+    opt.add_argument('--maxiter', type=int, default=200, help='generations (default: %(default)s)')
+    opt.add_argument('--popsize', type=int, default=15, help='population per variable')
+    opt.add_argument('--seed', type=int, default=1)
+    opt.add_argument('--every', type=int, default=10, help='progress every N generations')
+    opt.add_argument('--png', help='write the convergence plot to this PNG')
     return p
 
 
@@ -135,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rbla_design``."""
     args = parser().parse_args(argv)
     try:
-        return {'launch': _launch, 'spring': _spring, 'cycle': _cycle}[args.command](args)
+        return {'launch': _launch, 'spring': _spring, 'cycle': _cycle,
+                'optimize': _optimize}[args.command](args)
     except ConfigError as err:
         print(f'rbla_design: {err}', file=sys.stderr)
         return 2

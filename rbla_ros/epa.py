@@ -37,8 +37,9 @@ from rbla_ros.design import (
     stress_factor,
     torsion_spring_stiffness,
 )
+from rbla_ros.drivetrain import Mode
 from rbla_ros.errors import ConfigError
-from rbla_ros.policy import Mode, ModePolicy, PolicyConfig, PolicyInput
+from rbla_ros.policy import ModePolicy, PolicyConfig, PolicyInput
 
 #: Litres per 100 km times miles per US gallon (100 km / 3.785411784 L per gal / 1.609344 km).
 L100KM_MPG = 235.2145833
@@ -132,7 +133,7 @@ class Vehicle:
 
     @property
     def epsilon(self) -> float:
-        """eps of Eq. (31) [mpg/kg]: 0.7 L/100 km per 100 kg, converted at eta0.
+        """Eps of Eq. (31) [mpg/kg]: 0.7 L/100 km per 100 kg, converted at eta0.
 
         At eta0 the consumption is L0 = 235.215 / eta0 L/100 km; one kg more makes it
         L0 + 0.007, so eta falls by 235.215 (1/L0 - 1/(L0 + 0.007)).
@@ -158,8 +159,11 @@ class SpringSizing:
 
 
 def size_spring(design: Design, material: Material = A228) -> SpringSizing:
-    """The torsion spring of ``design`` in ``material``: k_theta, C, K_i, sigma at theta_smax,
-    the mass by the paper's formula and by the wire's volume, length N_a d_s, OD D_s + d_s."""
+    """The torsion spring of ``design`` in ``material``.
+
+    k_theta, C, K_i, sigma at theta_smax, the mass by the paper's formula and by the wire's
+    volume, the length N_a d_s and the OD D_s + d_s.
+    """
     k = torsion_spring_stiffness(design.d_s, design.d_coil, design.n_a, material.modulus_pa)
     c = spring_index(design.d_s, design.d_coil)
     rho = material.density_kg_m3
@@ -173,8 +177,11 @@ def size_spring(design: Design, material: Material = A228) -> SpringSizing:
 
 
 def gear_masses(design: Design, vehicle: Vehicle) -> dict[str, float]:
-    """Solid steel discs 25 mm wide (§5): A1, A2 = A1/R_A, B1, B2 = B1 R_B at the larger of
-    R_BB and R_BL (the sheave must fit both), s1 and s2 = s1/R_s [kg]."""
+    """The six gears and sheaves as solid steel discs 25 mm wide (§5) [kg].
+
+    A1, A2 = A1/R_A, B1, B2 = B1 R_B at the larger of R_BB and R_BL (the sheave must fit
+    both), s1 and s2 = s1/R_s.
+    """
     inp = vehicle.inertia
     diameters = {'A1': inp.d_a1, 'A2': inp.d_a1 / design.ra, 'B1': inp.d_b1,
                  'B2': inp.d_b1 * max(design.rb_b, design.rb_l), 's1': inp.d_s1,
@@ -192,7 +199,7 @@ def check_design(design: Design, material: Material = A228) -> None:
     """
     for v, value in zip(VARIABLES, design.table_units().values(), strict=True):
         if not math.isfinite(value) or not v.low <= value <= v.high:
-            raise ConfigError(v.name, f'{value:g} {v.unit} is outside Table 1\'s bounds '
+            raise ConfigError(v.name, f"{value:g} {v.unit} is outside Table 1's bounds "
                                       f'[{v.low:g}, {v.high:g}]')
     violated = constraint_violations(design, material)
     if violated:
@@ -248,7 +255,7 @@ class CycleResult:
 
     @property
     def gain(self) -> float:
-        """eta / eta0 - 1 of Eq. (30)."""
+        """Eta / eta0 - 1 of Eq. (30)."""
         return self.eta_mpg / self.eta0_mpg - 1.0
 
 
@@ -325,9 +332,10 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
 
 
 def load_design(path: str) -> tuple[Design, Material, Vehicle]:
-    """A design file: ``design`` (the eight variables in Table 1 units), optional
-    ``material`` (A228 or CNT) and ``vehicle`` (mass_kg, wheel_radius_m, eta0_mpg,
-    epsilon_mpg_per_kg).
+    """Read a design file.
+
+    It holds ``design`` (the eight variables in Table 1 units), and optionally ``material``
+    (A228 or CNT) and ``vehicle`` (mass_kg, wheel_radius_m, eta0_mpg, epsilon_mpg_per_kg).
 
     Raises:
         ConfigError: naming a missing or unknown variable, a value out of bounds, or a broken
@@ -364,4 +372,8 @@ def load_design(path: str) -> tuple[Design, Material, Vehicle]:
     allowed = {'mass_kg', 'wheel_radius_m', 'eta0_mpg', 'epsilon_mpg_per_kg'}
     if not isinstance(car, dict) or set(car) - allowed:
         raise ConfigError('vehicle', f'takes only {", ".join(sorted(allowed))}')
-    return design, material, Vehicle(**{k: float(x) for k, x in car.items()})
+    numbers = {k: float(x) for k, x in car.items()}
+    return design, material, Vehicle(
+        mass_kg=numbers.get('mass_kg', 1150.0), wheel_radius_m=numbers.get('wheel_radius_m', 0.31),
+        eta0_mpg=numbers.get('eta0_mpg', 27.4),
+        epsilon_mpg_per_kg=numbers.get('epsilon_mpg_per_kg'))

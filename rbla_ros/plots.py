@@ -81,6 +81,23 @@ def fig4(lr: LaunchResponse, path: Path) -> Path:
     return path
 
 
+def convergence(best: Sequence[float], reference: float, path: Path) -> Path:
+    """Best eta_obj per generation of the optimization, with Table 1's design as a line."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=110)
+    ax.plot(range(1, len(best) + 1), best, lw=1.2, label='best so far')
+    ax.axhline(reference, color='tab:red', ls='--', lw=1.0, label='Table 1 design')
+    ax.set_xlabel('generation')
+    ax.set_ylabel('η_obj, Eq. (31) [mpg]')
+    ax.set_title('Design optimization convergence (differential evolution)')
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def _activity(t: Any, speed_kmh: Any, theta: Any, modes: Any, title: str, path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(9.0, 6.5), dpi=110, sharex=True,
                              gridspec_kw={'height_ratios': [2, 2, 1]})

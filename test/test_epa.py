@@ -75,8 +75,8 @@ def test_a_stiff_spring_stops_short_and_the_limit_clamps() -> None:
 
     v = 1, 0.5, 1: RB with dx = 0.75 m would give theta = 0.75 rad (22) and 0.75 m/s^2 (23),
     more than the trace's 0.5, so theta = 0.5 rad, where (23) equals it (24).  LA: (25) gives
-    0.5 - 0.75 < 0, so theta = 0 and x_c = 0.5 m/s (28); E = E_L = 1/2 1000 0.5^2... E is
-    1/2 1000 (1 - 0.25) = 375 J, E_L = 1/2 1000 (0.25 - 0) = 125 J = the 125 J released.
+    0.5 - 0.75 < 0, so theta = 0 and x_c = 0.5 m/s (28).  E = 1/2 1000 (1 - 0.25) = 375 J;
+    E_L = 1/2 1000 (0.25 - 0) = 125 J, equal here to the 1/2 1000 0.5^2 = 125 J released.
     A weak spring (k = 1) with theta_smax = 1 rad and v = 3, 0, 0: (22) gives 1.5 rad, clamped
     to 1; then at rest the spring holds (idle).
     """
@@ -133,3 +133,19 @@ def test_the_table1_file_loads() -> None:
     assert design == TABLE1 and material.name == 'ASTM A228 steel'
     assert vehicle.mass_kg == 1150.0
     check_design(design, material)
+
+
+def test_the_optimizer_does_at_least_as_well_as_table1() -> None:
+    """Differential evolution on a reduced budget (5 generations of 5 x 8) under Table 1's
+    bounds and §5's constraints: the design it returns is feasible, and its eta_obj (31), by
+    the same code, is at least Table 1's (25.40 mpg here: the Table 1 spring weighs 82 kg by the
+    paper's own mass formula)."""
+    from rbla_ros.optimize import optimize, Problem
+
+    problem = Problem(load_cycle())
+    table1 = problem.eta_obj(TABLE1)[0]
+    out = optimize(problem, maxiter=5, popsize=5, seed=3)
+    check_design(out.design)
+    assert problem.eta_obj(out.design)[0] >= table1
+    assert out.objective == pytest.approx(-problem.eta_obj(out.design)[0])
+    assert len(out.history) == 5 and out.history == sorted(out.history, reverse=True)
