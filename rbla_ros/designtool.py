@@ -141,6 +141,19 @@ def _optimize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from rbla_ros.reproduction import markdown, rows
+
+    table = rows(load_cycle(args.cycle_file or None))
+    for row in table:
+        print(f'* {row.item}\n    paper: {row.paper}\n    here:  {row.ours}\n'
+              f'    diff:  {row.difference}\n    why:   {row.reason}')
+    if args.markdown:
+        Path(args.markdown).write_text(markdown(table), encoding='utf-8')
+        print(f'table: {args.markdown}')
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The command line of ``rbla_design``."""
     p = argparse.ArgumentParser(prog='rbla_design', description=__doc__.splitlines()[0])
@@ -175,6 +188,9 @@ def parser() -> argparse.ArgumentParser:
     opt.add_argument('--seed', type=int, default=1)
     opt.add_argument('--every', type=int, default=10, help='progress every N generations')
     opt.add_argument('--png', help='write the convergence plot to this PNG')
+    rep = sub.add_parser('report', help='the paper\'s figures against this project\'s')
+    rep.add_argument('--cycle-file', default='', help="time_s,speed_mph CSV ('' = the UDDS)")
+    rep.add_argument('--markdown', help='also write the table as Markdown to this file')
     return p
 
 
@@ -183,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return {'launch': _launch, 'spring': _spring, 'cycle': _cycle,
-                'optimize': _optimize}[args.command](args)
+                'optimize': _optimize, 'report': _report}[args.command](args)
     except ConfigError as err:
         print(f'rbla_design: {err}', file=sys.stderr)
         return 2

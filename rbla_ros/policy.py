@@ -16,6 +16,9 @@ Rules, in priority order (the first that applies wins):
    spring that would brake or launch harder than the demand -> IDLE, the paper's "shifted
    towards idle mode before the interval is complete"; the brakes or the engine then do the
    rest, and the mode is offered again once the demand exceeds what the spring gives.
+   A mode that ends this way goes straight to the opposite mode if the demand already asks
+   for it (a full spring with a launch demanded launches at once; §5 steps the same way), and
+   to IDLE otherwise.
 3. Demand (respects a minimum dwell ``min_dwell_s`` in the current mode):
    demand below ``-demand_enter`` with the axle turning forward at ``min_brake_speed_rad_s`` or
    more -> BRAKE, kept while demand stays below ``-demand_exit``; demand above ``demand_enter``
@@ -206,16 +209,23 @@ class ModePolicy:
             self._empty = False
 
         if self.mode is Mode.BRAKE and self._full:
-            return self._set(Mode.IDLE, Reason.FULL, inp.now_ns)
+            return self._end(inp, Reason.FULL)
         if self.mode is Mode.LAUNCH and self._empty:
-            return self._set(Mode.IDLE, Reason.EMPTY, inp.now_ns)
+            return self._end(inp, Reason.EMPTY)
         if self.mode is not Mode.IDLE and self._exceeds(inp, self.mode):
-            return self._set(Mode.IDLE, Reason.EXCEEDS_DEMAND, inp.now_ns)
+            return self._end(inp, Reason.EXCEEDS_DEMAND)
 
         wanted, reason = self._wanted(inp)
         if wanted is not self.mode and self._dwelling(inp.now_ns):
             return Decision(self.mode, Reason.DWELL, False)
         return self._set(wanted, reason, inp.now_ns)
+
+    def _end(self, inp: PolicyInput, reason: Reason) -> Decision:
+        """Leave the current mode now (no dwell): for the opposite one if it is demanded."""
+        wanted, why = self._wanted(inp)
+        if wanted is not Mode.IDLE and wanted is not self.mode:
+            return self._set(wanted, why, inp.now_ns)
+        return self._set(Mode.IDLE, reason, inp.now_ns)
 
     def _wanted(self, inp: PolicyInput) -> tuple[Mode, Reason]:
         cfg = self.config

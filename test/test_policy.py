@@ -119,3 +119,13 @@ def test_config_refusals(kwargs: dict[str, float], name: str) -> None:
     args.update(kwargs)
     with pytest.raises(ConfigError, match=name):
         PolicyConfig(**args)
+
+
+def test_a_full_spring_launches_at_once_when_the_demand_turns() -> None:
+    """Braking fills the spring; the next decision already has a launch demand: the policy
+    goes BRAKE -> LAUNCH in that one decision, as §5's step does, not through an idle step."""
+    policy = ModePolicy(CFG)
+    policy.decide(inp(0, 0.0, 4.0))
+    assert policy.decide(inp(200, -2.0, 4.0)).mode is Mode.BRAKE
+    d = policy.decide(inp(201, 2.0, 4.55))
+    assert (d.mode, d.reason, d.changed) == (Mode.LAUNCH, Reason.LAUNCH_DEMAND, True)

@@ -90,6 +90,27 @@ def test_spring_energy_is_conserved(two_runs: list[object]) -> None:
     assert e['spring_stored_j'] == pytest.approx(0.5 * k * theta ** 2, rel=1e-6)
 
 
+def test_the_ros_run_and_the_cycle_evaluation_agree(two_runs: list[object]) -> None:
+    """``rbla_design cycle`` (§5's finite steps, the paper's rule) at the ROS run's control step,
+    0.1 s (the trace resampled linearly, as the plant follows it), against the lock-step run of
+    the two nodes (1 kHz plant, demand matching, the controller's margins): E within 1% and the
+    spring energy returned within 1%.
+
+    They differ in what they model, which is the residual: the ROS plant integrates Eq. (7) at
+    1 kHz and its controller stops short of theta_smax by its look-ahead and margin, while §5
+    jumps to the end of each step.
+    """
+    from rbla_ros.cycle import DriveCycle, load_cycle
+    from rbla_ros.epa import evaluate, TABLE1
+
+    trace = load_cycle()
+    t = np.arange(trace.t_s[0], trace.t_s[-1] + 1e-9, 0.1)
+    offline = evaluate(TABLE1, DriveCycle(t, np.interp(t, trace.t_s, trace.v_m_s)))
+    e = two_runs[0].energy
+    assert offline.e_j == pytest.approx(e['cycle_positive_ke_j'], rel=0.01)
+    assert offline.spring_released_j == pytest.approx(e['spring_delivered_j'], rel=0.01)
+
+
 def test_spring_never_passes_theta_max(two_runs: list[object]) -> None:
     assert float(np.max(two_runs[0].recording.spring_angle)) <= THETA_MAX
 

@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 300000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 15562
+  message_count: 15551
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 313
+    message_count: 311
   - topic_metadata:
       name: /parameter_events
       type: rcl_interfaces/msg/ParameterEvent
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
-    message_count: 76
+    message_count: 73
   - topic_metadata:
       name: /derailleur/gear
       type: std_msgs/msg/UInt8
@@ -160,7 +160,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
-    message_count: 76
+    message_count: 73
   - topic_metadata:
       name: /joint_states
       type: sensor_msgs/msg/JointState
@@ -226,7 +226,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-    message_count: 76
+    message_count: 73
   - topic_metadata:
       name: /rbla/step_ack
       type: std_msgs/msg/Header
@@ -259,6 +259,6 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 300000000000
-    message_count: 15562
+    message_count: 15551
   custom_data: null
   ros_distro: jazzy
