@@ -188,7 +188,7 @@ def parser() -> argparse.ArgumentParser:
     opt.add_argument('--seed', type=int, default=1)
     opt.add_argument('--every', type=int, default=10, help='progress every N generations')
     opt.add_argument('--png', help='write the convergence plot to this PNG')
-    rep = sub.add_parser('report', help='the paper\'s figures against this project\'s')
+    rep = sub.add_parser('report', help="the paper's figures against this project's")
     rep.add_argument('--cycle-file', default='', help="time_s,speed_mph CSV ('' = the UDDS)")
     rep.add_argument('--markdown', help='also write the table as Markdown to this file')
     return p

@@ -80,7 +80,7 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
             'the trace comes to rest 17 times after moving'),
         Row('E for 1150 kg on the UDDS (19)', 'not printed',
             f'{hold.e_j / 1e3:.2f} kJ', '-',
-            'sum over the rising steps of the trace; equal in floating point to the test\'s '
+            "sum over the rising steps of the trace; equal in floating point to the test's "
             'own sum (test_epa)'),
         Row('Table 1 design: eta by (30)', '27.4 -> 28.8 mpg (+5.1%)',
             f'{eta0:g} -> {hold.eta_mpg:.2f} mpg ({100 * hold.gain:+.2f}%) with E_L by (29)',
@@ -94,7 +94,7 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
         Row('Table 1 design: eta_obj (31), with the mass penalty', 'not printed',
             f'{hold.eta_obj_mpg:.2f} mpg (m_d {hold.m_d_kg:.1f} kg, eps '
             f'{hold.epsilon_mpg_per_kg:.4f} mpg/kg)', '-',
-            'm_d: the spring by the paper\'s formula plus six 25 mm steel discs sized from '
+            "m_d: the spring by the paper's formula plus six 25 mm steel discs sized from "
             'config/sedan.yaml; eps converted from Reynolds and Kandlikar at 27.4 mpg'),
         Row('Table 1 spring: outer diameter', '219 mm', f'{1e3 * s.outer_diameter_m:.1f} mm',
             _pct(1e3 * s.outer_diameter_m, 219.0), 'D_s + d_s = 202 + 17.4'),
@@ -102,9 +102,9 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
             _pct(1e3 * s.length_m, 933.0),
             'N_a d_s = 53 x 17.4 (close wound); 933 mm would be 53.6 coils'),
         Row('Table 1 spring: mass', '7.1 kg',
-            f'{s.mass_paper_kg:.1f} kg by the paper\'s pi rho N_a D_s d_s^2; '
+            f"{s.mass_paper_kg:.1f} kg by the paper's pi rho N_a D_s d_s^2; "
             f'{s.mass_wire_kg:.1f} kg of wire', _pct(s.mass_paper_kg, 7.1),
-            'the paper\'s own formula on its own Table 1 gives 82 kg, not 7.1; the formula is '
+            "the paper's own formula on its own Table 1 gives 82 kg, not 7.1; the formula is "
             '4/pi times the wire volume times rho'),
         Row('Table 1 spring: stress at theta_smax (17)', '<= 1030 MPa (constraint)',
             f'{s.stress_pa / 1e6:.0f} MPa (C = {s.index:.2f}, K_i = {s.k_i:.4f})', 'holds',
@@ -121,22 +121,22 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
     at_paper_miles = annual_saving_usd(PAPER_MILES, eta0, 28.8)
     out += [
         Row('annual saving at $3.36/gal', '$81.25 (260 mi, "418 km" a year)',
-            f'${at_paper_miles:.2f} at 260 mi and the paper\'s 27.4 -> 28.8 mpg',
+            f"${at_paper_miles:.2f} at 260 mi and the paper's 27.4 -> 28.8 mpg",
             f'{PAPER_SAVING_USD / at_paper_miles:.0f}x less',
             f'$81.25 needs {miles_needed:,.0f} mi a year (the US average is about 13,500); '
             '260 mi is the distance the paper converts to 418 km correctly, but it is about a '
             'week of driving, not a year'),
         Row('payback on $325', f'{COST_USD / PAPER_SAVING_USD:.1f} years at $81.25',
             f'{COST_USD / at_paper_miles:.0f} years at 260 mi; at {miles_needed:,.0f} mi with '
-            f'this code\'s released-energy gain: '
+            f"this code's released-energy gain: "
             f'{COST_USD / annual_saving_usd(miles_needed, eta0, eta_released):.1f} years', '-',
-            'the payback follows the mileage; the paper\'s own figures give 4.0 years'),
+            "the payback follows the mileage; the paper's own figures give 4.0 years"),
         Row('CNT spring (+18%; 1.49 m, 0.019/0.012 m, 0.345 kg)', '+18%, 0.345 kg',
             f'tube mass {CNT.density_kg_m3 * math.pi / 4 * (0.019 ** 2 - 0.012 ** 2) * 1.49:.3f}'
             ' kg from its stated dimensions; the gain not evaluated',
             _pct(CNT.density_kg_m3 * math.pi / 4 * (0.019 ** 2 - 0.012 ** 2) * 1.49, 0.345),
             'a hollow tube in torsion needs its shear modulus, which §5 does not give (only '
-            'E = 1100 GPa), nor the tube\'s design variables and bounds'),
+            "E = 1100 GPa), nor the tube's design variables and bounds"),
     ]
     fig4 = LaunchResponse(ra=1.0, rb=0.4, rs=1.0, k_theta=4.5 * 180 / math.pi,
                           theta_s0=math.radians(240.0), m_c=1150.0, r_w=0.31)
@@ -146,10 +146,10 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
                    f's, {fig4.top_speed:.3f} m/s, peak {fig4.peak_acceleration:.3f} m/s^2',
                    '-', 'Eqs. (8)-(15); RK4 on Eq. (7) agrees to 0.1% (test_closed_forms)'))
     if optimum is not None:
-        out.append(Row('optimized design: eta_obj (31)', 'Table 1 is the paper\'s optimum',
-                       f'{optimum.eta_obj_mpg:.2f} mpg against Table 1\'s '
+        out.append(Row('optimized design: eta_obj (31)', "Table 1 is the paper's optimum",
+                       f"{optimum.eta_obj_mpg:.2f} mpg against Table 1's "
                        f'{hold.eta_obj_mpg:.2f} mpg by the same code', '-',
-                       'differential evolution under Table 1\'s bounds and §5\'s constraints'))
+                       "differential evolution under Table 1's bounds and §5's constraints"))
     return out
 
 
