@@ -76,7 +76,7 @@ def main() -> int:
     print(f'  plain-Python per-step reference          : {1e3 * ref:8.3f} ms')
     print(f'  ratio {core / ref:.2f}; target <= 1 ms: {"met" if core <= 1e-3 else "not met"}')
     print(f'  spring energy released: {r.spring_released_j / 1e3:.3f} kJ (policy), '
-          f"{rel / 1e3:.3f} kJ (inline rule; see WIP notes on the policy's FULL -> IDLE step)")
+          f'{rel / 1e3:.3f} kJ (the inline §5 rule)')
     problem = Problem(cycle)
     table1 = problem.eta_obj(TABLE1)
     print(f'\noptimization, objective (31) by (29); Table 1: eta_obj {table1[0]:.3f} mpg')

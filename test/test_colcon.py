@@ -33,7 +33,8 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_layout(install: Path) -> None:
     pkg = install / 'rbla_ros'
-    for exe in ('plant_emulator', 'mode_controller', 'rig_demo'):
+    for exe in ('plant_emulator', 'mode_controller', 'rig_demo', 'can_bridge', 'can_hop',
+                'rbla_design'):
         assert (pkg / 'lib' / 'rbla_ros' / exe).is_file(), exe
     assert (pkg / 'share' / 'rbla_ros' / 'package.xml').is_file()
     assert (pkg / 'share' / 'rbla_ros' / 'config' / 'rig.yaml').is_file()

@@ -149,3 +149,46 @@ def test_the_optimizer_does_at_least_as_well_as_table1() -> None:
     assert problem.eta_obj(out.design)[0] >= table1
     assert out.objective == pytest.approx(-problem.eta_obj(out.design)[0])
     assert len(out.history) == 5 and out.history == sorted(out.history, reverse=True)
+
+
+def test_rbla_design_command_line(tmp_path: Path) -> None:
+    """Each subcommand prints its table and writes its plot; a bad file exits 2 naming it."""
+    import subprocess
+    import sys
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, '-m', 'rbla_ros.designtool', *args], cwd=ROOT,
+                              capture_output=True, text=True, timeout=120)
+
+    done = run('cycle', str(ROOT / 'config' / 'table1.yaml'), '--png', str(tmp_path / 'f7.png'))
+    assert done.returncode == 0, done.stderr
+    assert 'E, cycle energy (19)' in done.stdout and '2413.19 kJ' in done.stdout
+    assert (tmp_path / 'f7.png').stat().st_size > 10_000
+    done = run('launch', '--png', str(tmp_path / 'f4.png'))
+    assert done.returncode == 0 and 'omega 0.4582 rad/s' in done.stdout
+    assert (tmp_path / 'f4.png').is_file()
+    done = run('spring', '--material', 'CNT')
+    assert done.returncode == 0 and 'carbon nanotube' in done.stdout
+    done = run('optimize', '--maxiter', '2', '--popsize', '3', '--png', str(tmp_path / 'c.png'))
+    assert done.returncode == 0 and 'generation    2/2' in done.stdout, done.stdout
+    assert (tmp_path / 'c.png').is_file()
+    done = run('report', '--markdown', str(tmp_path / 'r.md'))
+    assert done.returncode == 0 and '82.0 kg' in done.stdout
+    assert (tmp_path / 'r.md').read_text(encoding='utf-8').startswith('| item | paper |')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(GOOD.replace('R_BL: 2.04', 'R_BL: 2.5'), encoding='utf-8')
+    done = run('cycle', str(bad))
+    assert done.returncode == 2 and 'R_BL < R_A < R_BB' in done.stderr
+
+
+def test_report_rows_the_paper_contradicts() -> None:
+    """Derived here: 260 mi at 27.4 -> 28.8 mpg saves 260 (1/27.4 - 1/28.8) = 0.4613 gal, $1.55
+    at $3.36; $81.25 needs 81.25 / 3.36 / 0.0017741 = 13,630 mi.  The paper's spring-mass
+    formula on Table 1: pi 8050 53 0.202 0.0174^2 = 81.97 kg."""
+    from rbla_ros.reproduction import annual_saving_usd, miles_for_saving, rows
+
+    assert annual_saving_usd(260.0, 27.4, 28.8) == pytest.approx(1.55, abs=0.005)
+    assert miles_for_saving(81.25, 27.4, 28.8) == pytest.approx(13630, abs=5)
+    table = {r.item: r for r in rows(load_cycle())}
+    assert '82.0 kg' in table['Table 1 spring: mass'].ours
+    assert '2413.19 kJ' in table['E for 1150 kg on the UDDS (19)'].ours
