@@ -13,7 +13,7 @@ import pytest
 BIN = Path(sys.executable).parent
 CORE = ['errors', 'drivetrain', 'springs', 'design', 'longitudinal', 'rig', 'policy', 'params',
         'analysis', 'cycle', 'vehicle', 'bag', 'replay', 'bagtool', 'can_codec', 'epa',
-        'optimize', 'designtool']
+        'optimize', 'designtool', 'reproduction']
 #: Beyond numpy, scipy and yaml: the bag format is written and read by the mcap library, and
 #: the CAN frames are packed by cantools.
 EXTRA_IMPORTS = {'bag': {'mcap'}, 'can_codec': {'cantools'}}
