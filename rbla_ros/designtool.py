@@ -64,6 +64,22 @@ def _design_from(args: argparse.Namespace) -> tuple[Design, Material, Vehicle]:
 
 
 def _spring(args: argparse.Namespace) -> int:
+    if args.tube:
+        from rbla_ros.epa import CNT, size_tube
+
+        length, od, inner = args.tube
+        t = size_tube(length, od, inner, CNT, poisson=args.poisson)
+        for name, value, unit in (
+                ('hollow tube in torsion', CNT.name, ''),
+                ('length, OD, ID', f'{length:g}, {od:g}, {inner:g}', 'm'),
+                (f'G = E / (2 (1 + {args.poisson:g})) (assumed)',
+                 f'{t.shear_modulus_pa / 1e9:.0f}', 'GPa'),
+                ('k_theta = G J_p / L', f'{t.k_theta:.1f}', 'N·m/rad'),
+                ('theta_max (tau = sigma_max / 2 at OD)', f'{t.max_angle_rad:.3f}', 'rad'),
+                ('energy at theta_max', f'{t.energy_j / 1e3:.2f}', 'kJ'),
+                ('mass', f'{t.mass_kg:.3f}', 'kg')):
+            print(f'  {name:44s} {value:>16s} {unit}')
+        return 0
     design, material, _ = _design_from(args)
     s = size_spring(design, material)
     rows = (('material', material.name, ''),
@@ -171,6 +187,11 @@ def parser() -> argparse.ArgumentParser:
     spring = sub.add_parser('spring', help='torsion spring sizing (16)-(18)')
     spring.add_argument('design', nargs='?', help='design file (default: Table 1)')
     spring.add_argument('--material', choices=sorted(MATERIALS), help="override the file's")
+    spring.add_argument('--tube', nargs=3, type=float, metavar=('L', 'OD', 'ID'),
+                        help="a CNT hollow tube in torsion instead of a coil, e.g. §5's "
+                             '1.49 0.019 0.012 [m]')
+    spring.add_argument('--poisson', type=float, default=0.3,
+                        help="Poisson ratio for the tube's assumed G (default: %(default)s)")
     cyc = sub.add_parser('cycle', help='the EPA city-cycle evaluation (19)-(31)')
     cyc.add_argument('design', help='design file, e.g. config/table1.yaml')
     cyc.add_argument('--material', choices=sorted(MATERIALS), help="override the file's")

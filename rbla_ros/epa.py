@@ -176,6 +176,41 @@ def size_spring(design: Design, material: Material = A228) -> SpringSizing:
         outer_diameter_m=design.d_coil + design.d_s)
 
 
+@dataclass(frozen=True)
+class TubeSizing:
+    """A hollow tube as a torsion spring (§5's CNT spring) [SI]."""
+
+    length_m: float
+    outer_diameter_m: float
+    inner_diameter_m: float
+    shear_modulus_pa: float
+    k_theta: float
+    max_angle_rad: float
+    energy_j: float
+    mass_kg: float
+
+
+#: §5's optimal CNT spring: a hollow tube 1.49 m long, 0.019 m outside and 0.012 m inside.
+CNT_TUBE = (1.49, 0.019, 0.012)
+
+
+def size_tube(length_m: float, od_m: float, id_m: float, material: Material = CNT, *,
+              poisson: float = 0.3) -> TubeSizing:
+    """A hollow tube in torsion: k = G J_p / L with J_p = pi (OD^4 - ID^4) / 32.
+
+    §5 gives the CNT's E but not its shear modulus, so G = E / (2 (1 + nu)) with
+    ``poisson`` nu (an assumption, stated wherever the result is shown), and the largest
+    shear stress, at the outer fibre, is taken as half the tensile limit (Tresca):
+    tau = G theta OD / (2 L) <= sigma_max / 2, so theta_max = sigma_max L / (G OD).
+    """
+    g = material.modulus_pa / (2.0 * (1.0 + poisson))
+    j_p = math.pi * (od_m ** 4 - id_m ** 4) / 32.0
+    k = g * j_p / length_m
+    theta = material.stress_limit_pa * length_m / (g * od_m)
+    mass = material.density_kg_m3 * math.pi / 4.0 * (od_m ** 2 - id_m ** 2) * length_m
+    return TubeSizing(length_m, od_m, id_m, g, k, theta, 0.5 * k * theta * theta, mass)
+
+
 def gear_masses(design: Design, vehicle: Vehicle) -> dict[str, float]:
     """The six gears and sheaves as solid steel discs 25 mm wide (§5) [kg].
 

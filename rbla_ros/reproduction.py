@@ -12,7 +12,17 @@ import math
 
 from rbla_ros.cycle import DriveCycle
 from rbla_ros.design import LaunchResponse
-from rbla_ros.epa import CNT, CycleResult, evaluate, L100KM_MPG, TABLE1, Vehicle
+from rbla_ros.epa import (
+    CNT,
+    CNT_TUBE,
+    CycleResult,
+    Design,
+    evaluate,
+    L100KM_MPG,
+    size_tube,
+    TABLE1,
+    Vehicle,
+)
 
 #: §5: "average annual driving miles in the US (418 km, 260 mi)", $3.36 a gallon, $325 cost.
 PAPER_MILES = 260.0
@@ -117,6 +127,12 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
         f'{hold.epsilon_mpg_per_kg * KG_PER_LB / 0.0040:.1f}x the top of the range',
         f'0.7 L/100 km per 100 kg is {hold.epsilon_mpg_per_kg:.4f} mpg/kg at {eta0:g} mpg; the '
         f'printed range is that conversion for cars of {low:.1f}-{high:.1f} mpg'))
+    tube = size_tube(*CNT_TUBE, CNT)
+    cnt_design = Design(**{**TABLE1.__dict__, 'theta_smax': tube.max_angle_rad})
+    cnt = evaluate(cnt_design, cycle, vehicle, CNT, k_theta=tube.k_theta)
+    cnt_released = cnt.spring_released_j / cnt.e_j
+    cnt_mass = cnt.m_d_kg - cnt.masses['spring'] + tube.mass_kg
+    cnt_obj = eta0 * (1.0 + cnt_released) - cnt.epsilon_mpg_per_kg * cnt_mass
     miles_needed = miles_for_saving(PAPER_SAVING_USD, eta0, 28.8)
     at_paper_miles = annual_saving_usd(PAPER_MILES, eta0, 28.8)
     out += [
@@ -132,11 +148,13 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
             f'{COST_USD / annual_saving_usd(miles_needed, eta0, eta_released):.1f} years', '-',
             "the payback follows the mileage; the paper's own figures give 4.0 years"),
         Row('CNT spring (+18%; 1.49 m, 0.019/0.012 m, 0.345 kg)', '+18%, 0.345 kg',
-            f'tube mass {CNT.density_kg_m3 * math.pi / 4 * (0.019 ** 2 - 0.012 ** 2) * 1.49:.3f}'
-            ' kg from its stated dimensions; the gain not evaluated',
-            _pct(CNT.density_kg_m3 * math.pi / 4 * (0.019 ** 2 - 0.012 ** 2) * 1.49, 0.345),
-            'a hollow tube in torsion needs its shear modulus, which §5 does not give (only '
-            "E = 1100 GPa), nor the tube's design variables and bounds"),
+            f'tube mass {tube.mass_kg:.3f} kg from its stated dimensions; with G = E/2.6 '
+            f'(assumed), k = {tube.k_theta:.0f} N·m/rad and theta_max = '
+            f"{tube.max_angle_rad:.2f} rad; on Table 1's ratios: {100 * cnt_released:+.2f}% "
+            f'by the energy released, {100 * cnt.gain:+.2f}% by (29), eta_obj '
+            f'{cnt_obj:.2f} mpg', _pct(tube.mass_kg, 0.345),
+            '§5 gives E = 1100 GPa but no shear modulus, and no design variables or bounds '
+            'for a tube, so the +18% optimum cannot be re-run; the row is indicative'),
     ]
     fig4 = LaunchResponse(ra=1.0, rb=0.4, rs=1.0, k_theta=4.5 * 180 / math.pi,
                           theta_s0=math.radians(240.0), m_c=1150.0, r_w=0.31)

@@ -192,3 +192,16 @@ def test_report_rows_the_paper_contradicts() -> None:
     table = {r.item: r for r in rows(load_cycle())}
     assert '82.0 kg' in table['Table 1 spring: mass'].ours
     assert '2413.19 kJ' in table['E for 1150 kg on the UDDS (19)'].ours
+
+
+def test_cnt_tube_by_hand() -> None:
+    """§5's CNT tube (1.49 m, OD 0.019 m, ID 0.012 m), G = E / 2.6 = 423.1 GPa (nu = 0.3,
+    assumed): J_p = pi (0.019^4 - 0.012^4) / 32 = 1.0758e-8 m^4, k = G J_p / L = 3054.8
+    N·m/rad; theta_max = sigma L / (G OD) = 32e9 1.49 / (423.1e9 0.019) = 5.931 rad; mass
+    1400 pi/4 (0.019^2 - 0.012^2) 1.49 = 0.3555 kg (§5: 0.345 kg)."""
+    from rbla_ros.epa import CNT, CNT_TUBE, size_tube
+
+    t = size_tube(*CNT_TUBE, CNT)
+    assert t.k_theta == pytest.approx(3054.8, abs=0.1)
+    assert t.max_angle_rad == pytest.approx(5.931, abs=1e-3)
+    assert t.mass_kg == pytest.approx(0.3555, abs=1e-4)
