@@ -13,6 +13,7 @@ heartbeat and reports the other side's.
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import threading
 import time
@@ -55,6 +56,8 @@ if TYPE_CHECKING:
 
 SIDES = ('controller', 'rig')
 DROP_KINDS = ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame', 'range')
+#: Signals held back while a frame is sent and logged (see ``_send_frame``).
+QUIET_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 #: Queued joint_states samples taken per wake-up on the rig side (see ``take_queued``).
 DRAIN = 64
 #: SocketCAN error class bit for bus-off in an error frame's ID (linux/can/error.h CAN_ERR_BUSOFF).
@@ -211,14 +214,23 @@ class CanBridge(Node):
         if bus is None:
             self._counts['tx_errors'] += 1
             return
+        # With a raw log, a frame on the bus and its line in the log go together: SIGINT and
+        # SIGTERM wait until both are done (the interrupt they raise could otherwise land
+        # between the two, and the log would miss the last frame sent).
+        logging = self._raw_log is not None
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, QUIET_SIGNALS) if logging else None
         try:
-            bus.send(message, timeout=0.01)
-        except (can.CanError, OSError) as err:
-            self._counts['tx_errors'] += 1
-            self._drop_bus(f'send failed: {err}')
-            return
-        self._counts['tx_frames'] += 1
-        self._log(message)
+            try:
+                bus.send(message, timeout=0.01)
+            except (can.CanError, OSError) as err:
+                self._counts['tx_errors'] += 1
+                self._drop_bus(f'send failed: {err}')
+                return
+            self._counts['tx_frames'] += 1
+            self._log(message)
+        finally:
+            if mask is not None:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
     def _log(self, message: can.Message) -> None:
         if self._raw_log is not None:
