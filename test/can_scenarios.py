@@ -162,9 +162,11 @@ def hil() -> dict[str, object]:
     """The rig profile direct, then over CAN (plant and controller in two ROS domains joined
     only by the bus), then over CAN again with the rig side's bridge killed mid-brake.
 
-    A pair (direct, CAN) in which either controller reported a stale-data trip is run again,
-    up to three times: a trip means this 2-core machine starved a process for 15 ms, which
-    changes the decisions of that run whatever the transport.  The attempts are reported.
+    The comparison pair runs both controllers with a 50 ms staleness limit (the bridge's own RX
+    timeout) instead of 15 ms: a trip means this shared 2-core machine starved a process, which
+    changes that run's decisions whatever the transport, and CI saw three pairs in a row trip
+    at 15 ms.  A pair with a trip all the same is run again, up to three times, and the
+    attempts are reported.  The killed run keeps the default 15 ms: it tests the interlock.
     """
     import os
     import signal
@@ -179,6 +181,7 @@ def hil() -> dict[str, object]:
 
     rig_yaml = str(ROOT / 'config' / 'rig.yaml')
     k = {'spring_stiffness_n_per_mm': 0.72}
+    COMPARE = {'stale_timeout_s': 0.05}  # noqa: N806 (a constant of this scenario)
     values = load_params_file(rig_yaml, 'plant_emulator', PLANT_PARAMS)
     values.update(k)  # type: ignore[arg-type]
     config, duration = build_rig(values), build_profile(values).duration_s
@@ -213,12 +216,13 @@ def hil() -> dict[str, object]:
                                 f'now {time.time():.3f}\nstatuses: {statuses}')
 
         def over_can(tag: Path, until: object, timeout_s: float,
-                     after: object = None) -> None:
+                     after: object = None, controller: dict[str, object] | None = None) -> None:
             procs = [
                 NodeProcess(node_command('can_bridge', overrides={'side': 'controller',
                                                                   **CAN_ARGS},
                                          scratch_dir=tag / 'b'), log_path=tag / 'bctl.log'),
-                NodeProcess(node_command('mode_controller', params_file=rig_yaml, overrides=k,
+                NodeProcess(node_command('mode_controller', params_file=rig_yaml,
+                                         overrides={**k, **(controller or {})},
                                          scratch_dir=tag / 'c'), log_path=tag / 'ctl.log'),
             ]
             rig_bridge = NodeProcess(node_command('can_bridge', overrides={
@@ -246,7 +250,8 @@ def hil() -> dict[str, object]:
         for attempt in range(3):
             statuses.clear()
             direct = run_spring(0.72, params_file=rig_yaml, out_dir=scratch / f'direct{attempt}',
-                                context=context, monitor=monitor, executor=executor)
+                                context=context, monitor=monitor, executor=executor,
+                                controller_extra=COMPARE)
             end = time.monotonic() + 1.2
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
@@ -257,7 +262,8 @@ def hil() -> dict[str, object]:
             statuses.clear()
             over_can(scratch / f'can{attempt}',
                      lambda: bool(monitor.rows) and monitor.rows[-1][0]
-                     - monitor.rows[0][0] >= duration + 0.25, 3 * duration + 30)
+                     - monitor.rows[0][0] >= duration + 0.25, 3 * duration + 30,
+                     controller=COMPARE)
             out['can'] = figures(monitor.recording(), list(monitor.gear_commands),
                                  list(monitor.engaged))
             out['can']['statuses'] = dict(statuses)  # type: ignore[index]

@@ -111,8 +111,9 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     result = scenario('hil', tmp_path, timeout_s=420)
     direct, can = result['direct'], result['can']
     assert isinstance(direct, dict) and isinstance(can, dict)
-    # A stale-data trip (a process starved for 15 ms) changes a run's decisions whatever the
-    # transport; the scenario runs the pair again then, up to three times (can_scenarios.hil).
+    # A stale-data trip (a starved process) changes a run's decisions whatever the transport;
+    # the pair runs with a 50 ms staleness limit, and again, up to three times, if a run trips
+    # all the same (can_scenarios.hil).  The killed run keeps the default 15 ms.
     attempts = result['attempts']
     assert isinstance(attempts, list)
     assert attempts[-1] == {'direct_stale_trips': 0, 'can_stale_trips': 0}, attempts

@@ -98,7 +98,8 @@ class SpringRun:
 def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
                context: Context, monitor: RigMonitor, executor: SingleThreadedExecutor,
                extra: dict[str, object] | None = None, bag: Path | None = None,
-               hop: CanHop | None = None) -> SpringRun:
+               hop: CanHop | None = None,
+               controller_extra: dict[str, object] | None = None) -> SpringRun:
     """Run the brake-hold-launch profile once with one spring and analyse it.
 
     With ``bag``, an ``mcap_logger`` records the whole run there (started first, stopped last).
@@ -133,7 +134,8 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
         log_path=out_dir / f'{tag}_mcap_logger.log'))
     bridges = [] if hop is None else hop.processes(out_dir, tag)
     controller = NodeProcess(node_command('mode_controller', params_file=params_file,
-                                          overrides=overrides, scratch_dir=out_dir / tag),
+                                          overrides={**overrides, **(controller_extra or {})},
+                                          scratch_dir=out_dir / tag),
                              log_path=out_dir / f'{tag}_mode_controller.log')
     # The controller's first (latched) gear reaches the monitor before the plant exists, so the
     # run's gear history starts with it even when discovery is slow.
