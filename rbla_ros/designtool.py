@@ -94,6 +94,12 @@ def _spring(args: argparse.Namespace) -> int:
             ('outer diameter D_s + d_s', f'{1e3 * s.outer_diameter_m:.1f}', 'mm'))
     for name, value, unit in rows:
         print(f'  {name:44s} {value:>16s} {unit}')
+    if args.png:
+        from rbla_ros.plots import spring_curve
+
+        print('plot: ' + str(spring_curve(s.k_theta, design.theta_smax, s.stress_pa,
+                                         material.stress_limit_pa,
+                                         f'Torsion spring, {material.name}', Path(args.png))))
     return 0
 
 
@@ -167,6 +173,17 @@ def _report(args: argparse.Namespace) -> int:
     if args.markdown:
         Path(args.markdown).write_text(markdown(table), encoding='utf-8')
         print(f'table: {args.markdown}')
+    if args.png:
+        from rbla_ros.plots import economy_bars
+
+        vehicle = Vehicle()
+        r = evaluate(TABLE1, load_cycle(args.cycle_file or None), vehicle)
+        released = r.eta0_mpg * (1.0 + r.spring_released_j / r.e_j)
+        bars = [('paper, Table 1 (+5.1%)', 28.8), ('(30) with E_L by (29)', r.eta_mpg),
+                ('(30) with the energy released', released),
+                ('(31) with (29), mass counted', r.eta_obj_mpg),
+                ('(31) with the energy released', released - r.epsilon_mpg_per_kg * r.m_d_kg)]
+        print(f'plot: {economy_bars(bars, r.eta0_mpg, Path(args.png))}')
     return 0
 
 
@@ -192,6 +209,7 @@ def parser() -> argparse.ArgumentParser:
                              '1.49 0.019 0.012 [m]')
     spring.add_argument('--poisson', type=float, default=0.3,
                         help="Poisson ratio for the tube's assumed G (default: %(default)s)")
+    spring.add_argument('--png', help='write torque and stress against deflection (coil)')
     cyc = sub.add_parser('cycle', help='the EPA city-cycle evaluation (19)-(31)')
     cyc.add_argument('design', help='design file, e.g. config/table1.yaml')
     cyc.add_argument('--material', choices=sorted(MATERIALS), help="override the file's")
@@ -212,6 +230,7 @@ def parser() -> argparse.ArgumentParser:
     rep = sub.add_parser('report', help="the paper's figures against this project's")
     rep.add_argument('--cycle-file', default='', help="time_s,speed_mph CSV ('' = the UDDS)")
     rep.add_argument('--markdown', help='also write the table as Markdown to this file')
+    rep.add_argument('--png', help="write the Table 1 fuel economies, the paper's and these")
     return p
 
 

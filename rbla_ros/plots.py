@@ -81,6 +81,51 @@ def fig4(lr: LaunchResponse, path: Path) -> Path:
     return path
 
 
+def spring_curve(k_theta: float, theta_max: float, stress_pa: float, limit_pa: float,
+                 title: str, path: Path) -> Path:
+    """Spring torque and bending stress against deflection up to theta_smax, with the limit."""
+    import numpy as np
+
+    theta = np.linspace(0.0, theta_max, 100)
+    fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=110)
+    ax.plot(theta, k_theta * theta, lw=1.2, label='torque k_θ θ (16)')
+    ax.set_xlabel('deflection θ [rad]')
+    ax.set_ylabel('torque [N·m]')
+    other = ax.twinx()
+    other.plot(theta, stress_pa / 1e6 * theta / theta_max, color='tab:red', lw=1.2,
+               label='bending stress (17)')
+    other.axhline(limit_pa / 1e6, color='tab:red', ls='--', lw=0.8, label='stress limit')
+    other.set_ylabel('stress [MPa]')
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    fig.legend(loc='upper left', fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def economy_bars(bars: Sequence[tuple[str, float]], eta0: float, path: Path) -> Path:
+    """Fuel economies side by side (the report's: the paper's and this project's measures)."""
+    fig, ax = plt.subplots(figsize=(8.0, 4.0), dpi=110)
+    labels = [b[0] for b in bars]
+    ax.barh(labels, [b[1] for b in bars], color='tab:blue')
+    ax.axvline(eta0, color='k', ls='--', lw=0.8, label=f'no RBLA, {eta0:g} mpg')
+    for i, (_, value) in enumerate(bars):
+        ax.text(value, i, f' {value:.2f}', va='center', fontsize=8)
+    ax.set_xlim(min(b[1] for b in bars + [('', eta0)]) * 0.95,
+                max(b[1] for b in bars) * 1.04)
+    ax.set_xlabel('fuel economy [mpg]')
+    ax.set_title('Table 1 sedan on the UDDS: the paper against this evaluation')
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def convergence(best: Sequence[float], reference: float, path: Path) -> Path:
     """Best eta_obj per generation of the optimization, with Table 1's design as a line."""
     fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=110)

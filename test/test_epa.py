@@ -167,13 +167,15 @@ def test_rbla_design_command_line(tmp_path: Path) -> None:
     done = run('launch', '--png', str(tmp_path / 'f4.png'))
     assert done.returncode == 0 and 'omega 0.4582 rad/s' in done.stdout
     assert (tmp_path / 'f4.png').is_file()
-    done = run('spring', '--material', 'CNT')
+    done = run('spring', '--material', 'CNT', '--png', str(tmp_path / 's.png'))
     assert done.returncode == 0 and 'carbon nanotube' in done.stdout
+    assert (tmp_path / 's.png').is_file()
     done = run('optimize', '--maxiter', '2', '--popsize', '3', '--png', str(tmp_path / 'c.png'))
     assert done.returncode == 0 and 'generation    2/2' in done.stdout, done.stdout
     assert (tmp_path / 'c.png').is_file()
-    done = run('report', '--markdown', str(tmp_path / 'r.md'))
+    done = run('report', '--markdown', str(tmp_path / 'r.md'), '--png', str(tmp_path / 'r.png'))
     assert done.returncode == 0 and '82.0 kg' in done.stdout
+    assert (tmp_path / 'r.png').is_file()
     assert (tmp_path / 'r.md').read_text(encoding='utf-8').startswith('| item | paper |')
     bad = tmp_path / 'bad.yaml'
     bad.write_text(GOOD.replace('R_BL: 2.04', 'R_BL: 2.5'), encoding='utf-8')
