@@ -114,8 +114,8 @@ def economy_bars(bars: Sequence[tuple[str, float]], eta0: float, path: Path) -> 
     ax.axvline(eta0, color='k', ls='--', lw=0.8, label=f'no RBLA, {eta0:g} mpg')
     for i, (_, value) in enumerate(bars):
         ax.text(value, i, f' {value:.2f}', va='center', fontsize=8)
-    ax.set_xlim(min(b[1] for b in bars + [('', eta0)]) * 0.95,
-                max(b[1] for b in bars) * 1.04)
+    values = [b[1] for b in bars]
+    ax.set_xlim(min(values + [eta0]) * 0.95, max(values) * 1.04)
     ax.set_xlabel('fuel economy [mpg]')
     ax.set_title('Table 1 sedan on the UDDS: the paper against this evaluation')
     ax.legend(fontsize=8)
