@@ -17,6 +17,15 @@ from rbla_ros.design import LaunchResponse  # noqa: E402
 from rbla_ros.epa import CycleResult  # noqa: E402
 
 
+def _save(fig: Any, path: Path) -> Path:
+    """Lay ``fig`` out, write it to ``path`` (making its folder) and close it."""
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> Path:
     """Axle torque against axle angle in the brake gear, one curve per spring, as in Fig. 10.
 
@@ -37,11 +46,7 @@ def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> 
     ax.set_title('RB mode braking torque on the benchtop rig (cf. paper Fig. 10)')
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def fig7(rec: RigRecording, wheel_radius_m: float, path: Path) -> Path:
@@ -74,11 +79,7 @@ def fig4(lr: LaunchResponse, path: Path) -> Path:
         ax.grid(True, alpha=0.3)
     axes[2].set_xlabel('time [s]')
     axes[0].set_title('Launch assist response, Eqs. (8)-(15) (cf. paper Fig. 4)')
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def spring_curve(k_theta: float, theta_max: float, stress_pa: float, limit_pa: float,
@@ -99,11 +100,7 @@ def spring_curve(k_theta: float, theta_max: float, stress_pa: float, limit_pa: f
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     fig.legend(loc='upper left', fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def economy_bars(bars: Sequence[tuple[str, float]], eta0: float, path: Path) -> Path:
@@ -119,11 +116,7 @@ def economy_bars(bars: Sequence[tuple[str, float]], eta0: float, path: Path) -> 
     ax.set_xlabel('fuel economy [mpg]')
     ax.set_title('Table 1 sedan on the UDDS: the paper against this evaluation')
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def convergence(best: Sequence[float], reference: float, path: Path) -> Path:
@@ -136,11 +129,7 @@ def convergence(best: Sequence[float], reference: float, path: Path) -> Path:
     ax.set_title('Design optimization convergence (differential evolution)')
     ax.grid(True, alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _activity(t: Any, speed_kmh: Any, theta: Any, modes: Any, title: str, path: Path) -> Path:
@@ -156,8 +145,4 @@ def _activity(t: Any, speed_kmh: Any, theta: Any, modes: Any, title: str, path: 
     axes[0].set_title(title)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
