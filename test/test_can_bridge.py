@@ -117,16 +117,27 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     attempts = result['attempts']
     assert isinstance(attempts, list)
     assert attempts[-1] == {'direct_stale_trips': 0, 'can_stale_trips': 0}, attempts
-    # The decisions from the first brake command on (the start-up idle is not a decision).
-    # They are timed from the brake gear's engagement, not from its command: the shift takes
-    # half an axle turn of chain travel from wherever the axle is when the command lands, so a
-    # command a millisecond later can engage tens of milliseconds later, and every later
-    # decision moves with it (the README's "Same decisions over CAN" has the figures).
+    # The decisions from the first brake command on (the start-up idle is not a decision), each
+    # timed from what causes it.  Brake and launch follow the operator's demand: from the first
+    # brake command (each run's own stamps start at a slightly different point, by the first
+    # sample's latency, so the first demand is the anchor).  Idle follows the spring filling or
+    # emptying: from the engagement of the gear it ends.  The shift takes half an axle turn of chain travel
+    # from wherever the axle is when the command lands, so a command a millisecond later can
+    # engage a tenth of a second later (the README's "Same decisions over CAN" has figures).
     def decisions(fig: dict[str, list[list[float]]]) -> list[tuple[float, int]]:
         command = next(t for t, g in fig['gears'] if g == 0)
-        engaged = next((t for t, g in fig['engaged'] if g == 0 and t >= command), None)
-        assert engaged is not None, fig
-        return [(t - engaged, int(g)) for t, g in fig['gears'] if t >= command]
+        out = []
+        for t, g in fig['gears']:
+            if t < command:
+                continue
+            if g == 1:
+                engaged = [te for te, ge in fig['engaged'] if ge != 1 and te <= t]
+                assert engaged, fig
+                t -= engaged[-1]
+            else:
+                t -= command
+            out.append((t, int(g)))
+        return out
 
     d_direct, d_can = decisions(direct), decisions(can)  # type: ignore[arg-type]
     assert [g for _, g in d_can] == [g for _, g in d_direct], (d_direct, d_can, can['statuses'])
