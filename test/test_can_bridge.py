@@ -121,9 +121,9 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     # timed from what causes it.  Brake and launch follow the operator's demand: from the first
     # brake command (each run's own stamps start at a slightly different point, by the first
     # sample's latency, so the first demand is the anchor).  Idle follows the spring filling or
-    # emptying: from the engagement of the gear it ends.  The shift takes half an axle turn of chain travel
-    # from wherever the axle is when the command lands, so a command a millisecond later can
-    # engage a tenth of a second later (the README's "Same decisions over CAN" has figures).
+    # emptying: from the engagement of the gear it ends.  The shift takes half an axle turn of
+    # chain travel from wherever the axle is when the command lands, so a command a millisecond
+    # later can engage a tenth of a second later (README: "Same decisions over CAN").
     def decisions(fig: dict[str, list[list[float]]]) -> list[tuple[float, int]]:
         command = next(t for t, g in fig['gears'] if g == 0)
         out = []
