@@ -12,6 +12,7 @@ heartbeat and reports the other side's.
 
 from __future__ import annotations
 
+from dataclasses import astuple
 import math
 import signal
 import sys
@@ -399,18 +400,16 @@ class CanBridge(Node):
             self._counts['range'] += 1
             return
         handle = msg.name.index('handle') if 'handle' in msg.name else None
-        values = [msg.position[axle], msg.velocity[axle], msg.effort[axle],
-                  msg.position[spring], msg.velocity[spring], msg.effort[spring],
-                  msg.effort[handle] if handle is not None else 0.0]
-        if not all(math.isfinite(x) for x in values):
-            self._counts['range'] += 1
-            return
-        state = RigState(axle_speed=values[1], spring_angle=values[3], axle_torque=values[2],
-                         axle_angle=values[0], spring_torque=values[5],
-                         spring_speed=values[4], handle_torque=values[6],
+        state = RigState(axle_speed=msg.velocity[axle], spring_angle=msg.position[spring],
+                         axle_torque=msg.effort[axle], axle_angle=msg.position[axle],
+                         spring_torque=msg.effort[spring], spring_speed=msg.velocity[spring],
+                         handle_torque=msg.effort[handle] if handle is not None else 0.0,
                          demand=self._demand,
                          sample_time_us=(msg.header.stamp.sec * 1_000_000
                                          + msg.header.stamp.nanosec // 1000))
+        if not all(math.isfinite(x) for x in astuple(state)):
+            self._counts['range'] += 1
+            return
         counter = self._tx_counter.get('RigState', 0)
         try:
             frames = encode_state(self._codec, state, counter)
