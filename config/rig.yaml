@@ -29,13 +29,20 @@ plant_emulator:
     operator_max_accel_rad_s2: 40.0
     timing: wall                 # real-time thread on absolute deadlines
     rate_hz: 1000.0
-    publish_rate_hz: 1000.0
+    publish_rate_hz: 200.0       # sensor rate; docs/timing.md derives it from the rig
     demand_rate_hz: 100.0
     lockstep_timeout_s: 1.0
     start_subscribers: 1
     max_catchup_steps: 100
     spin_margin_us: 200.0        # spin, not sleep, for the last 200 us before each tick
-    realtime_priority: 0         # e.g. 50 for SCHED_FIFO on a rig PC (needs the privilege)
+    realtime_priority: 80        # SCHED_FIFO where allowed (root, CAP_SYS_NICE, rtprio limit)
+    cpu_affinity: ''             # e.g. '1' to keep the plant on CPU 1 ('' = any)
+    lock_memory: true            # mlockall where allowed (CAP_IPC_LOCK, memlock unlimited)
+    can_interface: ''            # e.g. socketcan: the plant is the rig's firmware on the bus
+    can_channel: vcan0
+    can_bitrate: 0
+    dbc_file: ''                 # '' = the installed config/rbla_rig.dbc
+    can_rx_timeout_s: 0.05
     wait_for_controller: false
     # Scripted operator: spin the handle up to 2 rev/s, brake, hold in idle, then let go.
     profile.phase_names: [spin_up, brake, hold, launch]
@@ -57,7 +64,10 @@ mode_controller:
     demand_exit: 0.2
     min_dwell_s: 0.1
     min_brake_speed_rad_s: 0.5
-    stale_timeout_s: 0.015        # idle within 15 ms of the last sample (requirement: 20 ms)
+    stale_timeout_s: 0.015        # 3 missed 5 ms sensor periods (requirement: idle within 20 ms)
     limit_to_demand: false
     lockstep: false
+    realtime_priority: 60        # below the plant and the bridges; not used with lockstep
+    cpu_affinity: ''
+    lock_memory: true
     diagnostics_period_s: 1.0

@@ -46,7 +46,14 @@ plant_emulator:
     start_subscribers: 1
     max_catchup_steps: 100
     spin_margin_us: 200.0
-    realtime_priority: 0
+    realtime_priority: 80                 # wall timing only: lock-step runs unprivileged
+    cpu_affinity: ''
+    lock_memory: true
+    can_interface: ''
+    can_channel: vcan0
+    can_bitrate: 0
+    dbc_file: ''
+    can_rx_timeout_s: 0.05
     wait_for_controller: false
     diagnostics_period_s: 1.0
 
@@ -64,4 +71,7 @@ mode_controller:
     stale_timeout_s: 0.015
     limit_to_demand: true                 # §5: shift towards idle when the spring would do more
     lockstep: true
+    realtime_priority: 60                 # not used with lockstep
+    cpu_affinity: ''
+    lock_memory: true
     diagnostics_period_s: 1.0

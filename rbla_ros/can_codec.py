@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+import math
 from pathlib import Path
 
 import cantools
@@ -30,11 +31,14 @@ STATE_FRAMES = ('RigStateA', 'RigStateB', 'RigStateC', 'RigStateD')
 #: joint_states value -> signal, per state frame.
 STATE_SIGNALS = {
     'RigStateA': ('AxleSpeed', 'SpringAngle', 'AxleTorque'),
-    'RigStateB': ('AxleAngle', 'SpringTorque'),
+    'RigStateB': ('AxleTurnAngle', 'AxleTurns', 'SpringTorque'),
     'RigStateC': ('SpringSpeed', 'HandleTorque'),
     'RigStateD': ('Demand', 'SampleTimeUs'),
 }
 COUNTER_MODULO = 16
+#: AxleTurns wraps at this count.
+TURNS_MODULO = 1 << 16
+TWO_PI = 2.0 * math.pi
 
 
 class FrameError(RblaError):
@@ -84,6 +88,12 @@ class CanCodec:
     def sent_by(self, node: str) -> set[int]:
         """The identifiers of the frames that DBC node ``node`` transmits."""
         return {m.frame_id for m in self.db.messages if node in m.senders}
+
+    def cycle_time_s(self, name: str) -> float:
+        """Frame ``name``'s cycle time, the DBC's GenMsgCycleTime [s] (0: not cyclic)."""
+        attribute = self.by_name[name].dbc
+        value = attribute.attributes.get('GenMsgCycleTime') if attribute else None
+        return 0.0 if value is None else int(value.value) * 1e-3
 
     def protected(self, name: str) -> bool:
         """True if ``name`` carries an E2E CRC and counter."""
@@ -183,11 +193,42 @@ class RigState:
         return {
             'RigStateA': {'AxleSpeed': self.axle_speed, 'SpringAngle': self.spring_angle,
                           'AxleTorque': self.axle_torque},
-            'RigStateB': {'AxleAngle': self.axle_angle, 'SpringTorque': self.spring_torque},
+            'RigStateB': {**split_turns(self.axle_angle), 'SpringTorque': self.spring_torque},
             'RigStateC': {'SpringSpeed': self.spring_speed, 'HandleTorque': self.handle_torque},
             'RigStateD': {'Demand': self.demand,
                           'SampleTimeUs': self.sample_time_us % (1 << 32)},
         }
+
+
+def split_turns(angle_rad: float) -> dict[str, float]:
+    """An absolute axle angle as the AxleTurns counter and AxleTurnAngle."""
+    turns = math.floor(angle_rad / TWO_PI)
+    within = angle_rad - turns * TWO_PI
+    if within >= 6.5535:  # rounds up to a whole turn at the signal's 0.1 mrad scale
+        turns, within = turns + 1, 0.0
+    return {'AxleTurns': turns % TURNS_MODULO, 'AxleTurnAngle': max(within, 0.0)}
+
+
+class TurnUnwrapper:
+    """The AxleTurns counter, unwrapped: a step is taken modulo 2^16, as the shortest way round.
+
+    The first count after a reset is read as a signed 16-bit number, so a rig that has turned
+    back a little from its start reads a small negative angle, not 65535 turns.
+    """
+
+    def __init__(self) -> None:
+        self._last: int | None = None
+        self._turns = 0
+
+    def unwrap(self, count: int) -> int:
+        """The unwrapped number of turns for the counter value ``count``."""
+        if self._last is None:
+            self._turns = count - TURNS_MODULO if count >= TURNS_MODULO // 2 else count
+        else:
+            step = (count - self._last) % TURNS_MODULO
+            self._turns += step - TURNS_MODULO if step >= TURNS_MODULO // 2 else step
+        self._last = count
+        return self._turns
 
 
 class StateAssembler:
@@ -195,9 +236,10 @@ class StateAssembler:
 
     def __init__(self) -> None:
         self._parts: dict[int, dict[str, dict[str, float]]] = {}
+        self._turns = TurnUnwrapper()
 
     def add(self, name: str, values: Mapping[str, float]) -> RigState | None:
-        """Add one decoded state frame; the whole sample once its three frames are in."""
+        """Add one decoded state frame; the whole sample once its four frames are in."""
         counter = int(values[f'{name}_Counter'])
         parts = self._parts.setdefault(counter, {})
         parts[name] = dict(values)
@@ -208,7 +250,8 @@ class StateAssembler:
         self._parts = {c: p for c, p in self._parts.items()
                        if (counter - c) % COUNTER_MODULO > COUNTER_MODULO // 2}
         a, b, c, d = (parts[n] for n in STATE_FRAMES)
-        return RigState(a['AxleSpeed'], a['SpringAngle'], a['AxleTorque'], b['AxleAngle'],
+        axle = self._turns.unwrap(int(b['AxleTurns'])) * TWO_PI + b['AxleTurnAngle']
+        return RigState(a['AxleSpeed'], a['SpringAngle'], a['AxleTorque'], axle,
                         b['SpringTorque'], c['SpringSpeed'], c['HandleTorque'], d['Demand'],
                         int(d['SampleTimeUs']))
 

@@ -145,14 +145,29 @@ RIG_PLANT = (
     _spec('profile.loop', False, '-', 'repeat the profile instead of releasing the handle'),
 )
 
+def _realtime(role: str, priority: int, *, lock: bool) -> tuple[ParamSpec, ...]:
+    """The scheduling a node asks for (rbla_ros.realtime); refused parts fall back cleanly."""
+    return (
+        _spec('realtime_priority', priority, '-',
+              f'SCHED_FIFO priority of the {role} (0: normal scheduling); needs root, '
+              'CAP_SYS_NICE or an rtprio limit, and falls back to normal scheduling without',
+              0, 99),
+        _spec('cpu_affinity', '', '-', "CPUs the process may run on, e.g. '1' or '0,1' ('': "
+              'all)'),
+        _spec('lock_memory', lock, '-', 'mlockall the process (needs CAP_IPC_LOCK or an '
+              'unlimited memlock limit; not tried otherwise)'),
+    )
+
+
 #: The plant's loop, for both models.
 PLANT_LOOP = (
     _spec('timing', 'wall', '-',
           "'wall': real-time thread on absolute deadlines; 'lockstep': publish /clock and "
           "step once the controller answered; 'follow': step on the node clock (/clock)"),
     _spec('rate_hz', 1000.0, 'Hz', 'model step rate', 1.0, 20000.0),
-    _spec('publish_rate_hz', 1000.0, 'Hz', 'joint_states rate (wall, follow); must divide '
-          'rate_hz', 1.0, 20000.0),
+    _spec('publish_rate_hz', 200.0, 'Hz', 'sensor rate: joint_states (wall, follow) and the '
+          "wall loop's wake-up rate; must divide rate_hz (docs/timing.md derives 200 Hz)",
+          1.0, 20000.0),
     _spec('demand_rate_hz', 100.0, 'Hz', 'demand rate (wall, follow); must divide rate_hz',
           1.0, 20000.0),
     _spec('lockstep_timeout_s', 1.0, 's',
@@ -166,8 +181,18 @@ PLANT_LOOP = (
     _spec('spin_margin_us', 200.0, 'us',
           'wall: spin on the clock for this long before each deadline instead of sleeping '
           '(costs about margin x rate of one core)', 0.0, 1e5),
-    _spec('realtime_priority', 0, '-',
-          'wall: SCHED_FIFO priority of the timing thread (0: normal scheduling)', 0, 99),
+    *_realtime('plant (the wall timing thread; the rest of the process one below)', 80,
+               lock=True),
+    _spec('can_interface', '', '-', "wall: put the rig's frames on this python-can interface "
+          "itself, as the rig's firmware would (socketcan, udp_multicast, virtual); '' "
+          'publishes joint_states and demand on ROS instead'),
+    _spec('can_channel', 'vcan0', '-', 'python-can channel with can_interface'),
+    _spec('can_bitrate', 0, 'bit/s', 'bitrate to ask for with can_interface (0: as set up)',
+          0, 8_000_000),
+    _spec('dbc_file', '', '-', "the DBC with can_interface; '' for the installed "
+          "config/rbla_rig.dbc (its GenMsgCycleTime sets each frame's cycle)"),
+    _spec('can_rx_timeout_s', 0.05, 's', 'with can_interface: gear-command silence after which '
+          'GearStatus reports a fault', 0.001, 60.0),
     _spec('wait_for_controller', False, '-',
           'wall, follow: hold the plant at t=0 until the first derailleur/gear command '
           'arrives and start_subscribers joint_states readers are matched (lockstep always '
@@ -206,6 +231,7 @@ CONTROLLER_ONLY = (
     _spec('lockstep', False, '-',
           'answer every joint_states on rbla/step_ack, pairing it with its demand; decide on '
           "the sample stamp (use with the plant's timing: lockstep)"),
+    *_realtime('controller', 60, lock=True),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 
@@ -230,6 +256,7 @@ LOGGER_PARAMS = (
           'never)', 0, 1 << 50),
     _spec('max_bag_duration_s', 0.0, 's', 'start the next file after this much log time (0: '
           'never)', 0.0, 1e9),
+    *_realtime('logger', 50, lock=False),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 
@@ -279,6 +306,7 @@ CAN_BRIDGE_PARAMS = (
     _spec('heartbeat_period_s', 0.1, 's', "period of this side's heartbeat frame", 0.01, 10.0),
     _spec('kernel_filters', True, '-', 'on socketcan, filter to the DBC IDs in the kernel (then '
           'unknown IDs are not seen, so not counted); false: filter and count in the bridge'),
+    *_realtime('bridge', 70, lock=True),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 

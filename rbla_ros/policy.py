@@ -3,7 +3,9 @@
 Rules, in priority order (the first that applies wins):
 
 1. Interlocks (take effect at once, regardless of dwell):
-   no sensor sample yet, a non-finite input, or a sample ``stale_timeout_s`` old or older -> IDLE.
+   no sensor sample yet, a non-finite input, a sample ``stale_timeout_s`` old or older, or a
+   controller that ran late (``PolicyInput.overrun``: a sample waited in its queue for longer
+   than ``stale_timeout_s``) -> IDLE.
 2. Spring limits (at once): in BRAKE, a spring angle at or above
    ``spring_angle_max_rad - charge_lookahead_rad - charge_lookahead_s * |axle speed|`` -> IDLE
    ("full"); in LAUNCH, one at or below ``spring_angle_empty_rad + discharge_lookahead_rad +
@@ -127,6 +129,7 @@ class PolicyInput:
         axle_speed_rad_s: axle speed, forward positive [rad/s].
         sample_time_ns: when the last valid sensor sample arrived [ns]; None if none has.
         sample_valid: False if the latest sample carried non-finite values.
+        overrun: True if the caller itself was late (rbla_ros.watchdog's own overrun).
         spring_brake_accel: |acceleration| the spring would give in the brake gear now, in
             demand units; None switches demand matching off.
         spring_launch_accel: the same for the launch gear.
@@ -139,6 +142,7 @@ class PolicyInput:
     axle_speed_rad_s: float
     sample_time_ns: int | None
     sample_valid: bool = True
+    overrun: bool = False
     spring_brake_accel: float | None = None
     spring_launch_accel: float | None = None
 
@@ -149,6 +153,7 @@ class Reason(enum.Enum):
     NO_DATA = 'no sensor data yet'
     NON_FINITE = 'non-finite input'
     STALE = 'sensor data stale'
+    OVERRUN = 'controller overrun'
     FULL = 'spring full'
     EMPTY = 'spring empty'
     EXCEEDS_DEMAND = 'spring would exceed the demand'
@@ -159,7 +164,7 @@ class Reason(enum.Enum):
 
 
 #: Reasons that are faults rather than normal operation.
-FAULT_REASONS = frozenset({Reason.NO_DATA, Reason.NON_FINITE, Reason.STALE})
+FAULT_REASONS = frozenset({Reason.NO_DATA, Reason.NON_FINITE, Reason.STALE, Reason.OVERRUN})
 
 
 @dataclass(frozen=True)
@@ -195,6 +200,8 @@ class ModePolicy:
             return self._set(Mode.IDLE, Reason.NON_FINITE, inp.now_ns)
         if inp.now_ns - inp.sample_time_ns >= cfg.stale_timeout_s * 1e9:
             return self._set(Mode.IDLE, Reason.STALE, inp.now_ns)
+        if inp.overrun:
+            return self._set(Mode.IDLE, Reason.OVERRUN, inp.now_ns)
 
         theta = inp.spring_angle_rad
         full = cfg.full_at(inp.axle_speed_rad_s)

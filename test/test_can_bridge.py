@@ -8,6 +8,7 @@ JSON it writes.  Where namespaces cannot be made, the tests skip and say why.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -54,7 +55,8 @@ def test_independent_listener_decodes_the_bridge_frames(
         assert abs(a[i]['AxleSpeed'] - speed) <= 0.01
         assert abs(a[i]['SpringAngle'] - spring) <= 2e-4
         assert abs(a[i]['AxleTorque'] - torque) <= 1e-3
-        assert abs(b[i]['AxleAngle'] - axle) <= 1e-3
+        # The DBC: absolute angle = 2 pi AxleTurns + AxleTurnAngle, the angle at 0.1 mrad.
+        assert abs(2 * math.pi * b[i]['AxleTurns'] + b[i]['AxleTurnAngle'] - axle) <= 1e-4
         assert abs(b[i]['SpringTorque'] - spring_torque) <= 0.01
         assert abs(c[i]['SpringSpeed'] - spring_speed) <= 1e-3
         assert abs(c[i]['HandleTorque'] - handle) <= 1e-3

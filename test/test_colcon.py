@@ -69,7 +69,10 @@ def test_installed_executable_takes_params_file(install: Path, ros: tuple[object
     proc = subprocess.Popen(['bash', '-c', script], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
-        assert spin_until(executor, lambda: bool(seen), 30.0)
+        started = spin_until(executor, lambda: bool(seen), 30.0)
+        if not started:
+            proc.terminate()
+            pytest.fail(proc.communicate(timeout=20)[0])
         assert float(seen[-1]['full_threshold_rad']) == pytest.approx(3.95365, abs=1e-5)
     finally:
         proc.terminate()

@@ -362,4 +362,5 @@ def test_wall_plant_waits_for_start_subscribers(ros: tuple[object, object],
             m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), STATE_QOS)
         assert spin_until(executor, lambda: len(stamps) > 100, 20), plant.log()
     assert 'starting: 2 joint_states readers matched' in plant.log()
-    assert np.all(np.diff(stamps[:100]) == 1_000_000)  # every step from the first
+    # Every sensor period from the first: rig.yaml's publish_rate_hz is 200 Hz, 5 ms apart.
+    assert np.all(np.diff(stamps[:100]) == 5_000_000)

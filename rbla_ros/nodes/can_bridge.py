@@ -27,26 +27,21 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, UInt8
 
-from rbla_ros.can_codec import (
-    CanCodec,
-    CounterCheck,
-    encode_state,
-    FrameError,
-    RigState,
-    SampleClock,
-    STATE_FRAMES,
-    StateAssembler,
-)
+from rbla_ros.can_codec import CanCodec, Frame, RigState, STATE_FRAMES
+from rbla_ros.can_link import CanLink, DROP_KINDS
 from rbla_ros.errors import ConfigError, RblaError
 from rbla_ros.nodes.common import (
     declare_all,
     DIAGNOSTICS_QOS,
+    guarded_thread,
     LATCHED_QOS,
+    request_realtime,
     run,
     STATE_QOS,
     status,
     SWITCH_INTERVAL_S,
     take_queued,
+    ThreadFailure,
 )
 from rbla_ros.params import CAN_BRIDGE_PARAMS
 from rbla_ros.paths import config_file
@@ -55,17 +50,10 @@ if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-SIDES = ('controller', 'rig')
-DROP_KINDS = ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame', 'range')
 #: Signals held back while a frame is sent and logged (see ``_send_frame``).
 QUIET_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 #: Queued joint_states samples taken per wake-up on the rig side (see ``take_queued``).
 DRAIN = 64
-#: SocketCAN error class bit for bus-off in an error frame's ID (linux/can/error.h CAN_ERR_BUSOFF).
-CAN_ERR_BUSOFF = 0x40
-#: Heartbeat State values, as in the DBC's VAL_ table.
-STARTING, RUNNING, DEGRADED, FAULT = range(4)
-HEARTBEAT_STATES = ('starting', 'running', 'degraded', 'fault')
 
 
 class CanBridge(Node):
@@ -76,59 +64,40 @@ class CanBridge(Node):
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         v = declare_all(self, CAN_BRIDGE_PARAMS)
         self._side = str(v['side'])
-        if self._side not in SIDES:
-            raise ConfigError('side', f'{self._side!r} is not one of {", ".join(SIDES)}')
         dbc = str(v['dbc_file']) or str(config_file('rbla_rig.dbc'))
         try:
-            self._codec = CanCodec(dbc)
-            self._counters = CounterCheck(int(v['counter_tolerance']))  # type: ignore[arg-type]
+            codec = CanCodec(dbc)
         except RblaError as err:
-            raise ConfigError('dbc_file', str(err)) from err
+            raise ConfigError('dbc_file', str(err).split(': ', 1)[-1]) from err
+        self._rx_timeout = float(v['rx_timeout_s'])  # type: ignore[arg-type]
+        self._link = CanLink(codec, self._side, rx_timeout_s=self._rx_timeout,
+                             counter_tolerance=int(v['counter_tolerance']))  # type: ignore
         self._bus_args: dict[str, Any] = {'interface': str(v['interface']),
                                           'channel': str(v['channel'])}
         if int(v['bitrate']):  # type: ignore[arg-type]
             self._bus_args['bitrate'] = int(v['bitrate'])  # type: ignore[arg-type]
         self._tx_period = float(v['tx_period_s'])  # type: ignore[arg-type]
-        self._rx_timeout = float(v['rx_timeout_s'])  # type: ignore[arg-type]
         self._backoff = (float(v['reconnect_min_s']),  # type: ignore[arg-type]
                          float(v['reconnect_max_s']))  # type: ignore[arg-type]
         self._raw_log_path = str(v['raw_log'])
         self._kernel_filters = bool(v['kernel_filters'])
-        own, peer = (('ControllerHeartbeat', 'RigHeartbeat') if self._side == 'controller'
-                     else ('RigHeartbeat', 'ControllerHeartbeat'))
-        self._heartbeat_name, self._peer_heartbeat = own, peer
-        # Frames this side sends.  A bus that loops them back (udp_multicast does) must not
-        # feed them to this side's own checks, or log them twice.
-        self._own_ids = self._codec.sent_by('CONTROLLER' if self._side == 'controller' else 'RIG')
-        self._alive = 0
-        self._peer_state: int | None = None
-        self._peer_seen = 0.0
         self._peer_fault = 0
-        self._drops_seen = 0
         self._reported: dict[str, int] = {}
         self._last_sample_ns = 0  # monotonic time of the last sample bridged, either way
         self._max_gap_ns = 0
-        self._bus_off = False
         self._bus: can.BusABC | None = None
         self._bus_lock = threading.Lock()
         self._raw_log: can.Listener | None = None
         self._log_lock = threading.Lock()  # the RX thread and the executor both log
-        self._counts = {k: 0 for k in DROP_KINDS} | {
-            'rx_frames': 0, 'tx_frames': 0, 'tx_errors': 0, 'reconnects': 0, 'bus_off': 0,
-            'published': 0, 'rx_timeouts': 0, 'peer_faults': 0, 'echoes': 0,
-            'connect_failures': 0, 'clock_reanchors': 0}
-        self._tx_counter: dict[str, int] = {}
-        self._last_rx = 0.0
-        self._timed_out = True
-        self._error = ''
-        self._assembler = StateAssembler()
+        self._counts = {'tx_errors': 0, 'reconnects': 0, 'published': 0, 'peer_faults': 0,
+                        'connect_failures': 0, 'clock_reanchors': 0}
+        self._failure: ThreadFailure | None = None
         self._gear: int | None = None
         self._engaged: int | None = None
         self._shifting = 0
         self._demand = 0.0
         self._last_demand: float | None = None
-        # Rig sample time -> this node's clock; a step beyond the RX timeout re-anchors.
-        self._sample_clock = SampleClock(int(self._rx_timeout * 1e6))
+        self._grant = request_realtime(self, v)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         if self._side == 'controller':
@@ -154,9 +123,8 @@ class CanBridge(Node):
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._running = True
         if not self._connect():
-            self.get_logger().warning(f'{self._error}; retrying with backoff')
-        self._rx_thread = threading.Thread(target=self._rx_loop, name='can_rx', daemon=True)
-        self._rx_thread.start()
+            self.get_logger().warning(f'{self._link.error}; retrying with backoff')
+        self._rx_thread = guarded_thread(self, self._rx_loop, 'can_rx', self._on_failure)
         self.get_logger().info(f'can bridge, side {self._side}, {self._bus_args}, DBC {dbc}')
 
     # -- bus --------------------------------------------------------------------------------
@@ -170,16 +138,16 @@ class CanBridge(Node):
                 # filtering would be done in Python anyway, and with kernel_filters false,
                 # every frame is taken, so that unknown IDs are counted, not hidden.
                 bus.set_filters([{'can_id': i, 'can_mask': 0x7FF, 'extended': False}
-                                 for i in self._codec.frame_ids])
+                                 for i in self._link.codec.frame_ids])
         except (can.CanError, OSError, ValueError, ImportError) as err:
-            self._error = f'cannot open {self._bus_args}: {err}'
+            self._link.error = f'cannot open {self._bus_args}: {err}'
             self._counts['connect_failures'] += 1
             return False
         if self._raw_log_path and self._raw_log is None:
             self._raw_log = can.Logger(self._raw_log_path)
         with self._bus_lock:
             self._bus = bus
-        self._error = ''
+        self._link.error = ''
         return True
 
     def _drop_bus(self, why: str) -> None:
@@ -190,21 +158,14 @@ class CanBridge(Node):
                 bus.shutdown()
             except (can.CanError, OSError):
                 pass  # it is being replaced because it failed
-        self._error = why
-        self._counters.reset()
+        self._link.error = why
+        self._link.reset_counters()
         if self._running:
             self.get_logger().warning(f'{why}; reconnecting with backoff')
 
-    def _send(self, name: str, values: dict[str, float]) -> None:
-        counter = self._tx_counter.get(name, 0)
-        try:
-            frame = self._codec.encode(name, values, counter)
-        except FrameError as err:
-            self._counts['range'] += 1
-            self._error = str(err)
-            return
-        self._tx_counter[name] = (counter + 1) % 16
-        self._send_frame(frame.frame_id, frame.data)
+    def _send(self, frame: Frame | None) -> None:
+        if frame is not None:
+            self._send_frame(frame.frame_id, frame.data)
 
     def _send_frame(self, frame_id: int, data: bytes) -> None:
         message = can.Message(timestamp=time.time(), arbitration_id=frame_id, data=data,
@@ -227,7 +188,7 @@ class CanBridge(Node):
                 self._counts['tx_errors'] += 1
                 self._drop_bus(f'send failed: {err}')
                 return
-            self._counts['tx_frames'] += 1
+            self._link.counts['tx_frames'] += 1
             self._log(message)
         finally:
             if mask is not None:
@@ -262,54 +223,25 @@ class CanBridge(Node):
             if message is None:
                 self._check_timeout()
                 continue
-            if message.arbitration_id in self._own_ids and not message.is_error_frame:
-                self._counts['echoes'] += 1
+            if self._link.is_echo(message.arbitration_id, error_frame=message.is_error_frame):
                 continue
             self._log(message)
             self._on_frame(message)
             self._check_timeout()
 
     def _check_timeout(self) -> None:
-        if not self._timed_out and time.monotonic() - self._last_rx > self._rx_timeout:
-            self._timed_out = True
-            self._counts['rx_timeouts'] += 1
-            self._assembler = StateAssembler()
-            self._counters.reset()
-            self._sample_clock.reset()
+        self._link.check_timeout(time.monotonic())
 
     # -- frames -> topics ---------------------------------------------------------------------
 
     def _on_frame(self, message: can.Message) -> None:
-        if message.is_error_frame:
-            self._counts['error_frame'] += 1
-            if message.arbitration_id & CAN_ERR_BUSOFF:
-                self._counts['bus_off'] += 1
-                self._bus_off = True
+        got = self._link.receive(message.arbitration_id, bytes(message.data), time.monotonic(),
+                                 error_frame=message.is_error_frame)
+        if got is None:
             return
-        try:
-            name, values = self._codec.decode(message.arbitration_id, bytes(message.data))
-            if self._codec.protected(name):
-                self._counters.check(name, int(values[f'{name}_Counter']))
-        except FrameError as err:
-            self._counts[err.kind] += 1
-            return
-        self._counts['rx_frames'] += 1
-        self._bus_off = False  # a frame arrived, so the controller is on the bus again
-        if name == self._peer_heartbeat:
-            self._peer_state = int(values[f'{name}_State'])
-            self._peer_seen = time.monotonic()
-            return
-        expected = (STATE_FRAMES + ('GearStatus',) if self._side == 'controller'
-                    else ('GearCommand',))
-        if name not in expected:
-            return
-        # Only the frames this side exists for keep the link alive: rig state on the controller
-        # side, gear commands on the rig side.  A heartbeat or a gear status alone is no sample.
-        if name != 'GearStatus':
-            self._last_rx = time.monotonic()
-            self._timed_out = False
+        name, values = got.name, got.values
         if name in STATE_FRAMES:
-            state = self._assembler.add(name, values)
+            state = self._link.assembler.add(name, values)
             if state is not None:
                 self._publish_state(state)
         elif name == 'GearStatus':
@@ -329,14 +261,14 @@ class CanBridge(Node):
 
     def _sample_bridged(self) -> None:
         now = time.monotonic_ns()
-        if self._last_sample_ns and not self._timed_out:
+        if self._last_sample_ns and not self._link.timed_out:
             self._max_gap_ns = max(self._max_gap_ns, now - self._last_sample_ns)
         self._last_sample_ns = now
 
     def _publish_state(self, s: RigState) -> None:
         js = self._js
         now_ns = self.get_clock().now().nanoseconds
-        stamp = self._sample_clock.stamp_ns(s.sample_time_us, now_ns)
+        stamp = self._link.sample_clock.stamp_ns(s.sample_time_us, now_ns)
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
         js.position = [s.axle_angle, s.spring_angle, s.axle_angle]
         js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed]
@@ -354,7 +286,7 @@ class CanBridge(Node):
         changed = msg.data != self._gear
         self._gear = int(msg.data)
         if changed:
-            self._send('GearCommand', {'GearIndex': self._gear})
+            self._send(self._link.encode('GearCommand', {'GearIndex': self._gear}))
 
     def _on_engaged(self, msg: UInt8) -> None:
         changed = msg.data != self._engaged
@@ -363,27 +295,11 @@ class CanBridge(Node):
             self._send_status()
 
     def _send_status(self) -> None:
-        # The rig's view: a shift is under way while the engaged gear is not the commanded one;
-        # a fault while no valid command has arrived for the RX timeout.
         if self._engaged is not None:
-            shifting = int(self._gear is not None and self._gear != self._engaged)
-            self._send('GearStatus', {'EngagedGear': self._engaged, 'Shifting': shifting,
-                                      'Fault': int(self._gear is not None and self._timed_out)})
-
-    def _own_state(self) -> int:
-        if self._bus_off:
-            return FAULT
-        if self._last_rx == 0.0:
-            return STARTING
-        dropped = sum(self._counts[k] for k in DROP_KINDS)
-        degraded = self._timed_out or dropped != self._drops_seen
-        self._drops_seen = dropped
-        return DEGRADED if degraded else RUNNING
+            self._send(self._link.gear_status(self._engaged, self._gear))
 
     def _heartbeat(self) -> None:
-        self._send(self._heartbeat_name, {f'{self._heartbeat_name}_Alive': self._alive,
-                                          f'{self._heartbeat_name}_State': self._own_state()})
-        self._alive = (self._alive + 1) % 256
+        self._send(self._link.heartbeat())
 
     def _on_demand(self, msg: Float64) -> None:
         self._demand = float(msg.data)
@@ -397,7 +313,7 @@ class CanBridge(Node):
         try:
             axle, spring = msg.name.index('axle'), msg.name.index('spring')
         except ValueError:
-            self._counts['range'] += 1
+            self._link.counts['range'] += 1
             return
         handle = msg.name.index('handle') if 'handle' in msg.name else None
         state = RigState(axle_speed=msg.velocity[axle], spring_angle=msg.position[spring],
@@ -408,57 +324,60 @@ class CanBridge(Node):
                          sample_time_us=(msg.header.stamp.sec * 1_000_000
                                          + msg.header.stamp.nanosec // 1000))
         if not all(math.isfinite(x) for x in astuple(state)):
-            self._counts['range'] += 1
+            self._link.counts['range'] += 1
             return
-        counter = self._tx_counter.get('RigState', 0)
-        try:
-            frames = encode_state(self._codec, state, counter)
-        except FrameError as err:
-            self._counts['range'] += 1
-            self._error = str(err)
-            return
-        self._tx_counter['RigState'] = (counter + 1) % 16
-        for frame in frames:
+        for frame in self._link.encode_state(state):
             self._send_frame(frame.frame_id, frame.data)
         self._sample_bridged()
 
     def _cyclic(self) -> None:
         if self._side == 'controller':
             if self._gear is not None:
-                self._send('GearCommand', {'GearIndex': self._gear})
+                self._send(self._link.encode('GearCommand', {'GearIndex': self._gear}))
         else:
             self._send_status()
 
     # -- diagnostics --------------------------------------------------------------------------
 
+    def _on_failure(self, failure: ThreadFailure) -> None:
+        self._failure = failure
+        self._publish_diagnostics()
+
+    def exit_status(self) -> int:
+        """Non-zero if a thread of this node died."""
+        return 1 if self._failure is not None else 0
+
     def _publish_diagnostics(self) -> None:
-        dropped = sum(self._counts[k] for k in DROP_KINDS)
-        peer_age = time.monotonic() - self._peer_seen if self._peer_seen else None
-        if self._bus is None or self._timed_out:
-            level, text = DiagnosticStatus.ERROR, (self._error or
+        link = self._link
+        dropped = link.dropped
+        peer_age = time.monotonic() - link.peer_seen_s if link.peer_seen_s else None
+        if self._failure is not None:
+            level, text = DiagnosticStatus.ERROR, str(self._failure)
+        elif self._bus is None or link.timed_out:
+            level, text = DiagnosticStatus.ERROR, (link.error or
                                                   f'nothing received for {self._rx_timeout} s')
-        elif self._bus_off:
+        elif link.bus_off:
             level, text = DiagnosticStatus.ERROR, 'bus-off'
-        elif self._peer_fault or self._peer_state == FAULT:
+        elif self._peer_fault or link.peer_state == 3:
             level, text = DiagnosticStatus.WARN, 'the other side reports a fault'
-        elif dropped or self._counts['bus_off']:
+        elif dropped or link.counts['bus_off']:
             level, text = DiagnosticStatus.WARN, f'{dropped} frames dropped'
         else:
             level, text = DiagnosticStatus.OK, 'ok'
-        self._counts['clock_reanchors'] = self._sample_clock.reanchors
-        new = {k: self._counts[k] - self._reported.get(k, 0)
-               for k in DROP_KINDS + ('rx_timeouts',)}
+        self._counts['clock_reanchors'] = link.sample_clock.reanchors
+        counts = link.counts | self._counts
+        new = {k: counts[k] - self._reported.get(k, 0) for k in DROP_KINDS + ('rx_timeouts',)}
         if any(new.values()):
             self.get_logger().warning(
                 'dropped since the last report: '
                 + ', '.join(f'{n} {k}' for k, n in new.items() if n)
-                + (f' (last error: {self._error})' if self._error else ''))
-            self._reported = dict(self._counts)
-        values: dict[str, object] = dict(self._counts)
-        values['peer_heartbeat'] = ('never' if self._peer_state is None
-                                    else HEARTBEAT_STATES[self._peer_state])
+                + (f' (last error: {link.error})' if link.error else ''))
+            self._reported = dict(counts)
+        values: dict[str, object] = dict(counts)
+        values['peer_heartbeat'] = link.peer_description()
         values['peer_heartbeat_age_s'] = 'never' if peer_age is None else f'{peer_age:.3f}'
         values['max_sample_gap_ms'] = f'{self._max_gap_ns * 1e-6:.2f}'
+        values['scheduling'] = self._grant.describe()
         if self._side == 'controller':
             values['rig_shifting'] = self._shifting
             values['rig_fault'] = self._peer_fault

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import array
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 import os
 import sys
+import threading
+import time
+import traceback
 from typing import Any, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -19,7 +23,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from rbla_ros.errors import ConfigError
+from rbla_ros import realtime
+from rbla_ros.errors import ConfigError, RblaError
 from rbla_ros.params import ParamSpec, ParamValue
 
 #: High-rate plant state (joint_states, demand).  Reliable: the logger, the energy accounting and
@@ -171,22 +176,48 @@ def take_queued(subscription: Any, limit: int) -> Iterator[Any]:
 UNCONVERTIBLE = 'Unable to convert call argument'
 
 
+class Unconvertible:
+    """Counts the messages rclpy took but could not turn into Python objects.
+
+    rclpy's ``take_message`` raises RuntimeError "Unable to convert call argument '0'" when the
+    generated conversion to Python returns nothing, i.e. when Python code inside it raised
+    (rclpy issue 848: a field setter's range assertion).  The cause here is not known; the
+    fields these nodes take pass their setters' checks, and a SIGINT does not cause it (rclpy
+    shuts the context down instead of raising KeyboardInterrupt).  Each one is dropped,
+    counted (``unconvertible_messages`` on /diagnostics) and logged with the exception that
+    caused it, so that a recurrence names its cause.
+    """
+
+    count = 0
+
+    @classmethod
+    def is_one(cls, err: RuntimeError) -> bool:
+        """True if ``err`` is the conversion failure."""
+        return UNCONVERTIBLE in str(err)
+
+    @classmethod
+    def drop(cls, node: Node, err: RuntimeError) -> None:
+        """Count and log one dropped message (nothing while the context shuts down)."""
+        if not node.context.ok():
+            return
+        cls.count += 1
+        node.get_logger().error(f'dropped a received message rclpy could not convert '
+                                f'({cls.count} so far): {err}; caused by {err.__context__!r}')
+
+
 def spin(node: Node) -> None:
     """Spin ``node`` until shutdown, on the executor the node asks for.
 
     A node with ``events_executor = True`` (only the lockstep plant) runs on rclpy's
     EventsExecutor, because the default SingleThreadedExecutor rebuilds its wait set on every
-    iteration.  This rclpy's EventsExecutor is experimental, and it was seen to fire timers
-    late and, under load, to lose subscription events.  So it is used only where a lost event
-    cannot change a result: the lockstep plant re-sends an unanswered state after
-    ``lockstep_timeout_s`` and the controller answers it again.  The controller, whose safety
-    rests on its watchdog and its answers, always keeps the default executor.  EventsExecutor's
-    ``spin()`` does not return control here, so it is driven by ``spin_once``.
+    iteration.  This rclpy's EventsExecutor is experimental: it can fire timers late and, under
+    load, lose subscription events.  So it is used only where a lost event cannot change a
+    result: the lockstep plant re-sends an unanswered state after ``lockstep_timeout_s`` and
+    the controller answers it again.  The controller, whose safety rests on its watchdog and
+    its answers, keeps the default executor.  EventsExecutor's ``spin()`` does not return
+    control here, so it is driven by ``spin_once``.
 
-    A received message that rclpy cannot convert to Python (rclpy then raises RuntimeError
-    "Unable to convert call argument '0'" out of the executor) is dropped with an error in the
-    log, instead of taking the node down: the controller was seen to die of it twice in some
-    thirty runs on this machine, with no faulty publisher found.  Its watchdog covers the gap.
+    A message that rclpy cannot convert is dropped and counted (:class:`Unconvertible`).
     """
     executor: Any
     if getattr(node, 'events_executor', False):
@@ -194,19 +225,100 @@ def spin(node: Node) -> None:
     else:
         executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
-    dropped = 0
     try:
         while node.context.ok():
             try:
                 executor.spin_once(timeout_sec=0.1)
             except RuntimeError as err:
-                if UNCONVERTIBLE not in str(err):
+                if not Unconvertible.is_one(err):
                     raise
-                dropped += 1
-                node.get_logger().error(f'dropped a received message that rclpy could not '
-                                        f'convert ({dropped} so far): {err}')
+                Unconvertible.drop(node, err)
     finally:
         executor.shutdown()
+
+
+@dataclass(frozen=True)
+class ThreadFailure:
+    """A node's thread that died, and what killed it."""
+
+    thread: str
+    error: BaseException
+
+    def __str__(self) -> str:
+        return f'thread {self.thread} died: {type(self.error).__name__}: {self.error}'
+
+
+class InjectedFaultError(RblaError):
+    """Raised on purpose in a thread named by ``RBLA_FAIL_THREAD`` (the fault tests)."""
+
+
+#: ``NAME[:DELAY_S]``: the thread of that name raises InjectedFaultError after DELAY_S seconds.
+FAIL_THREAD_ENV = 'RBLA_FAIL_THREAD'
+
+
+def injected_fault(name: str) -> float | None:
+    """After how many seconds thread ``name`` must fail, or None (the usual case)."""
+    spec = os.environ.get(FAIL_THREAD_ENV, '')
+    target, _, delay = spec.partition(':')
+    if not spec or target != name:
+        return None
+    return float(delay or 0.0)
+
+
+def check_injected(name: str, started_s: float, delay_s: float | None) -> None:
+    """Raise InjectedFaultError in thread ``name`` once ``delay_s`` passed since ``started_s``."""
+    if delay_s is not None and time.monotonic() - started_s >= delay_s:
+        raise InjectedFaultError(f'{FAIL_THREAD_ENV} asked thread {name} to fail')
+
+
+def guarded_thread(node: Node, target: Callable[[], None], name: str,
+                   on_failure: Callable[[ThreadFailure], None]) -> threading.Thread:
+    """Run ``target`` in a daemon thread that cannot die silently.
+
+    If it raises, the traceback is logged, ``on_failure`` is called (the node reports ERROR on
+    /diagnostics) and the node's context is shut down, so its spin returns and ``run`` ends the
+    process with the node's non-zero ``exit_status()``.  An exception while the context is
+    already shutting down is the shutdown itself.
+    """
+    def body() -> None:
+        try:
+            target()
+        except Exception as err:  # noqa: BLE001 - whatever kills the thread must be reported
+            if not node.context.ok():
+                return
+            failure = ThreadFailure(name, err)
+            node.get_logger().error(f'{failure}\n{traceback.format_exc()}')
+            try:
+                on_failure(failure)
+            finally:
+                node.context.try_shutdown()
+
+    thread = threading.Thread(target=body, name=name, daemon=True)
+    thread.start()
+    return thread
+
+
+def request_realtime(node: Node, values: dict[str, ParamValue], *,
+                     whole_process: bool | None = None) -> realtime.RealtimeGrant:
+    """Apply the node's ``realtime_priority``, ``cpu_affinity`` and ``lock_memory``; log the grant.
+
+    By default the whole process is moved when the node runs on the default context (its own
+    process); a node that shares a process (``can_hop``) moves only the calling thread.
+    """
+    if whole_process is None:
+        whole_process = node.context is rclpy.utilities.get_default_context()
+    text = str(values.get('cpu_affinity', ''))
+    try:
+        cpus = [int(c) for c in text.split(',') if c.strip()]
+    except ValueError as err:
+        raise ConfigError('cpu_affinity', f'{text!r} is not a comma-separated list of CPU '
+                          'numbers') from err
+    grant = realtime.request(int(values.get('realtime_priority', 0)),  # type: ignore[arg-type]
+                             cpus=cpus, lock_memory=bool(values.get('lock_memory', False)),
+                             whole_process=whole_process)
+    log = node.get_logger().warning if grant.refused else node.get_logger().info
+    log(f'scheduling: {grant.describe()}')
+    return grant
 
 
 def shutdown() -> None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections import deque
 import math
+import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
@@ -22,10 +24,13 @@ from rbla_ros.nodes.common import (
     LATCHED_QOS,
     plain,
     READY,
+    request_realtime,
     run,
     stamp_ns,
     STATE_QOS,
     status,
+    take_queued,
+    Unconvertible,
 )
 from rbla_ros.params import (
     build_policy,
@@ -36,10 +41,16 @@ from rbla_ros.params import (
 )
 from rbla_ros.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
 from rbla_ros.vehicle import VehicleConfig
+from rbla_ros.watchdog import Staleness, StalenessWatchdog, Taken
 
 READY_PERIOD_S = 0.25
 """How long the endpoints must have been matched, and how long the plant must have been
 quiet, before the controller announces itself (wall time)."""
+#: joint_states samples taken per wake-up: the whole queue (STATE_QOS depth) at most.
+DRAIN = 100
+#: A stamp further than this from the controller's clock is not on it (a bag played without
+#: /clock, an unsynchronised host): such a sample is judged by when it was taken [ns].
+FOREIGN_STAMP_NS = 1_000_000_000
 
 
 class ModeController(Node):
@@ -47,9 +58,16 @@ class ModeController(Node):
 
     Edges: a joint_states message without the ``axle`` and ``spring`` joints is counted and
     ignored; one with non-finite values is counted and sends the derailleur to idle at once.
-    A watchdog timer with period ``stale_timeout_s`` is re-armed by every valid sample, so it
-    fires only when the stream has been silent for the whole timeout: the derailleur goes to idle
-    ``stale_timeout_s`` after the last sample, at no cost while samples keep coming.
+
+    Staleness (wall time) is judged on the newest sample's *stamp*, after the queue has been
+    drained, by :class:`rbla_ros.watchdog.StalenessWatchdog`, which names the cause: a stale
+    stream (the stamps stopped: the plant or the bus is late) or the controller's own overrun
+    (a sample waited in its queue for longer than ``stale_timeout_s``).  Both mean idle, and
+    each is counted on /diagnostics.  A watchdog timer with period ``stale_timeout_s`` is
+    re-armed by every valid sample, so it fires only when the stream has been silent for the
+    whole timeout, at no cost while samples keep coming.  A stamp more than 1 s away from the
+    controller's clock is not on it (a bag played without /clock); such samples are judged by
+    when they were taken, and counted as ``foreign_stamps``.
 
     With ``lockstep`` the controller answers every joint_states sample on ``rbla/step_ack``
     (std_msgs/Header: the sample's stamp, and the chosen gear index in ``frame_id``).
@@ -82,6 +100,10 @@ class ModeController(Node):
         self._vehicle: VehicleConfig | None = (
             build_vehicle(self._values, with_cycle=False) if model == 'sedan' else None)
         self._lockstep = bool(self._values['lockstep'])
+        self._grant = request_realtime(self, self._values | (
+            {'realtime_priority': 0, 'lock_memory': False} if self._lockstep else {}))
+        self._staleness = StalenessWatchdog(self._policy.config.stale_timeout_s)
+        self._overrun = False
         self._states: deque[tuple[int, float, float, bool]] = deque()
         self._demands: deque[float] = deque()
         self._answered = -1
@@ -100,7 +122,7 @@ class ModeController(Node):
         self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
         self._counts = {'samples': 0, 'non_finite': 0, 'malformed': 0, 'stale_events': 0,
                         'mode_changes': 0, 'bad_demand': 0, 'missing_samples': 0,
-                        'resent_samples': 0, 'early_samples': 0}
+                        'resent_samples': 0, 'early_samples': 0, 'foreign_stamps': 0}
         self._last_stamp = 0
         self._min_gap = 0
 
@@ -110,12 +132,15 @@ class ModeController(Node):
         self._ack_pub = self.create_publisher(Header, 'rbla/step_ack', STATE_QOS)
         self._ack = Header()
         self._ready = Header(frame_id=READY)
+        # Two arguments: rclpy hands the message info (reception time) to the callback too.
         self._js_sub = self.create_subscription(JointState, 'joint_states',
-                                                self._on_joint_states, STATE_QOS)
+                                                self._on_joint_states,  # type: ignore[arg-type]
+                                                STATE_QOS)
         self._demand_sub = self.create_subscription(Float64, 'demand', self._on_demand,
                                                     STATE_QOS)
         self._watchdog = (None if self._lockstep else
-                          self.create_timer(self._policy.config.stale_timeout_s, self._decide))
+                          self.create_timer(self._policy.config.stale_timeout_s,
+                                            self._on_watchdog))
         if self._lockstep:
             self.create_timer(READY_PERIOD_S, self._announce,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -141,50 +166,95 @@ class ModeController(Node):
         if (self._watchdog is not None
                 and policy.stale_timeout_s != self._policy.config.stale_timeout_s):
             self.destroy_timer(self._watchdog)
-            self._watchdog = self.create_timer(policy.stale_timeout_s, self._decide)
+            self._watchdog = self.create_timer(policy.stale_timeout_s, self._on_watchdog)
         self._policy.reconfigure(policy)
+        self._staleness.reconfigure(policy.stale_timeout_s)
         return SetParametersResult(successful=True)
 
     # -- inputs ---------------------------------------------------------------------------
 
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _on_joint_states(self, msg: JointState, info: dict[str, Any]) -> None:
+        if self._lockstep:
+            self._lockstep_sample(msg)
+            return
+        taken: list[Taken] = []
+        self._take(msg, info, taken)
+        self._drain(taken)
+        self._judge(taken)
+
+    def _on_watchdog(self) -> None:
+        """Silence for a whole timeout: take what is queued, then judge the newest sample."""
+        taken: list[Taken] = []
+        self._drain(taken)
+        self._judge(taken)
+
+    def _drain(self, taken: list[Taken]) -> None:
+        try:
+            for queued, info in take_queued(self._js_sub, DRAIN):
+                self._take(queued, info, taken)
+        except RuntimeError as err:
+            if not Unconvertible.is_one(err):
+                raise
+            Unconvertible.drop(self, err)
+
+    def _indices(self, msg: JointState) -> tuple[int, int] | None:
         if msg.name != self._names:
             self._names = list(msg.name)
             try:
                 self._index = (self._names.index('axle'), self._names.index('spring'))
             except ValueError:
                 self._index = None
-        now_ns = self.get_clock().now().nanoseconds
         axle, spring = self._index or (-1, -1)
         if (self._index is None or len(msg.position) <= spring
                 or len(msg.velocity) <= axle):
             self._counts['malformed'] += 1
+            return None
+        return self._index
+
+    def _take(self, msg: JointState, info: dict[str, Any], taken: list[Taken]) -> None:
+        """One wall-time sample: the newest valid one sets what the policy sees."""
+        index = self._indices(msg)
+        if index is None:
             return
-        speed = msg.velocity[axle]
-        angle = msg.position[spring]
+        speed, angle = msg.velocity[index[0]], msg.position[index[1]]
         stamp = stamp_ns(msg.header)
         self._count_missing(stamp)
-        if self._lockstep:
-            if not self._announced:
-                self._counts['early_samples'] += 1
-                return
-            self._heard = True
-            self._states.append((stamp, speed, angle, math.isfinite(speed)
-                                 and math.isfinite(angle)))
-            self._pair()
-            return
+        now_ns = self.get_clock().now().nanoseconds
+        if abs(now_ns - stamp) > FOREIGN_STAMP_NS:
+            self._counts['foreign_stamps'] += 1
+            stamp = now_ns
         if not (math.isfinite(speed) and math.isfinite(angle)):
             self._counts['non_finite'] += 1
             self._valid = False
-        else:
-            self._counts['samples'] += 1
-            self._valid = True
-            self._speed = speed
-            self._spring = angle
-            self._sample_ns = now_ns
-            if self._watchdog is not None:
-                self._watchdog.reset()
+            return
+        self._counts['samples'] += 1
+        self._valid = True
+        if self._sample_ns is None or stamp >= self._sample_ns:
+            self._speed, self._spring, self._sample_ns = speed, angle, stamp
+        taken.append(Taken(stamp, int(info.get('received_timestamp', 0) or 0)))
+        if self._watchdog is not None:
+            self._watchdog.reset()
+
+    def _judge(self, taken: list[Taken]) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        verdict = self._staleness.evaluate(now_ns, time.time_ns(), taken)
+        self._overrun = verdict is Staleness.OWN_OVERRUN
         self._decide(now_ns)
+
+    def _lockstep_sample(self, msg: JointState) -> None:
+        index = self._indices(msg)
+        if index is None:
+            return
+        speed, angle = msg.velocity[index[0]], msg.position[index[1]]
+        stamp = stamp_ns(msg.header)
+        self._count_missing(stamp)
+        if not self._announced:
+            self._counts['early_samples'] += 1
+            return
+        self._heard = True
+        self._states.append((stamp, speed, angle, math.isfinite(speed)
+                             and math.isfinite(angle)))
+        self._pair()
 
     def _count_missing(self, stamp: int) -> None:
         """Samples missing from the stream, judged against the smallest stamp interval seen."""
@@ -266,7 +336,8 @@ class ModeController(Node):
         self._decision = self._policy.decide(PolicyInput(
             now_ns=now_ns, demand=self._demand, spring_angle_rad=self._spring,
             axle_speed_rad_s=self._speed, sample_time_ns=self._sample_ns,
-            sample_valid=self._valid, spring_brake_accel=self._reach(Mode.BRAKE),
+            sample_valid=self._valid, overrun=self._overrun,
+            spring_brake_accel=self._reach(Mode.BRAKE),
             spring_launch_accel=self._reach(Mode.LAUNCH)))
         if self._decision.changed:
             self._counts['mode_changes'] += 1
@@ -274,7 +345,7 @@ class ModeController(Node):
         entered_fault = (self._decision.reason in FAULT_REASONS
                          and self._decision.reason is not previous.reason)
         if entered_fault:
-            if self._decision.reason is Reason.STALE:
+            if self._decision.reason in (Reason.STALE, Reason.OVERRUN):
                 self._counts['stale_events'] += 1
             self.get_logger().warning(f'derailleur to idle: {self._decision.reason.value}')
             self._publish_diagnostics()
@@ -296,6 +367,13 @@ class ModeController(Node):
             'sample_age_ms': age,
             'spring_angle_rad': f'{self._spring:.5f}',
             'full_threshold_rad': f'{self._policy.config.full_threshold_rad:.5f}',
+            'stale_streams': self._staleness.stale_streams,
+            'own_overruns': self._staleness.own_overruns,
+            'drained_backlogs': self._staleness.backlogs,
+            'backlog_samples': self._staleness.backlog_samples,
+            'worst_queue_wait_ms': f'{self._staleness.worst_queue_wait_ns * 1e-6:.2f}',
+            'unconvertible_messages': Unconvertible.count,
+            'scheduling': self._grant.describe(),
         }
         values.update(self._counts)
         self._diag_pub.publish(status(self, level, decision.reason.value, values))

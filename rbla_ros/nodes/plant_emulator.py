@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import array
 import ctypes
-import os
 import sys
 import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-import numpy as np
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -18,28 +16,39 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension, UInt8
 
+from rbla_ros import realtime
+from rbla_ros.can_codec import RigState
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import (
+    check_injected,
     declare_all,
     declare_model,
     DIAGNOSTICS_QOS,
+    guarded_thread,
+    injected_fault,
     LATCHED_QOS,
     READY,
+    request_realtime,
     run,
     stamp_ns,
     STATE_QOS,
     status,
     SWITCH_INTERVAL_S,
+    ThreadFailure,
 )
+from rbla_ros.nodes.rig_port import RigCanPort
 from rbla_ros.params import build_profile, build_rig, build_vehicle, check_plant_rates, plant_specs
 from rbla_ros.rig import check_gear, RigModel, RigPlant
+from rbla_ros.timing import DeadlineSchedule, PeriodHistogram, wait_until
 from rbla_ros.vehicle import ACCOUNT_LABELS, VehicleModel
 
 TIMINGS = ('wall', 'lockstep', 'follow')
-#: Period-error histogram: 1 us bins up to 20 ms; the last bin holds everything beyond.
-HIST_BINS = 20001
 #: prctl option that sets this thread's timer slack [ns] (linux/prctl.h).
 PR_SET_TIMERSLACK = 29
+#: Name of the wall timing thread (also what RBLA_FAIL_THREAD names to inject a fault).
+WALL_THREAD = 'rbla_plant_rt'
+#: Largest |stamp - wall clock| before the stamps are re-anchored on the wall clock [ns].
+STAMP_SLACK_NS = 1_000_000
 
 
 class PlantEmulator(Node):
@@ -47,12 +56,16 @@ class PlantEmulator(Node):
 
     Timing (parameter ``timing``):
 
-    * ``wall``: a dedicated thread steps the model on absolute deadlines of the monotonic clock
-      (1/rate_hz apart), with the thread's timer slack at 1 ns and optionally SCHED_FIFO.  It
-      sleeps until ``spin_margin_us`` before each deadline and spins on the clock for the rest,
-      because a sleeping thread wakes up too late for a 50 us period error.  A late
-      wake-up runs the steps that fell due (at most ``max_catchup_steps``; the rest are skipped),
-      and every missed deadline is counted on /diagnostics with the period-error p50/p99/max.
+    * ``wall``: a dedicated thread wakes on absolute deadlines of the monotonic clock, one per
+      sensor period (1/publish_rate_hz; with ``can_interface``, the DBC's RigState cycle), and
+      integrates the rate_hz steps of that period (:class:`rbla_ros.timing.DeadlineSchedule`).
+      The thread has 1 ns timer slack and SCHED_FIFO ``realtime_priority`` where allowed.  It
+      sleeps until ``spin_margin_us`` before each deadline and spins for the rest, because a
+      sleeping thread wakes up tens of microseconds late.  A late wake-up runs the steps that
+      fell due (at most ``max_catchup_steps``; the rest are skipped, and the stamps skip with
+      them), and every missed deadline is counted on /diagnostics with the period-error
+      p50/p99/max.  If the thread dies, /diagnostics says ERROR with the exception and the
+      process exits non-zero.
     * ``lockstep``: model time is the sim time.  The plant publishes /clock, demand and
       joint_states for one control period, waits for the controller's ``rbla/step_ack`` for that
       stamp (which carries its gear), applies the gear and steps the next period at once.  A run
@@ -64,6 +77,11 @@ class PlantEmulator(Node):
       re-sent at once.
     * ``follow``: steps on the node clock from a timer, e.g. under ``use_sim_time`` with an
       external /clock.
+
+    With ``can_interface`` set (wall timing only) the plant is the rig's firmware on the bus:
+    its timing thread sends the RigState frames, GearStatus and its heartbeat itself and polls
+    the gear commands once per tick (:class:`rbla_ros.nodes.rig_port.RigCanPort`), and it
+    publishes no joint_states or demand on ROS.
 
     Every parameter is read-only: rclpy itself refuses a change at run time.
     """
@@ -89,10 +107,34 @@ class PlantEmulator(Node):
         self._steps_per_control = int(round(period))
         self._max_catchup = int(values['max_catchup_steps'])  # type: ignore[arg-type]
         self._priority = int(values['realtime_priority'])  # type: ignore[arg-type]
+        self._port = None if not values['can_interface'] else RigCanPort.from_values(values)
+        if self._port is not None and self._timing != 'wall':
+            raise ConfigError('can_interface', f'needs timing: wall (the timing is '
+                              f'{self._timing})')
+        # The wall loop wakes once per sensor period and integrates that period's steps.
+        tick_s = (self._port.state_cycle_s if self._port is not None
+                  else 1.0 / float(values['publish_rate_hz']))  # type: ignore[arg-type]
+        tick = tick_s * rate
+        if abs(tick - round(tick)) > 1e-6 or round(tick) < 1:
+            raise ConfigError('can_interface' if self._port else 'publish_rate_hz',
+                              f'a sensor period of {tick_s:g} s is not a whole number of '
+                              f'1/rate_hz = {self._dt_s:g} s steps')
+        self._steps_per_tick = int(round(tick))
+        # Real-time scheduling only where time matters: lock-step and follow run unprivileged.
+        wall = self._timing == 'wall'
+        self._grant = request_realtime(self, values | {
+            'realtime_priority': max(self._priority - 1, 0) if wall else 0,
+            'lock_memory': bool(values['lock_memory']) and wall})
+        self._thread_grant: realtime.RealtimeGrant | None = None
+        self._failure: ThreadFailure | None = None
+        self._fail_after_s = injected_fault(WALL_THREAD)
+        self._wall_stamps = not self.get_parameter('use_sim_time').value
+        self._reanchors = 0
         self._spin_margin_ns = int(float(values['spin_margin_us']) * 1000)  # type: ignore
         self._timeout_ns = int(float(values['lockstep_timeout_s']) * 1e9)  # type: ignore
         self._waiting = bool(values['wait_for_controller'])
-        self._hold_for_readers = self._waiting
+        # Over CAN the plant has no ROS readers to wait for; the first gear command starts it.
+        self._hold_for_readers = self._waiting and self._port is None
         self._min_subscribers = int(values['start_subscribers'])  # type: ignore[arg-type]
         if model == 'rig':
             self._plant: RigPlant | VehicleModel = RigPlant(RigModel(build_rig(values)),
@@ -109,9 +151,8 @@ class PlantEmulator(Node):
         self._counts = {'overrun_ticks': 0, 'missed_deadlines': 0, 'skipped_steps': 0,
                         'gear_commands': 0, 'rejected_gear_commands': 0, 'lockstep_timeouts': 0,
                         'stray_acks': 0, 'published_states': 0, 'ready_resends': 0}
-        self._hist = [0] * HIST_BINS
-        self._ticks = 0
-        self._worst_ns = 0
+        self._hist = PeriodHistogram()
+        self._schedule: DeadlineSchedule | None = None
         self._controller_seen = False
         self._ready_seen = False
         self._last_engaged = -1
@@ -142,9 +183,7 @@ class PlantEmulator(Node):
         self._pending_stamp: int | None = None
         self._sent_wall_ns = 0
         if self._timing == 'wall':
-            self._thread = threading.Thread(target=self._wall_loop, name='rbla_plant_rt',
-                                            daemon=True)
-            self._thread.start()
+            self._thread = guarded_thread(self, self._wall_loop, WALL_THREAD, self._on_failure)
         elif self._timing == 'follow':
             self.create_timer(self._dt_s, self._follow_tick)
         else:
@@ -173,6 +212,31 @@ class PlantEmulator(Node):
             return  # in lockstep the gear arrives with the step_ack
         self._pending_gear = gear  # applied by the stepping thread at its next tick
 
+    def apply_gear_command(self, gear: int) -> None:
+        """A gear command from the plant's own CAN port (the timing thread)."""
+        self._counts['gear_commands'] += 1
+        self._controller_seen = True
+        try:
+            check_gear(gear, self._plant.derailleur.gear_count)
+        except ConfigError as err:
+            self._counts['rejected_gear_commands'] += 1
+            self.get_logger().warning(f'rejected GearCommand frame: {err}')
+            return
+        self._waiting = False
+        self._pending_gear = gear
+
+    def rig_sample(self) -> tuple[RigState, int]:
+        """The sample the CAN port sends now, stamped like joint_states, and the engaged gear."""
+        plant = self._plant
+        stamp = (self._t0_ns or 0) + self._steps * self._dt_ns
+        handle = plant.handle_torque_nm if isinstance(plant, RigPlant) else 0.0
+        return (RigState(axle_speed=plant.axle_speed_rad_s, spring_angle=plant.spring_angle_rad,
+                         axle_torque=plant.axle_torque_nm, axle_angle=plant.axle_angle_rad,
+                         spring_torque=plant.spring_torque_nm,
+                         spring_speed=plant.spring_speed_rad_s, handle_torque=handle or 0.0,
+                         demand=float(plant.demand), sample_time_us=stamp // 1000),
+                plant.engaged_gear)
+
     # -- stepping -------------------------------------------------------------------------
 
     def _held(self) -> bool:
@@ -196,7 +260,7 @@ class PlantEmulator(Node):
         # Every due state is published, catch-up steps included, so a late tick leaves no gap
         # in the stream (a recording holds every step).  Lock-step sends its one state per
         # control period from _lockstep_send instead.
-        streaming = self._timing != 'lockstep'
+        streaming = self._timing != 'lockstep' and self._port is None
         for _ in range(count):
             if self._plant.finished:
                 break
@@ -210,58 +274,69 @@ class PlantEmulator(Node):
             self._publish_engaged()
 
     def _wall_loop(self) -> None:
-        """The real-time thread: absolute deadlines on CLOCK_MONOTONIC."""
+        """The real-time thread: one tick per sensor period, on absolute deadlines."""
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)
         except (OSError, AttributeError) as err:
             self.get_logger().warning(f'timer slack left at its default: {err}')
-        if self._priority:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
-            except (OSError, PermissionError) as err:
-                self.get_logger().warning(f'SCHED_FIFO {self._priority} refused: {err}')
+        self._thread_grant = realtime.request(self._priority, lock_memory=False, cpus=None,
+                                              whole_process=False)
         sys.setswitchinterval(SWITCH_INTERVAL_S)
-        period = self._dt_ns
-        hist, last_bin = self._hist, HIST_BINS - 1
+        started = time.monotonic()
+        port = self._port
         if self._held():
             while self._running and self._held():
-                time.sleep(0.01)
+                if port is not None:
+                    port.poll(self, time.monotonic())
+                time.sleep(0.005 if port is not None else 0.01)
             self.get_logger().info(f'starting: {self._js_pub.get_subscription_count()} '
                                    'joint_states readers matched')
         self._t0_ns = self.get_clock().now().nanoseconds
-        deadline = time.monotonic_ns() + period
-        previous = 0
+        tick_ns = self._dt_ns * self._steps_per_tick
+        schedule = DeadlineSchedule(tick_ns, max_catchup=max(self._max_catchup
+                                                             // self._steps_per_tick, 1),
+                                    start_ns=time.monotonic_ns(), histogram=self._hist)
+        self._schedule = schedule
         margin = self._spin_margin_ns
         while self._running and self.context.ok():
-            now = time.monotonic_ns()
-            if deadline - now > margin:
-                time.sleep((deadline - now - margin) * 1e-9)
-                now = time.monotonic_ns()
-            while now < deadline:  # the last spin_margin_us: spin, sleep's wake-up is too late
-                now = time.monotonic_ns()
-            late = now - deadline
-            if previous:
-                error = abs(now - previous - period)
-                hist[min(error // 1000, last_bin)] += 1
-                self._ticks += 1
-                if error > self._worst_ns:
-                    self._worst_ns = error
-            previous = now
-            due = 1 + max(late, 0) // period
-            if due > 1:
-                self._counts['overrun_ticks'] += 1
-                self._counts['missed_deadlines'] += due - 1
-            run_now = min(due, self._max_catchup)
-            self._counts['skipped_steps'] += due - run_now
+            tick = schedule.due(wait_until(schedule.deadline_ns, spin_margin_ns=margin))
+            check_injected(WALL_THREAD, started, self._fail_after_s)
+            if tick.skipped:
+                # The stamps follow the wall clock: the skipped steps are time that passed.
+                self._t0_ns = (self._t0_ns or 0) + tick.skipped * tick_ns
+                self._counts['skipped_steps'] += tick.skipped * self._steps_per_tick
             try:
-                self._advance(run_now)
+                if port is not None:
+                    port.poll(self, time.monotonic())
+                self._advance(tick.run * self._steps_per_tick)
+                if port is not None:
+                    port.send_state(self, time.monotonic())
             except RCLError:
                 # SIGINT/SIGTERM shut the context down under us: stop; anything else is real.
                 if self.context.ok():
                     raise
                 return
-            deadline += due * period
+            self._keep_stamps_on_wall_clock()
+        if port is not None:
+            port.close()
+
+    def _keep_stamps_on_wall_clock(self) -> None:
+        """Re-anchor the stamps if the wall clock and the monotonic deadlines drift apart."""
+        if not self._wall_stamps or self._t0_ns is None:
+            return
+        drift = time.time_ns() - (self._t0_ns + self._steps * self._dt_ns)
+        if abs(drift) > STAMP_SLACK_NS:
+            self._t0_ns += drift
+            self._reanchors += 1
+
+    def _on_failure(self, failure: ThreadFailure) -> None:
+        self._failure = failure
+        self._publish_diagnostics()
+
+    def exit_status(self) -> int:
+        """Non-zero if the timing thread died."""
+        return 1 if self._failure is not None else 0
 
     def _follow_tick(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
@@ -372,28 +447,26 @@ class PlantEmulator(Node):
         self._engaged_pub.publish(UInt8(data=self._last_engaged))
 
     def period_errors_us(self) -> tuple[float, float, float, int]:
-        """p50, p99 and max of |tick interval - period| of the wall loop [us], and the count.
-
-        From the whole run's 1 us histogram, which the timing thread fills in O(1) per tick.
-        """
-        counts = np.asarray(self._hist, dtype=np.int64)
-        total = int(counts.sum())
-        if total == 0:
-            return (0.0, 0.0, 0.0, 0)
-        cumulative = np.cumsum(counts)
-        p50 = float(np.searchsorted(cumulative, 0.50 * total))
-        p99 = float(np.searchsorted(cumulative, 0.99 * total))
-        return (p50, p99, self._worst_ns * 1e-3, total)
+        """p50, p99 and max of |tick interval - tick period| of the wall loop [us], and count."""
+        return self._hist.summary()
 
     def _publish_diagnostics(self) -> None:
         plant = self._plant
         controllers = self.count_publishers('derailleur/gear')
-        lost = self._controller_seen and controllers == 0 and self._timing != 'lockstep'
+        lost = self._controller_seen and (
+            self._port.link.timed_out if self._port is not None
+            else controllers == 0 and self._timing != 'lockstep')
+        schedule = self._schedule
+        if schedule is not None:
+            self._counts['overrun_ticks'] = schedule.overrun_ticks
+            self._counts['missed_deadlines'] = schedule.missed_deadlines
         trouble = (self._counts['skipped_steps'] or self._counts['rejected_gear_commands']
                    or getattr(plant, 'jam_count', 0) or getattr(plant, 'limit_events', 0) or lost
                    or self._counts['lockstep_timeouts'])
         level = DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK
-        if self._waiting:
+        if self._failure is not None:
+            level, message = DiagnosticStatus.ERROR, str(self._failure)
+        elif self._waiting:
             message = 'waiting for the controller'
         elif self._hold_for_readers and self._held():
             message = (f'waiting for {self._min_subscribers} joint_states readers '
@@ -416,8 +489,15 @@ class PlantEmulator(Node):
             'period_error_max_us': f'{worst:.1f}', 'period_samples': samples,
             'strap_jams': getattr(plant, 'jam_count', 0),
             'limit_events': getattr(plant, 'limit_events', 0),
+            'tick_period_ms': f'{self._dt_s * self._steps_per_tick * 1e3:g}',
+            'stamp_reanchors': self._reanchors,
+            'scheduling': self._grant.describe(),
+            'timing_thread': ('not started' if self._thread_grant is None
+                              else self._thread_grant.describe()),
         }
         values.update(self._counts)
+        if self._port is not None:
+            values.update(self._port.diagnostics())
         self._diag_pub.publish(status(self, level, message, values))
 
     def destroy_node(self) -> None:

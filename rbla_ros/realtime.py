@@ -1,0 +1,119 @@
+"""Real-time scheduling where the process may have it: SCHED_FIFO, CPU affinity, locked memory.
+
+Linux only; standard library only.  Each request is tried on its own and what was refused is
+kept with the reason, so a node can report exactly what it got and run on without the rest.
+SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio limit (``limits.conf``:
+``@realtime - rtprio 90``); locking memory needs CAP_IPC_LOCK or an unlimited memlock limit
+(``@realtime - memlock unlimited``), and is not tried under a finite limit, where
+``mlockall(MCL_FUTURE)`` would make the process's later allocations fail.
+
+The project's order of priorities (higher preempts lower): the plant's timing thread, then the
+CAN bridges, then the controller, then the logger.  The kernel's RT throttling
+(``sched_rt_runtime_us``, 95% by default) still leaves the rest of the machine its share.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass, field
+import os
+import resource
+
+#: Default SCHED_FIFO priority of each role (0: normal scheduling).
+PRIORITIES = {'plant': 80, 'bridge': 70, 'controller': 60, 'logger': 50}
+#: mlockall flags (sys/mman.h).
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+@dataclass(frozen=True)
+class RealtimeGrant:
+    """What a process or thread got.
+
+    Attributes:
+        priority: the SCHED_FIFO priority in force, 0 for normal scheduling.
+        cpus: the CPUs it may run on.
+        memory_locked: True if mlockall succeeded.
+        refused: what was asked for and not given, each with the reason.
+
+    """
+
+    priority: int
+    cpus: tuple[int, ...]
+    memory_locked: bool
+    refused: tuple[str, ...] = field(default=())
+
+    def describe(self) -> str:
+        """One line for /diagnostics and the demo summary."""
+        policy = f'SCHED_FIFO {self.priority}' if self.priority else 'SCHED_OTHER'
+        text = (f'{policy}, cpus {",".join(map(str, self.cpus))}, memory '
+                f'{"locked" if self.memory_locked else "not locked"}')
+        return text + (f' (refused: {"; ".join(self.refused)})' if self.refused else '')
+
+
+def _threads() -> list[int]:
+    try:
+        return [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        return [0]
+
+
+def _may_lock_memory() -> str | None:
+    """Why mlockall is not tried here, or None if it may be."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+    if os.geteuid() == 0 or soft == resource.RLIM_INFINITY:
+        return None
+    return f'RLIMIT_MEMLOCK is {soft} B (not unlimited)'
+
+
+def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool = True,
+            whole_process: bool = True) -> RealtimeGrant:
+    """Ask for SCHED_FIFO ``priority`` (0: none), the ``cpus`` (None or []: all) and locked memory.
+
+    With ``whole_process`` every thread that exists now is moved (DDS starts its receive
+    threads before a node reads its parameters); threads started later inherit the policy of
+    the thread that starts them.  Otherwise only the calling thread is.
+    """
+    refused: list[str] = []
+    targets = _threads() if whole_process else [0]
+    if cpus:
+        try:
+            for tid in targets:
+                os.sched_setaffinity(tid, set(cpus))
+        except (OSError, ValueError) as err:
+            refused.append(f'cpu affinity {cpus}: {err}')
+    got = 0
+    if priority:
+        try:
+            for tid in targets:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            got = priority
+        except OSError as err:
+            refused.append(f'SCHED_FIFO {priority}: {err.strerror or err}')
+            for tid in targets:  # all or nothing: no half-real-time process
+                try:
+                    os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                except OSError:
+                    pass
+    locked = False
+    if lock_memory:
+        why = _may_lock_memory()
+        if why is None:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+                locked = True
+            else:
+                refused.append(f'mlockall: {os.strerror(ctypes.get_errno())}')
+        else:
+            refused.append(f'mlockall: {why}')
+    return RealtimeGrant(priority=got, cpus=tuple(sorted(os.sched_getaffinity(0))),
+                         memory_locked=locked, refused=tuple(refused))
+
+
+def current() -> RealtimeGrant:
+    """What the calling thread has now, asking for nothing."""
+    policy = os.sched_getscheduler(0)
+    priority = os.sched_getparam(0).sched_priority if policy == os.SCHED_FIFO else 0
+    with open('/proc/self/status', encoding='ascii') as status:
+        locked = any(line.startswith('VmLck:') and line.split()[1] != '0' for line in status)
+    return RealtimeGrant(priority=priority, cpus=tuple(sorted(os.sched_getaffinity(0))),
+                         memory_locked=locked)

@@ -1,0 +1,130 @@
+"""Deadline timing for real-time loops: absolute deadlines, catch-up, skips and period errors.
+
+Pure: the caller supplies the clock, so the logic is tested with a fake one.  A loop that owns a
+:class:`DeadlineSchedule` asks it, each time it wakes, how many periods fell due; the schedule
+counts the ticks that came more than a period late (``overrun_ticks``), the deadlines they
+passed (``missed_deadlines``) and the periods dropped beyond the catch-up limit
+(``skipped_ticks``), and puts every ``|tick interval - period|`` into a :class:`PeriodHistogram`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+import time
+
+from rbla_ros.errors import ConfigError
+
+
+class PeriodHistogram:
+    """|tick interval - period| in ``bin_ns`` bins; the last bin holds everything beyond.
+
+    ``add`` is O(1), so the timing thread can afford it on every tick.
+    """
+
+    def __init__(self, *, bins: int = 20001, bin_ns: int = 1000) -> None:
+        self.bin_ns = bin_ns
+        self.counts = [0] * bins
+        self.worst_ns = 0
+        self.total = 0
+
+    def add(self, error_ns: int) -> None:
+        """Count one period error [ns]."""
+        self.counts[min(error_ns // self.bin_ns, len(self.counts) - 1)] += 1
+        self.total += 1
+        if error_ns > self.worst_ns:
+            self.worst_ns = error_ns
+
+    def quantile_us(self, q: float) -> float:
+        """The ``q`` quantile (0..1) [us], at the bin's lower edge; 0 with no samples."""
+        if not self.total:
+            return 0.0
+        target, running = q * self.total, 0
+        for index, count in enumerate(self.counts):
+            running += count
+            if running >= target and count:
+                return index * self.bin_ns * 1e-3
+        return (len(self.counts) - 1) * self.bin_ns * 1e-3
+
+    def summary(self) -> tuple[float, float, float, int]:
+        """p50, p99 and max [us], and the number of intervals."""
+        return (self.quantile_us(0.5), self.quantile_us(0.99), self.worst_ns * 1e-3, self.total)
+
+
+@dataclass(frozen=True)
+class Tick:
+    """What one wake-up of a deadline loop must do.
+
+    Attributes:
+        run: periods to run now (at least 1).
+        missed: deadlines that passed before this wake-up beyond the one it was for.
+        skipped: periods dropped because ``run`` is capped by the catch-up limit.
+        late_ns: how far after its deadline the loop woke [ns].
+
+    """
+
+    run: int
+    missed: int
+    skipped: int
+    late_ns: int
+
+
+class DeadlineSchedule:
+    """Absolute deadlines ``period_ns`` apart on a monotonic clock.
+
+    The deadlines never drift: a late wake-up runs the periods that fell due (at most
+    ``max_catchup``, the rest are skipped) and the next deadline stays on the grid.
+    """
+
+    def __init__(self, period_ns: int, *, max_catchup: int, start_ns: int,
+                 histogram: PeriodHistogram | None = None) -> None:
+        """Start with the first deadline one period after ``start_ns``.
+
+        Raises:
+            ConfigError: for a period or catch-up limit below 1.
+
+        """
+        if period_ns < 1:
+            raise ConfigError('rate_hz', f'a period of {period_ns} ns is too short')
+        if max_catchup < 1:
+            raise ConfigError('max_catchup_steps', f'{max_catchup} must be at least 1')
+        self.period_ns = period_ns
+        self.max_catchup = max_catchup
+        self.deadline_ns = start_ns + period_ns
+        self.histogram = histogram if histogram is not None else PeriodHistogram()
+        self.overrun_ticks = 0
+        self.missed_deadlines = 0
+        self.skipped_ticks = 0
+        self._previous_ns: int | None = None
+
+    def due(self, now_ns: int) -> Tick:
+        """Account for a wake-up at ``now_ns`` (at or after the deadline) and move on."""
+        if self._previous_ns is not None:
+            self.histogram.add(abs(now_ns - self._previous_ns - self.period_ns))
+        self._previous_ns = now_ns
+        late = max(now_ns - self.deadline_ns, 0)
+        due = 1 + late // self.period_ns
+        run = min(due, self.max_catchup)
+        if due > 1:
+            self.overrun_ticks += 1
+            self.missed_deadlines += due - 1
+        self.skipped_ticks += due - run
+        self.deadline_ns += due * self.period_ns
+        return Tick(run=run, missed=due - 1, skipped=due - run, late_ns=late)
+
+
+def wait_until(deadline_ns: int, *, spin_margin_ns: int,
+               now_ns: Callable[[], int] = time.monotonic_ns,
+               sleep: Callable[[float], None] = time.sleep) -> int:
+    """Sleep until ``spin_margin_ns`` before the deadline, spin for the rest; the wake time.
+
+    A sleeping thread wakes up tens of microseconds late even with 1 ns timer slack; the spin
+    costs ``spin_margin_ns`` of CPU per period and makes the wake-up exact.
+    """
+    now = now_ns()
+    if deadline_ns - now > spin_margin_ns:
+        sleep((deadline_ns - now - spin_margin_ns) * 1e-9)
+        now = now_ns()
+    while now < deadline_ns:
+        now = now_ns()
+    return now

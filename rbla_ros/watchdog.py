@@ -1,0 +1,108 @@
+"""Sensor-staleness watchdog that names the cause: a stale stream, or the consumer's own overrun.
+
+Pure: the caller passes its clocks in.  A consumer drains its queue first and then hands every
+sample it took to :meth:`StalenessWatchdog.evaluate`, each with its stamp (when the plant took
+it) and its reception time (when the transport delivered it to this process).  The verdict:
+
+* ``STALE_STREAM``: the newest sample is older than the timeout, and no sample that was taken
+  now had arrived while it was still fresh: the stamps stopped, so the plant or the bus is late.
+* ``OWN_OVERRUN``: a sample waited in this consumer's queue for longer than the timeout before
+  it was taken: the data were there, the consumer was late.
+* ``FRESH``: neither.  A wake-up that took more than one queued sample without overrunning is a
+  *drained backlog*; it is counted, and the newest sample is the one acted on.
+
+Both faults mean idle.  Each is counted once per episode: the count rises when the verdict
+enters that fault, not on every evaluation while it lasts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+import enum
+
+from rbla_ros.errors import check_number
+
+
+class Staleness(enum.Enum):
+    """The watchdog's verdict on one evaluation."""
+
+    FRESH = 'fresh'
+    STALE_STREAM = 'stale stream (plant or bus late)'
+    OWN_OVERRUN = 'own overrun (samples queued, consumer late)'
+
+
+@dataclass(frozen=True)
+class Taken:
+    """One sample taken from the queue.
+
+    Attributes:
+        stamp_ns: when the plant took it, on the consumer's clock [ns].
+        received_ns: when the transport delivered it to this process, on the wall clock
+            [ns]; 0 if the transport does not say.
+
+    """
+
+    stamp_ns: int
+    received_ns: int = 0
+
+
+class StalenessWatchdog:
+    """Classifies each evaluation and counts faults by cause; see the module docstring."""
+
+    def __init__(self, timeout_s: float) -> None:
+        """Raises ConfigError if ``timeout_s`` is not a positive number."""
+        check_number('stale_timeout_s', timeout_s, minimum=0.0)
+        self.timeout_ns = round(timeout_s * 1e9)
+        self.newest_stamp_ns: int | None = None
+        self.verdict = Staleness.FRESH
+        self.stale_streams = 0
+        self.own_overruns = 0
+        self.backlogs = 0
+        self.backlog_samples = 0
+        self.worst_queue_wait_ns = 0
+
+    def reconfigure(self, timeout_s: float) -> None:
+        """A new timeout; the counts and the newest stamp are kept."""
+        check_number('stale_timeout_s', timeout_s, minimum=0.0)
+        self.timeout_ns = round(timeout_s * 1e9)
+
+    def evaluate(self, now_ns: int, wall_now_ns: int, taken: Sequence[Taken]) -> Staleness:
+        """The verdict after a drain that took ``taken`` (oldest first; may be empty).
+
+        Args:
+            now_ns: the consumer's clock (the clock the stamps are on) [ns].
+            wall_now_ns: the wall clock that reception times are on [ns].
+            taken: the samples taken on this wake-up.
+
+        """
+        overrun = False
+        for sample in taken:
+            if self.newest_stamp_ns is None or sample.stamp_ns > self.newest_stamp_ns:
+                self.newest_stamp_ns = sample.stamp_ns
+            if sample.received_ns:
+                wait = wall_now_ns - sample.received_ns
+                self.worst_queue_wait_ns = max(self.worst_queue_wait_ns, wait)
+                overrun = overrun or wait > self.timeout_ns
+        if overrun:
+            verdict = Staleness.OWN_OVERRUN
+        elif (self.newest_stamp_ns is not None
+              and now_ns - self.newest_stamp_ns > self.timeout_ns):
+            verdict = Staleness.STALE_STREAM
+        else:
+            verdict = Staleness.FRESH
+            if len(taken) > 1:
+                self.backlogs += 1
+                self.backlog_samples += len(taken) - 1
+        if verdict is not self.verdict:
+            if verdict is Staleness.STALE_STREAM:
+                self.stale_streams += 1
+            elif verdict is Staleness.OWN_OVERRUN:
+                self.own_overruns += 1
+        self.verdict = verdict
+        return verdict
+
+    def reset(self) -> None:
+        """Forget the stream (a new run); the counts are kept."""
+        self.newest_stamp_ns = None
+        self.verdict = Staleness.FRESH
