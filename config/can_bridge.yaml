@@ -17,6 +17,7 @@ can_bridge:
     raw_log: ''                   # e.g. run1.log (candump) or run1.blf
     heartbeat_period_s: 0.1
     kernel_filters: true          # socketcan: DBC IDs only, in the kernel
+    start_subscribers: 1          # controller side: readers before the first gear command
     realtime_priority: 70         # SCHED_FIFO where allowed, above the controller
     cpu_affinity: ''
     lock_memory: true

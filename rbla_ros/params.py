@@ -306,6 +306,8 @@ CAN_BRIDGE_PARAMS = (
     _spec('heartbeat_period_s', 0.1, 's', "period of this side's heartbeat frame", 0.01, 10.0),
     _spec('kernel_filters', True, '-', 'on socketcan, filter to the DBC IDs in the kernel (then '
           'unknown IDs are not seen, so not counted); false: filter and count in the bridge'),
+    _spec('start_subscribers', 1, '-', 'controller side: send no gear command (so the rig '
+          'does not start) before this many joint_states readers are matched', 1, 1000),
     *_realtime('bridge', 70, lock=True),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )

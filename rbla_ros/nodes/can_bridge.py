@@ -35,6 +35,7 @@ from rbla_ros.nodes.common import (
     DIAGNOSTICS_QOS,
     guarded_thread,
     LATCHED_QOS,
+    log_summary,
     request_realtime,
     run,
     STATE_QOS,
@@ -98,6 +99,8 @@ class CanBridge(Node):
         self._demand = 0.0
         self._last_demand: float | None = None
         self._grant = request_realtime(self, v)
+        self._min_readers = int(v['start_subscribers'])  # type: ignore[arg-type]
+        self._released = self._side == 'rig'
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         if self._side == 'controller':
@@ -285,8 +288,15 @@ class CanBridge(Node):
     def _on_gear(self, msg: UInt8) -> None:
         changed = msg.data != self._gear
         self._gear = int(msg.data)
-        if changed:
+        if changed and self._may_command():
             self._send(self._link.encode('GearCommand', {'GearIndex': self._gear}))
+
+    def _may_command(self) -> bool:
+        """Controller side: gear commands wait for ``start_subscribers`` joint_states readers
+        (a rig that is held until its first command then starts with everyone listening)."""
+        if not self._released:
+            self._released = self._js_pub.get_subscription_count() >= self._min_readers
+        return self._released
 
     def _on_engaged(self, msg: UInt8) -> None:
         changed = msg.data != self._engaged
@@ -332,7 +342,7 @@ class CanBridge(Node):
 
     def _cyclic(self) -> None:
         if self._side == 'controller':
-            if self._gear is not None:
+            if self._gear is not None and self._may_command():
                 self._send(self._link.encode('GearCommand', {'GearIndex': self._gear}))
         else:
             self._send_status()
@@ -384,7 +394,12 @@ class CanBridge(Node):
         self._diag_pub.publish(status(self, level, text, values))
 
     def destroy_node(self) -> None:
-        """Stop the receive thread and close the bus and the raw log."""
+        """Stop the receive thread and close the bus and the raw log; log the figures."""
+        log_summary(self, {'dropped': self._link.dropped,
+                           'rx_timeouts': self._link.counts['rx_timeouts'],
+                           'max_sample_gap_ms': f'{self._max_gap_ns * 1e-6:.2f}',
+                           'scheduling': self._grant.describe(),
+                           'failure': str(self._failure) if self._failure else 'none'})
         self._running = False
         if self._rx_thread.is_alive():
             self._rx_thread.join(timeout=1.0)

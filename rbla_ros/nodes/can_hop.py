@@ -1,13 +1,17 @@
-"""can_hop: both can_bridge sides in one process, joined by a python-can virtual bus.
+"""can_hop: the emulated rig and the controller-side can_bridge in one process, on a virtual bus.
 
-For a PC with no CAN at all (no vcan0, no network namespace): the rig side bridges the rig's
-ROS domain and the controller side the controller's, so ``plant_emulator`` and
-``mode_controller`` still see each other only through CAN frames.  The frames are real
-python-can messages packed by cantools from the DBC, on an in-process virtual bus; only the
-kernel is missing from the hop.  Each side is the same ``CanBridge`` node that ``can_bridge``
-runs, in its own rclpy context with its own ``ROS_DOMAIN_ID``.
+For a PC with no CAN at all (no vcan0, no network namespace).  ``plant_emulator`` runs here with
+its own CAN port on a python-can virtual bus, as the rig's firmware would, in the rig's ROS
+domain; the controller-side ``CanBridge`` bridges the bus to the controller's domain.  So
+``mode_controller`` sees the plant only through CAN frames: real python-can messages packed by
+cantools from the DBC; only the kernel is missing from the hop.  Everything after ``--`` is the
+plant's ``--ros-args`` (its params files).
 
-    can_hop --rig-domain 11 --controller-domain 10 [--params-file config/can_bridge.yaml]
+    can_hop --rig-domain 11 --controller-domain 10 -- --ros-args --params-file config/rig.yaml
+
+Without plant arguments it runs both can_bridge sides instead (the plant then runs as a ROS
+node on the rig domain behind ``side: rig``).  Exits 0 after SIGINT/SIGTERM, 2 for refused
+parameters, 1 if a node's thread died.
 """
 
 from __future__ import annotations
@@ -21,26 +25,35 @@ from types import FrameType
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.can_bridge import CanBridge
 from rbla_ros.nodes.common import prepare_environment, SWITCH_INTERVAL_S
+from rbla_ros.nodes.plant_emulator import PlantEmulator
 from rbla_ros.params import CAN_BRIDGE_PARAMS, load_params_file
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``can_hop``: 0 after SIGINT/SIGTERM, 2 for refused parameters."""
+    """Entry point of ``can_hop``."""
+    argv = sys.argv[1:] if argv is None else argv
+    plant_args: list[str] = []
+    if '--' in argv:
+        at = argv.index('--')
+        argv, plant_args = argv[:at], argv[at + 1:]
     parser = argparse.ArgumentParser(prog='can_hop', description=__doc__.splitlines()[0])
     parser.add_argument('--rig-domain', type=int, required=True,
-                        help='ROS_DOMAIN_ID of plant_emulator (the rig side)')
+                        help='ROS_DOMAIN_ID of the rig side (plant_emulator)')
     parser.add_argument('--controller-domain', type=int, required=True,
                         help='ROS_DOMAIN_ID of mode_controller (the controller side)')
     parser.add_argument('--channel', default='rbla_can_hop', help='virtual bus channel name')
+    parser.add_argument('--start-subscribers', type=int, default=1,
+                        help="the controller-side bridge's start_subscribers")
     parser.add_argument('--params-file', default=None,
-                        help="can_bridge parameters for both sides (its 'can_bridge' section); "
-                             'interface, channel and side are set here')
+                        help="can_bridge parameters (its 'can_bridge' section); interface, "
+                             'channel and side are set here')
     args = parser.parse_args(argv)
     for name in ('rig_domain', 'controller_domain'):
         if not 0 <= getattr(args, name) <= 232:
@@ -53,9 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f'[rbla_ros] invalid parameter {err}', file=sys.stderr, flush=True)
         return 2
-    # Four threads share one GIL here (two executors, two receive threads).  At CPython's
-    # default 5 ms switch interval a frame could wait that long for a busy thread to yield,
-    # a third of the controller's 15 ms staleness limit.
+    # Several threads share one GIL here.  At CPython's default 5 ms switch interval a frame
+    # could wait that long for a busy thread to yield, a third of the staleness limit.
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     stop = threading.Event()
 
@@ -64,29 +76,43 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    sides = (('rig', args.rig_domain), ('controller', args.controller_domain))
     contexts: list[Context] = []
-    nodes: list[CanBridge] = []
+    nodes: list[Node] = []
     threads: list[threading.Thread] = []
+    bus = {'interface': 'virtual', 'channel': args.channel}
+
+    def start(domain: int, make: type[Node] | None, ros_args: list[str] | None = None,
+              **values: object) -> None:
+        context = Context()
+        rclpy.init(args=['can_hop'] + (ros_args or []), context=context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        contexts.append(context)
+        overrides = [Parameter(k, value=v) for k, v in values.items()]
+        if make is None:
+            node: Node = CanBridge(context=context, name=f'can_bridge_{values["side"]}',
+                                   parameter_overrides=overrides)
+        else:
+            node = make(context=context, parameter_overrides=overrides)  # type: ignore[call-arg]
+        nodes.append(node)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        thread = threading.Thread(target=_spin, args=(executor, context, stop), daemon=True,
+                                  name=f'spin_{node.get_name()}')
+        thread.start()
+        threads.append(thread)
+
     try:
-        for side, domain in sides:
-            context = Context()
-            rclpy.init(context=context, domain_id=domain,
-                       signal_handler_options=SignalHandlerOptions.NO)
-            contexts.append(context)
-            values = dict(base, side=side, interface='virtual', channel=args.channel)
-            node = CanBridge(context=context, name=f'can_bridge_{side}',
-                             parameter_overrides=[Parameter(k, value=v)
-                                                  for k, v in values.items()])
-            nodes.append(node)
-            executor = SingleThreadedExecutor(context=context)
-            executor.add_node(node)
-            thread = threading.Thread(target=_spin, args=(executor, stop), daemon=True,
-                                      name=f'spin_{side}')
-            thread.start()
-            threads.append(thread)
-        print(f'can_hop: rig domain {args.rig_domain} <-> virtual bus {args.channel!r} <-> '
-              f'controller domain {args.controller_domain}', flush=True)
+        start(args.controller_domain, None, **dict(base, side='controller', **bus,
+                                                   start_subscribers=args.start_subscribers))
+        if plant_args:
+            start(args.rig_domain, PlantEmulator, plant_args, can_interface='virtual',
+                  can_channel=args.channel)
+            what = 'plant_emulator on CAN'
+        else:
+            start(args.rig_domain, None, **dict(base, side='rig', **bus))
+            what = 'can_bridge side rig'
+        print(f'can_hop: {what} (domain {args.rig_domain}) <-> virtual bus {args.channel!r} '
+              f'<-> can_bridge side controller (domain {args.controller_domain})', flush=True)
         stop.wait()
     except ConfigError as err:
         print(f'[rbla_ros] invalid parameter {err}', file=sys.stderr, flush=True)
@@ -99,12 +125,14 @@ def main(argv: list[str] | None = None) -> int:
             node.destroy_node()
         for context in contexts:
             context.try_shutdown()
-    return 0
+    failed = [n for n in nodes if getattr(n, 'exit_status', lambda: 0)()]
+    return 1 if failed else 0
 
 
-def _spin(executor: SingleThreadedExecutor, stop: threading.Event) -> None:
-    while not stop.is_set():
+def _spin(executor: SingleThreadedExecutor, context: Context, stop: threading.Event) -> None:
+    while not stop.is_set() and context.ok():
         executor.spin_once(timeout_sec=0.05)
+    stop.set()  # a node that shut its context down (a thread died) ends the process
 
 
 if __name__ == '__main__':

@@ -321,6 +321,16 @@ def request_realtime(node: Node, values: dict[str, ParamValue], *,
     return grant
 
 
+#: Start of the one line each node logs when it stops (read back by processes.summary_of).
+SUMMARY_MARK = 'rbla summary:'
+
+
+def log_summary(node: Node, values: dict[str, object]) -> None:
+    """Log the node's final figures as one ``key=value; ...`` line (the demo prints them)."""
+    text = '; '.join(f'{k}={v}' for k, v in values.items())
+    node.get_logger().info(f'{SUMMARY_MARK} {text}')
+
+
 def shutdown() -> None:
     """Shut the default context down once, whoever comes first.
 

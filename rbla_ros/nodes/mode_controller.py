@@ -22,6 +22,7 @@ from rbla_ros.nodes.common import (
     declare_model,
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
+    log_summary,
     plain,
     READY,
     request_realtime,
@@ -377,6 +378,18 @@ class ModeController(Node):
         }
         values.update(self._counts)
         self._diag_pub.publish(status(self, level, decision.reason.value, values))
+
+
+    def destroy_node(self) -> None:
+        """Log the run's staleness figures before the node goes."""
+        log_summary(self, {
+            'stale_streams': self._staleness.stale_streams,
+            'own_overruns': self._staleness.own_overruns,
+            'drained_backlogs': self._staleness.backlogs,
+            'mode_changes': self._counts['mode_changes'],
+            'unconvertible_messages': Unconvertible.count,
+            'scheduling': self._grant.describe()})
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

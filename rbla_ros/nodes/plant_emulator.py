@@ -7,6 +7,7 @@ import ctypes
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy._rclpy_pybind11 import RCLError
@@ -27,6 +28,7 @@ from rbla_ros.nodes.common import (
     guarded_thread,
     injected_fault,
     LATCHED_QOS,
+    log_summary,
     READY,
     request_realtime,
     run,
@@ -41,6 +43,10 @@ from rbla_ros.params import build_profile, build_rig, build_vehicle, check_plant
 from rbla_ros.rig import check_gear, RigModel, RigPlant
 from rbla_ros.timing import DeadlineSchedule, PeriodHistogram, wait_until
 from rbla_ros.vehicle import ACCOUNT_LABELS, VehicleModel
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
 
 TIMINGS = ('wall', 'lockstep', 'follow')
 #: prctl option that sets this thread's timer slack [ns] (linux/prctl.h).
@@ -86,8 +92,10 @@ class PlantEmulator(Node):
     Every parameter is read-only: rclpy itself refuses a change at run time.
     """
 
-    def __init__(self) -> None:
-        super().__init__('plant_emulator')
+    def __init__(self, *, context: Context | None = None,
+                 parameter_overrides: list[Parameter] | None = None) -> None:
+        super().__init__('plant_emulator', context=context,
+                         parameter_overrides=parameter_overrides)
         model = declare_model(self)
         values = declare_all(self, plant_specs(model)[1:])
         values['model'] = model
@@ -501,10 +509,18 @@ class PlantEmulator(Node):
         self._diag_pub.publish(status(self, level, message, values))
 
     def destroy_node(self) -> None:
-        """Stop the timing thread before the node goes."""
+        """Stop the timing thread before the node goes, and log the run's timing figures."""
         self._running = False
         if self._thread is not None:
             self._thread.join(timeout=1.0)
+        p50, p99, worst, samples = self.period_errors_us()
+        schedule = self._schedule
+        log_summary(self, {
+            'missed_deadlines': schedule.missed_deadlines if schedule else 0,
+            'skipped_steps': self._counts['skipped_steps'],
+            'period_error_p99_us': f'{p99:.1f}', 'period_error_max_us': f'{worst:.1f}',
+            'scheduling': (self._thread_grant or self._grant).describe(),
+            'failure': str(self._failure) if self._failure else 'none'})
         super().destroy_node()
 
 

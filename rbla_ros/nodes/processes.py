@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from types import TracebackType
 
 #: Executable name -> module, the same mapping as setup.py's console_scripts.
@@ -75,6 +76,7 @@ class NodeProcess:
         full_env.update(env or {})
         self.process = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
                                         env=full_env)
+        self.started_s = time.monotonic()
         self.returncode: int | None = None
 
     def alive(self) -> bool:
@@ -98,6 +100,14 @@ class NodeProcess:
             self._log.close()
         return self.returncode
 
+    def cpu_seconds(self) -> float:
+        """User + system CPU time the process has used so far [s] (0 once it is gone)."""
+        try:
+            fields = Path(f'/proc/{self.process.pid}/stat').read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            return 0.0
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
     def log(self) -> str:
         """What the process printed so far."""
         if not self._log.closed:
@@ -110,6 +120,17 @@ class NodeProcess:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+def summaries(log: str) -> dict[str, dict[str, str]]:
+    """The ``rbla summary:`` lines the nodes of a process logged when they stopped, by node."""
+    found: dict[str, dict[str, str]] = {}
+    for line in log.splitlines():
+        head, mark, text = line.partition(': rbla summary: ')
+        if mark:
+            name = head.rsplit('[', 1)[-1].rstrip(']')
+            found[name] = dict(item.split('=', 1) for item in text.split('; ') if '=' in item)
+    return found
 
 
 #: Set in the environment of a command that ``netns_command`` wraps.

@@ -6,11 +6,12 @@ let go in the launch gear until the spring is empty.  A monitor node records joi
 gear topics; the demo prints the energy summary and writes the Fig. 10 plot.
 
 With ``--can MODE`` the plant and the controller are in two ROS domains and only a CAN bus joins
-them (the HIL topology): ``plant_emulator`` + ``can_bridge side:=rig`` on one domain,
-``mode_controller`` + ``can_bridge side:=controller`` (and the monitor and logger) on the other.
-MODE is ``virtual`` (both bridge sides in one ``can_hop`` process on a python-can virtual bus),
-``udp_multicast`` (two bridge processes; the demo re-runs itself in a network namespace of its
-own) or ``socketcan`` (two bridge processes on ``--can-channel``, vcan0 by default, on a rig PC).
+them (the HIL topology, plant ⇄ bus ⇄ can_bridge ⇄ mode_controller): ``plant_emulator`` puts the
+rig's frames on the bus itself, as the rig's firmware would, and ``mode_controller`` +
+``can_bridge side:=controller`` (and the monitor and logger) are on the other domain.  MODE is
+``virtual`` (plant and bridge in one ``can_hop`` process on a python-can virtual bus),
+``udp_multicast`` (the demo re-runs itself in a network namespace of its own) or ``socketcan``
+(``--can-channel``, vcan0 by default, on a rig PC).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from rbla_ros.nodes.processes import (
     new_bag_path,
     node_command,
     NodeProcess,
+    summaries,
 )
 from rbla_ros.params import build_profile, build_rig, load_params_file, PLANT_PARAMS
 from rbla_ros.paths import config_file
@@ -64,20 +66,36 @@ class CanHop:
         here = int(os.environ.get('ROS_DOMAIN_ID', '0'))
         return CanHop(mode, channel or CAN_MODES[mode], (here + 1) % 100)
 
-    def processes(self, out_dir: Path, tag: str) -> list[NodeProcess]:
-        """The bridge processes: one can_hop, or a can_bridge for each side."""
+    def processes(self, out_dir: Path, tag: str, *, params_file: str,
+                  plant_overrides: dict[str, object]) -> list[NodeProcess]:
+        """The emulated rig on the bus and the controller-side bridge.
+
+        ``virtual``: one ``can_hop`` process runs both (the virtual bus is in-process).
+        Otherwise ``plant_emulator`` puts its frames on the bus itself (``can_interface``), on
+        the rig's domain, and a ``can_bridge`` process is the controller side.
+        """
         here = int(os.environ.get('ROS_DOMAIN_ID', '0'))
         if self.mode == 'virtual':
+            ros_args = node_command('plant_emulator', params_file=params_file,
+                                    overrides=plant_overrides, scratch_dir=out_dir / tag)
             argv = [sys.executable, '-m', EXECUTABLES['can_hop'], '--rig-domain',
                     str(self.rig_domain), '--controller-domain', str(here),
-                    '--channel', self.channel]
+                    '--channel', self.channel, '--start-subscribers',
+                    str(plant_overrides.get('start_subscribers', 1)),
+                    '--'] + ros_args[ros_args.index('--ros-args'):]
             return [NodeProcess(argv, log_path=out_dir / f'{tag}_can_hop.log')]
         bus = {'interface': self.mode, 'channel': self.channel}
-        return [NodeProcess(node_command('can_bridge', overrides={'side': side, **bus},
-                                         scratch_dir=out_dir / tag / side),
-                            log_path=out_dir / f'{tag}_can_bridge_{side}.log', env=env)
-                for side, env in (('controller', None),
-                                  ('rig', {'ROS_DOMAIN_ID': str(self.rig_domain)}))]
+        readers = {'start_subscribers': plant_overrides.get('start_subscribers', 1)}
+        bridge = NodeProcess(node_command('can_bridge', overrides={'side': 'controller', **bus,
+                                                                   **readers},
+                                          scratch_dir=out_dir / tag / 'controller'),
+                             log_path=out_dir / f'{tag}_can_bridge_controller.log')
+        plant_argv = node_command('plant_emulator', params_file=params_file, overrides={
+            **plant_overrides, 'can_interface': self.mode, 'can_channel': self.channel},
+            scratch_dir=out_dir / tag)
+        plant = NodeProcess(plant_argv, log_path=out_dir / f'{tag}_plant_emulator.log',
+                            env={'ROS_DOMAIN_ID': str(self.rig_domain)})
+        return [bridge, plant]
 
 
 @dataclass(frozen=True)
@@ -93,6 +111,8 @@ class SpringRun:
     engaged_events: list[tuple[float, int]]
     samples: int
     recording: RigRecording
+    #: Per process (its log's name): CPU seconds, wall seconds, and what its nodes summarised.
+    processes: list[tuple[str, float, float, dict[str, dict[str, str]]]]
 
 
 def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
@@ -132,7 +152,6 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     logger = (None if bag is None else NodeProcess(
         node_command('mcap_logger', overrides={'output': str(bag)}, scratch_dir=out_dir / tag),
         log_path=out_dir / f'{tag}_mcap_logger.log'))
-    bridges = [] if hop is None else hop.processes(out_dir, tag)
     controller = NodeProcess(node_command('mode_controller', params_file=params_file,
                                           overrides={**overrides, **(controller_extra or {})},
                                           scratch_dir=out_dir / tag),
@@ -142,22 +161,31 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     heard = time.monotonic() + STARTUP_TIMEOUT_S
     while not monitor.gear_commands and time.monotonic() < heard and controller.alive():
         executor.spin_once(timeout_sec=0.05)
-    # Its joint_states readers: the controller, the monitor and the logger; over CAN only the
-    # rig-side bridge, which is all the plant's domain holds.
-    readers = 1 if hop is not None else 2 if bag is None else 3
-    plant = NodeProcess(node_command('plant_emulator', params_file=params_file,
-                                     overrides={**overrides, 'wait_for_controller': True,
-                                                'start_subscribers': readers},
-                                     scratch_dir=out_dir / tag),
-                        log_path=out_dir / f'{tag}_plant_emulator.log',
-                        env=None if hop is None else {'ROS_DOMAIN_ID': str(hop.rig_domain)})
-    nodes = [controller, plant] + bridges
+    # Its joint_states readers: the controller, the monitor and the logger.  Over CAN the plant
+    # waits for the first gear command, which the controller-side bridge holds back until as
+    # many readers are matched to its joint_states.
+    readers = 2 if bag is None else 3
+    plant_overrides = {**overrides, 'wait_for_controller': True, 'start_subscribers': readers}
+    if hop is None:
+        rig_side = [NodeProcess(node_command('plant_emulator', params_file=params_file,
+                                             overrides=plant_overrides,
+                                             scratch_dir=out_dir / tag),
+                                log_path=out_dir / f'{tag}_plant_emulator.log')]
+    else:
+        rig_side = hop.processes(out_dir, tag, params_file=params_file,
+                                 plant_overrides=plant_overrides)
+    nodes = [controller] + rig_side
     try:
         spin_until(executor, context, nodes, monitor,
                    lambda: monitor.rows[-1][0] - monitor.rows[0][0] >= duration + 0.25,
                    startup_timeout_s=STARTUP_TIMEOUT_S, timeout_s=10 * duration + 60)
     finally:
+        everyone = nodes + ([logger] if logger else [])
+        usage = [(p.log_path.stem.removeprefix(f'{tag}_'), p.cpu_seconds(),
+                  time.monotonic() - p.started_s) for p in everyone]
         codes = tuple(p.close() for p in nodes) + (logger.close() if logger else 0,)
+    figures = [(name, cpu, wall, summaries(p.log()))
+               for (name, cpu, wall), p in zip(usage, everyone, strict=True)]
     if any(codes):
         raise RuntimeError(f'a node exited with {codes}:\n'
                            + '\n'.join(p.log() for p in nodes + ([logger] if logger else [])))
@@ -166,7 +194,8 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     return SpringRun(stiffness, config.drag_torque_nm, summarize(rec, config),
                      brake_torque_line(rec),
                      config.spring.torsional_stiffness_nm_per_rad * g * g,
-                     list(monitor.gear_commands), list(monitor.engaged), len(rec.t_s), rec)
+                     list(monitor.gear_commands), list(monitor.engaged), len(rec.t_s), rec,
+                     figures)
 
 
 def print_run(run: SpringRun, t0: float) -> None:
@@ -191,6 +220,28 @@ def print_run(run: SpringRun, t0: float) -> None:
     engaged = ', '.join(f'{t - t0:.3f} s {names.get(g, g)}' for t, g in run.engaged_events)
     print(f'  gear commanded: {commanded}')
     print(f'  gear engaged:   {engaged}')
+    print_health(run)
+
+
+def print_health(run: SpringRun) -> None:
+    """Stale trips by cause, deadline misses, the scheduling obtained and each process's CPU."""
+    nodes = {name: values for *_, found in run.processes for name, values in found.items()}
+    plant = nodes.get('plant_emulator', {})
+    control = nodes.get('mode_controller', {})
+    print(f'  plant timing:   {plant.get("missed_deadlines", "?")} missed deadlines, '
+          f'{plant.get("skipped_steps", "?")} skipped steps, period error p99 '
+          f'{plant.get("period_error_p99_us", "?")} us '
+          f'(max {plant.get("period_error_max_us", "?")})')
+    print(f'  stale trips:    {control.get("stale_streams", "?")} stale stream (plant or bus '
+          f'late), {control.get("own_overruns", "?")} own overrun (controller late); '
+          f'{control.get("drained_backlogs", "?")} drained backlogs')
+    for name, values in sorted(nodes.items()):
+        if 'scheduling' in values:
+            print(f'  scheduling:     {name:<24} {values["scheduling"]}')
+    shares = [(name, 100 * cpu / max(wall, 1e-9)) for name, cpu, wall, _ in run.processes]
+    print('  CPU (of one core, start-up included): '
+          + ', '.join(f'{name} {share:.0f}%' for name, share in shares)
+          + f'; all {sum(share for _, share in shares):.0f}%')
 
 
 def main(argv: list[str] | None = None) -> int:
