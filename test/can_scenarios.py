@@ -159,140 +159,91 @@ SCENARIOS['bad_frames'] = bad_frames
 
 
 def hil() -> dict[str, object]:
-    """The rig profile direct, then over CAN (plant and controller in two ROS domains joined
-    only by the bus), then over CAN again with the rig side's bridge killed mid-brake.
+    """The rig profile direct, then over CAN (plant ⇄ bus ⇄ can_bridge ⇄ mode_controller, two ROS
+    domains joined only by the bus), then over CAN again with the emulated rig killed mid-brake.
 
-    The comparison pair runs both controllers with a 50 ms staleness limit (the bridge's own RX
-    timeout) instead of 15 ms: a trip means this shared 2-core machine starved a process, which
-    changes that run's decisions whatever the transport, and CI saw three pairs in a row trip
-    at 15 ms.  A pair with a trip all the same is run again, up to three times, and the
-    attempts are reported.  The killed run keeps the default 15 ms: it tests the interlock.
+    One attempt each, at the controller's default 15 ms staleness limit.
     """
-    import os
     import signal
 
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from rbla_ros.analysis import summarize
+    from rbla_ros.analysis import brake_torque_line, summarize
     from rbla_ros.nodes.monitor import monitor_session, spin_until
     from rbla_ros.nodes.processes import node_command, NodeProcess
-    from rbla_ros.nodes.rig_demo import run_spring
-    from rbla_ros.params import build_profile, build_rig, load_params_file, PLANT_PARAMS
+    from rbla_ros.nodes.rig_demo import CanHop, run_spring
+    from rbla_ros.params import build_rig, load_params_file, PLANT_PARAMS
 
     rig_yaml = str(ROOT / 'config' / 'rig.yaml')
     k = {'spring_stiffness_n_per_mm': 0.72}
-    COMPARE = {'stale_timeout_s': 0.05}  # noqa: N806 (a constant of this scenario)
     values = load_params_file(rig_yaml, 'plant_emulator', PLANT_PARAMS)
     values.update(k)  # type: ignore[arg-type]
-    config, duration = build_rig(values), build_profile(values).duration_s
-    here = os.environ.get('ROS_DOMAIN_ID', '0')
-    rig_env = {'ROS_DOMAIN_ID': str((int(here) + 1) % 100)}
+    config = build_rig(values)
     scratch = Path(tempfile.mkdtemp())
-    out: dict[str, object] = {'attempts': []}
+    hop = CanHop.for_here('udp_multicast', GROUP)
+    out: dict[str, object] = {}
 
-    def figures(rec: object, gears: list[tuple[float, int]],
-                engaged: list[tuple[float, int]]) -> dict[str, object]:
-        s = summarize(rec, config)  # type: ignore[arg-type]
-        t0 = float(rec.t_s[0])  # type: ignore[attr-defined]
+    def figures(run: object) -> dict[str, object]:
+        rec = run.recording  # type: ignore[attr-defined]
+        s = summarize(rec, config)
+        line = brake_torque_line(rec)
+        t0 = float(rec.t_s[0])
+        nodes = {name: v for *_, found in run.processes  # type: ignore[attr-defined]
+                 for name, v in found.items()}
         return {'stored_j': s.stored_j, 'released_j': s.released_j,
                 'kinetic_gain_j': s.kinetic_gain_j, 'operator_work_j': s.operator_work_brake_j,
-                'gears': [(t - t0, g) for t, g in gears],
-                'engaged': [(t - t0, g) for t, g in engaged], 'samples': len(rec.t_s)}  # type: ignore
+                'offset_nm': line.offset_nm, 'slope_nm_per_rad': line.slope_nm_per_rad,
+                'predicted_slope': run.predicted_slope,  # type: ignore[attr-defined]
+                'gears': [(t - t0, g) for t, g in run.gear_events],  # type: ignore[attr-defined]
+                'engaged': [(t - t0, g) for t, g in run.engaged_events],  # type: ignore
+                'samples': len(rec.t_s), 'nodes': nodes}
 
     with monitor_session('hil_monitor') as (context, monitor, executor):
-        # The controller's and the bridge's last statuses: stale trips, and the error text.
         statuses: dict[str, dict[str, str]] = {}
         monitor.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.update(
             {s.name: {'message': s.message, **{kv.key: kv.value for kv in s.values}}
              for s in m.status}), 10)
-
-        def stale_trips() -> int:
-            return int(statuses.get('rbla_ros: /mode_controller', {}).get('stale_events', 0))
-
-        def explain(err: RuntimeError) -> RuntimeError:
-            tail = [round(r[0], 4) for r in monitor.rows[-5:]]
-            return RuntimeError(f'{err}\nmonitor: {len(monitor.rows)} rows, first stamp '
-                                f'{monitor.rows[0][0] if monitor.rows else None}, last {tail}, '
-                                f'now {time.time():.3f}\nstatuses: {statuses}')
-
-        def over_can(tag: Path, until: object, timeout_s: float,
-                     after: object = None, controller: dict[str, object] | None = None) -> None:
-            procs = [
-                NodeProcess(node_command('can_bridge', overrides={'side': 'controller',
-                                                                  **CAN_ARGS},
-                                         scratch_dir=tag / 'b'), log_path=tag / 'bctl.log'),
-                NodeProcess(node_command('mode_controller', params_file=rig_yaml,
-                                         overrides={**k, **(controller or {})},
-                                         scratch_dir=tag / 'c'), log_path=tag / 'ctl.log'),
-            ]
-            rig_bridge = NodeProcess(node_command('can_bridge', overrides={
-                'side': 'rig', **CAN_ARGS}, scratch_dir=tag / 'r'), log_path=tag / 'brig.log',
-                env=rig_env)
-            plant = NodeProcess(node_command('plant_emulator', params_file=rig_yaml, overrides={
-                **k, 'wait_for_controller': True}, scratch_dir=tag / 'p'),
-                log_path=tag / 'plant.log', env=rig_env)
-            try:
-                try:
-                    spin_until(executor, context, procs + [plant, rig_bridge], monitor,
-                               until, startup_timeout_s=30.0, timeout_s=timeout_s)  # type: ignore
-                except RuntimeError as err:
-                    raise explain(err) from err
-                if after is not None:
-                    after(rig_bridge)  # type: ignore[operator]
-                # The controller's final status (with its stale count) before it goes.
-                end = time.monotonic() + 1.2
-                while time.monotonic() < end:
-                    executor.spin_once(timeout_sec=0.05)
-            finally:
-                for p in [plant, rig_bridge] + procs:
-                    p.close()
-
-        for attempt in range(3):
-            statuses.clear()
-            direct = run_spring(0.72, params_file=rig_yaml, out_dir=scratch / f'direct{attempt}',
-                                context=context, monitor=monitor, executor=executor,
-                                controller_extra=COMPARE)
-            end = time.monotonic() + 1.2
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
-            direct_trips = stale_trips()
-            out['direct'] = figures(direct.recording, direct.gear_events, direct.engaged_events)
-            time.sleep(1.0)
-            monitor.reset()
-            statuses.clear()
-            over_can(scratch / f'can{attempt}',
-                     lambda: bool(monitor.rows) and monitor.rows[-1][0]
-                     - monitor.rows[0][0] >= duration + 0.25, 3 * duration + 30,
-                     controller=COMPARE)
-            out['can'] = figures(monitor.recording(), list(monitor.gear_commands),
-                                 list(monitor.engaged))
-            out['can']['statuses'] = dict(statuses)  # type: ignore[index]
-            out['attempts'].append({'direct_stale_trips': direct_trips,  # type: ignore[attr-defined]
-                                    'can_stale_trips': stale_trips()})
-            if direct_trips == 0 and stale_trips() == 0:
-                break
-
+        out['direct'] = figures(run_spring(0.72, params_file=rig_yaml, out_dir=scratch / 'direct',
+                                           context=context, monitor=monitor,
+                                           executor=executor))
+        time.sleep(1.0)
+        out['can'] = figures(run_spring(0.72, params_file=rig_yaml, out_dir=scratch / 'can',
+                                        context=context, monitor=monitor, executor=executor,
+                                        hop=hop))
         time.sleep(1.0)
         monitor.reset()
-
-        def kill(rig_bridge: NodeProcess) -> None:
+        statuses.clear()
+        tag = scratch / 'killed'
+        controller = NodeProcess(node_command('mode_controller', params_file=rig_yaml,
+                                              overrides=k, scratch_dir=tag),
+                                 log_path=tag / 'ctl.log')
+        bridge, plant = hop.processes(tag, 'k', params_file=rig_yaml, plant_overrides={
+            **k, 'wait_for_controller': True, 'start_subscribers': 2})
+        procs = [controller, bridge, plant]
+        try:
+            spin_until(executor, context, procs, monitor,
+                       lambda: bool(monitor.gear_commands) and monitor.gear_commands[-1][1] == 0
+                       and monitor.rows[-1][0] - monitor.rows[0][0] > 3.0,
+                       startup_timeout_s=30.0, timeout_s=60)
             killed_at = time.time()
-            rig_bridge.close(signal.SIGKILL)
+            plant.close(signal.SIGKILL)
             count = len(monitor.rows)
-            end = time.monotonic() + 1.0
+            end = time.monotonic() + 1.5
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.01)
             last_rx = max(t for t, *_ in monitor.rows[count - 1:])
+            control = statuses.get('rbla_ros: /mode_controller', {})
             out['killed'] = {
                 'samples_after_kill': len(monitor.rows) - count,
                 'last_stamp_after_kill_s': last_rx - killed_at,
                 'gears_after_kill': [(t - killed_at, g)
                                      for t, g in monitor.gear_commands if t > killed_at],
+                'stale_streams': int(control.get('stale_streams', -1)),
+                'own_overruns': int(control.get('own_overruns', -1)),
             }
-
-        over_can(scratch / 'killed', lambda: bool(monitor.gear_commands)
-                 and monitor.gear_commands[-1][1] == 0
-                 and monitor.rows[-1][0] - monitor.rows[0][0] > 3.0, 60, after=kill)
+        finally:
+            for p in procs:
+                p.close()
     return out
 
 

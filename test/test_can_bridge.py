@@ -103,22 +103,24 @@ def test_bad_frames_are_dropped_counted_and_never_published(tmp_path: Path) -> N
 
 
 def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> None:
-    """Plant and controller in two ROS domains joined only by the bus.
+    """Plant and controller in two ROS domains joined only by the bus, the emulated rig putting
+    its frames on the bus itself; one attempt each, at the default 15 ms staleness limit.
 
-    The gear changes are those of the direct run, each within 20 ms, and the energy figures agree
-    within 0.5% (the signals are quantized: 0.01 rad/s, 0.2 mrad, 1 mN·m).  Killing the rig
-    side's bridge mid-brake stops joint_states at once (the bridge publishes only what it
-    receives), and the controller's staleness interlock sends the derailleur to idle.
+    Over CAN the run gives the direct run's results: no stale trip of either cause in either
+    run, the same gear sequence with each change within 20 ms, the energy figures within 0.5%
+    (the signals are quantized: 0.01 rad/s, 0.2 mrad, 1 mN·m), and Fig. 10's line with the
+    drag as its offset (0.73 ± 0.02 N·m, §6) and Eq. (5)'s slope within 1%.  Killing the rig
+    mid-brake stops joint_states at once (the bridge publishes only what it receives); the
+    controller calls it a stale stream, not its own overrun, and sends the derailleur to idle.
     """
-    result = scenario('hil', tmp_path, timeout_s=420)
+    result = scenario('hil', tmp_path, timeout_s=300)
     direct, can = result['direct'], result['can']
     assert isinstance(direct, dict) and isinstance(can, dict)
-    # A stale-data trip (a starved process) changes a run's decisions whatever the transport;
-    # the pair runs with a 50 ms staleness limit, and again, up to three times, if a run trips
-    # all the same (can_scenarios.hil).  The killed run keeps the default 15 ms.
-    attempts = result['attempts']
-    assert isinstance(attempts, list)
-    assert attempts[-1] == {'direct_stale_trips': 0, 'can_stale_trips': 0}, attempts
+    for run in (direct, can):
+        control = run['nodes']['mode_controller']
+        assert (control['stale_streams'], control['own_overruns']) == ('0', '0'), run['nodes']
+        assert run['offset_nm'] == pytest.approx(0.73, abs=0.02), run
+        assert run['slope_nm_per_rad'] == pytest.approx(run['predicted_slope'], rel=0.01), run
     # The decisions from the first brake command on (the start-up idle is not a decision), each
     # timed from what causes it.  Brake and launch follow the operator's demand: from the first
     # brake command (each run's own stamps start at a slightly different point, by the first
@@ -142,7 +144,7 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
         return out
 
     d_direct, d_can = decisions(direct), decisions(can)  # type: ignore[arg-type]
-    assert [g for _, g in d_can] == [g for _, g in d_direct], (d_direct, d_can, can['statuses'])
+    assert [g for _, g in d_can] == [g for _, g in d_direct], (d_direct, d_can, can['nodes'])
     for (t_d, _), (t_c, _) in zip(d_direct[1:], d_can[1:], strict=True):
         assert abs(t_c - t_d) <= 0.02, (d_direct, d_can)
     for key in ('stored_j', 'released_j', 'kinetic_gain_j', 'operator_work_j'):
@@ -151,6 +153,7 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     assert isinstance(killed, dict)
     assert killed['last_stamp_after_kill_s'] <= 0.05, killed
     assert [g for _, g in killed['gears_after_kill']][-1:] == [1], killed
+    assert (killed['stale_streams'], killed['own_overruns']) == (1, 0), killed
 
 
 def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -> None:

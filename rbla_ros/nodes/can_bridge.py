@@ -31,9 +31,11 @@ from rbla_ros.can_codec import CanCodec, Frame, RigState, STATE_FRAMES
 from rbla_ros.can_link import CanLink, DROP_KINDS
 from rbla_ros.errors import ConfigError, RblaError
 from rbla_ros.nodes.common import (
+    check_injected,
     declare_all,
     DIAGNOSTICS_QOS,
     guarded_thread,
+    injected_fault,
     LATCHED_QOS,
     log_summary,
     request_realtime,
@@ -55,6 +57,8 @@ if TYPE_CHECKING:
 QUIET_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 #: Queued joint_states samples taken per wake-up on the rig side (see ``take_queued``).
 DRAIN = 64
+#: Name of the receive thread (also what RBLA_FAIL_THREAD names to inject a fault).
+RX_THREAD = 'can_rx'
 
 
 class CanBridge(Node):
@@ -127,7 +131,7 @@ class CanBridge(Node):
         self._running = True
         if not self._connect():
             self.get_logger().warning(f'{self._link.error}; retrying with backoff')
-        self._rx_thread = guarded_thread(self, self._rx_loop, 'can_rx', self._on_failure)
+        self._rx_thread = guarded_thread(self, self._rx_loop, RX_THREAD, self._on_failure)
         self.get_logger().info(f'can bridge, side {self._side}, {self._bus_args}, DBC {dbc}')
 
     # -- bus --------------------------------------------------------------------------------
@@ -204,7 +208,9 @@ class CanBridge(Node):
 
     def _rx_loop(self) -> None:
         delay = self._backoff[0]
+        started, fail_after = time.monotonic(), injected_fault(RX_THREAD)
         while self._running:
+            check_injected(RX_THREAD, started, fail_after)
             with self._bus_lock:
                 bus = self._bus
             if bus is None:
@@ -293,7 +299,8 @@ class CanBridge(Node):
 
     def _may_command(self) -> bool:
         """Controller side: gear commands wait for ``start_subscribers`` joint_states readers
-        (a rig that is held until its first command then starts with everyone listening)."""
+        (a rig that is held until its first command then starts with everyone listening).
+        """
         if not self._released:
             self._released = self._js_pub.get_subscription_count() >= self._min_readers
         return self._released
