@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import ctypes
 from dataclasses import dataclass, field
+import gc
 import os
 import resource
+import time
 
 #: Default SCHED_FIFO priority of each role (0: normal scheduling).
 PRIORITIES = {'plant': 80, 'bridge': 70, 'controller': 60, 'logger': 50}
@@ -117,3 +119,44 @@ def current() -> RealtimeGrant:
         locked = any(line.startswith('VmLck:') and line.split()[1] != '0' for line in status)
     return RealtimeGrant(priority=priority, cpus=tuple(sorted(os.sched_getaffinity(0))),
                          memory_locked=locked)
+
+
+class GcPauses:
+    """The garbage collector's pauses in this process: a real-time thread waits them out.
+
+    A collection runs in whichever thread allocates when it falls due and holds the GIL to the
+    end, so every other Python thread of the process (the plant's timing thread among them)
+    waits for it.  A full (generation 2) collection scans every object alive: after the imports
+    of rclpy, numpy and cantools that took tens of milliseconds.  :meth:`freeze` moves what
+    start-up made into the permanent generation, which collections do not scan, so the ones
+    that follow look only at what the run itself allocates.
+    """
+
+    def __init__(self) -> None:
+        self.worst_ns = 0
+        self.full_collections = 0
+        self._started = 0
+        gc.callbacks.append(self._on)
+
+    def _on(self, phase: str, info: dict[str, int]) -> None:
+        if phase == 'start':
+            self._started = time.perf_counter_ns()
+            return
+        pause = time.perf_counter_ns() - self._started
+        self.worst_ns = max(self.worst_ns, pause)
+        if info.get('generation') == 2:
+            self.full_collections += 1
+
+    @staticmethod
+    def freeze() -> None:
+        """Collect once, then exempt every object alive now from later collections."""
+        gc.collect()
+        gc.freeze()
+
+    def describe(self) -> str:
+        """The worst pause and the count of full collections, for /diagnostics."""
+        return f'{self.worst_ns * 1e-6:.2f} ms worst, {self.full_collections} full'
+
+
+#: This process's pauses (one collector a process).
+GC = GcPauses()

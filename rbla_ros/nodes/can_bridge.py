@@ -27,6 +27,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, UInt8
 
+from rbla_ros import realtime
 from rbla_ros.can_codec import CanCodec, Frame, RigState, STATE_FRAMES
 from rbla_ros.can_link import CanLink, DROP_KINDS
 from rbla_ros.errors import ConfigError, RblaError
@@ -298,8 +299,9 @@ class CanBridge(Node):
             self._send(self._link.encode('GearCommand', {'GearIndex': self._gear}))
 
     def _may_command(self) -> bool:
-        """Controller side: gear commands wait for ``start_subscribers`` joint_states readers
-        (a rig that is held until its first command then starts with everyone listening).
+        """Controller side: gear commands wait for ``start_subscribers`` joint_states readers.
+
+        A rig that is held until its first command then starts with everyone listening.
         """
         if not self._released:
             self._released = self._js_pub.get_subscription_count() >= self._min_readers
@@ -395,6 +397,7 @@ class CanBridge(Node):
         values['peer_heartbeat_age_s'] = 'never' if peer_age is None else f'{peer_age:.3f}'
         values['max_sample_gap_ms'] = f'{self._max_gap_ns * 1e-6:.2f}'
         values['scheduling'] = self._grant.describe()
+        values['gc_pauses'] = realtime.GC.describe()
         if self._side == 'controller':
             values['rig_shifting'] = self._shifting
             values['rig_fault'] = self._peer_fault

@@ -29,6 +29,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from rbla_ros import realtime
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.can_bridge import CanBridge
 from rbla_ros.nodes.common import prepare_environment, SWITCH_INTERVAL_S
@@ -111,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             start(args.rig_domain, None, **dict(base, side='rig', **bus))
             what = 'can_bridge side rig'
+        realtime.GC.freeze()
         print(f'can_hop: {what} (domain {args.rig_domain}) <-> virtual bus {args.channel!r} '
               f'<-> can_bridge side controller (domain {args.controller_domain})', flush=True)
         stop.wait()

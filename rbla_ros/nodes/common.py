@@ -357,6 +357,7 @@ def run(factory: Callable[[], NodeT], args: list[str] | None = None) -> int:
     node = None
     try:
         node = factory()
+        realtime.GC.freeze()
         spin(node)
     except ConfigError as err:
         print(f'[rbla_ros] invalid parameter {err}', file=sys.stderr, flush=True)

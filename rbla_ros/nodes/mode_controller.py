@@ -15,6 +15,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, String, UInt8
 
+from rbla_ros import realtime
 from rbla_ros.drivetrain import Mode
 from rbla_ros.errors import ConfigError
 from rbla_ros.nodes.common import (
@@ -374,6 +375,7 @@ class ModeController(Node):
             'backlog_samples': self._staleness.backlog_samples,
             'worst_queue_wait_ms': f'{self._staleness.worst_queue_wait_ns * 1e-6:.2f}',
             'unconvertible_messages': Unconvertible.count,
+            'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
         }
         values.update(self._counts)
@@ -387,6 +389,7 @@ class ModeController(Node):
             'own_overruns': self._staleness.own_overruns,
             'drained_backlogs': self._staleness.backlogs,
             'mode_changes': self._counts['mode_changes'],
+            'gc_pauses': realtime.GC.describe(),
             'unconvertible_messages': Unconvertible.count,
             'scheduling': self._grant.describe()})
         super().destroy_node()

@@ -499,6 +499,7 @@ class PlantEmulator(Node):
             'limit_events': getattr(plant, 'limit_events', 0),
             'tick_period_ms': f'{self._dt_s * self._steps_per_tick * 1e3:g}',
             'stamp_reanchors': self._reanchors,
+            'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
             'timing_thread': ('not started' if self._thread_grant is None
                               else self._thread_grant.describe()),
@@ -520,6 +521,7 @@ class PlantEmulator(Node):
             'skipped_steps': self._counts['skipped_steps'],
             'period_error_p99_us': f'{p99:.1f}', 'period_error_max_us': f'{worst:.1f}',
             'scheduling': (self._thread_grant or self._grant).describe(),
+            'gc_pauses': realtime.GC.describe(),
             'failure': str(self._failure) if self._failure else 'none'})
         super().destroy_node()
 

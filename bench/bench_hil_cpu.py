@@ -1,0 +1,292 @@
+"""CPU budget of the HIL graph per topology, logger and monitor included, against bare baselines.
+
+    python bench/bench_hil_cpu.py [SECONDS=60]
+
+Run as root (or with CAP_SYS_ADMIN): the script re-runs itself in a network namespace of its
+own for the udp_multicast topologies (ROS-ON-PIP.md).
+
+Each configuration runs the rig plant on its looping operator profile for SECONDS (after a
+start-up that is not counted) with ``mode_controller``, ``mcap_logger`` recording every topic,
+and a monitor (a subscriber of joint_states, bench/null_subscriber.py), each its own process:
+
+* ``direct``: plant_emulator publishes joint_states and demand over DDS;
+* ``can virtual``: plant_emulator on its own CAN port and the controller-side bridge in one
+  ``can_hop`` process (python-can virtual bus);
+* ``can udp_multicast``: plant_emulator on its own CAN port and ``can_bridge`` as processes;
+* the same at a 1 kHz sensor rate (publish_rate_hz 1000, RigState every 1 ms): the cost of
+  1 kHz sensing;
+* ``before``: the topology and rates this issue started from, on today's code: 1 kHz sensing,
+  no real-time scheduling, and the plant as a ROS node behind a rig-side ``can_bridge``.
+
+Reported per process: CPU share of one core and CPU per sensor sample [us]; per configuration:
+the whole graph's share of one core and of the machine, the controller's stale trips by cause,
+and the plant's deadline misses (from /diagnostics).  The baselines, in the same run and at the
+same rate: a bare rclpy pair (bench/flood_publisher.py publishing JointState, bench/echo_node.py
+answering each) and a bare python-can loop (4 prepacked frames a sample sent and received on one
+bus, no ROS, no cantools).  Target: the full HIL-over-CAN graph, logger included, at <= 60% of
+one core at the default rates.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from common import ROOT
+
+GROUP = '239.74.163.11'
+SAMPLE_FRAMES = 4
+
+
+def cpu_s(pid: int) -> float:
+    """utime + stime of ``pid`` [s]; 0 once it is gone."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+class Diagnostics:
+    """Latest /diagnostics values per status name on one ROS domain."""
+
+    def __init__(self, domain: int) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = Node('bench_hil_diag', context=self.context)
+        self.latest: dict[str, dict[str, str]] = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 50)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _on(self, msg: object) -> None:
+        for st in msg.status:  # type: ignore[attr-defined]
+            self.latest[st.name] = {kv.key: kv.value for kv in st.values}
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def find(self, fragment: str) -> dict[str, str]:
+        return next((v for k, v in self.latest.items() if fragment in k), {})
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, object]:
+    """Run one configuration; its figures."""
+    from rbla_ros.nodes.processes import node_command, NodeProcess
+    from rbla_ros.nodes.rig_demo import CanHop
+
+    rig_yaml = str(ROOT / 'config' / 'rig.yaml')
+    here = int(os.environ['ROS_DOMAIN_ID'])
+    before = config == 'before'
+    rt = {'realtime_priority': 0} if before else {}
+    plant_overrides: dict[str, object] = {
+        'profile.loop': True, 'publish_rate_hz': rate_hz, 'wait_for_controller': True,
+        'start_subscribers': 3, 'diagnostics_period_s': 0.5, **rt}
+    tag = out / config.replace(' ', '_') / f'{rate_hz:g}'
+    procs: dict[str, NodeProcess] = {}
+    procs['mode_controller'] = NodeProcess(node_command(
+        'mode_controller', params_file=rig_yaml,
+        overrides={'diagnostics_period_s': 0.5, **rt}, scratch_dir=tag),
+        log_path=tag / 'controller.log')
+    procs['mcap_logger'] = NodeProcess(node_command(
+        'mcap_logger', overrides={'output': str(tag / 'bag'), **rt}, scratch_dir=tag),
+        log_path=tag / 'logger.log')
+    procs['monitor'] = NodeProcess([sys.executable, str(ROOT / 'bench' / 'null_subscriber.py'),
+                                    'joint_state', 'joint_states'], log_path=tag / 'monitor.log')
+    rig_domain = here
+    if config == 'direct':
+        procs['plant_emulator'] = NodeProcess(node_command(
+            'plant_emulator', params_file=rig_yaml, overrides=plant_overrides,
+            scratch_dir=tag), log_path=tag / 'plant.log')
+    elif before:
+        rig_domain = (here + 1) % 100
+        bus = {'interface': 'udp_multicast', 'channel': GROUP, **rt}
+        rig_env = {'ROS_DOMAIN_ID': str(rig_domain)}
+        procs['can_bridge (controller)'] = NodeProcess(node_command(
+            'can_bridge', overrides={'side': 'controller', **bus}, scratch_dir=tag / 'c'),
+            log_path=tag / 'bridge_c.log')
+        procs['can_bridge (rig)'] = NodeProcess(node_command(
+            'can_bridge', overrides={'side': 'rig', **bus}, scratch_dir=tag / 'r'),
+            log_path=tag / 'bridge_r.log', env=rig_env)
+        procs['plant_emulator'] = NodeProcess(node_command(
+            'plant_emulator', params_file=rig_yaml,
+            overrides={**plant_overrides, 'wait_for_controller': False,
+                       'start_subscribers': 1}, scratch_dir=tag),
+            log_path=tag / 'plant.log', env=rig_env)
+    else:
+        mode = config.split()[1]
+        hop = CanHop.for_here(mode, GROUP if mode == 'udp_multicast' else None)
+        rig_domain = hop.rig_domain
+        if rate_hz != 200.0:
+            # The RigState cycle follows the sensor rate: a DBC copy with its GenMsgCycleTime.
+            dbc = tag / 'rig.dbc'
+            tag.mkdir(parents=True, exist_ok=True)
+            text = (ROOT / 'config' / 'rbla_rig.dbc').read_text(encoding='utf-8')
+            for frame in (256, 257, 258, 259):
+                text = text.replace(f'BA_ "GenMsgCycleTime" BO_ {frame} 5;',
+                                    f'BA_ "GenMsgCycleTime" BO_ {frame} '
+                                    f'{round(1000 / rate_hz)};')
+            dbc.write_text(text, encoding='utf-8')
+            plant_overrides['dbc_file'] = str(dbc)
+        for p in hop.processes(tag, 'hop', params_file=rig_yaml,
+                               plant_overrides=plant_overrides):
+            procs[p.log_path.stem.removeprefix('hop_')] = p
+    controller_diag = Diagnostics(here)
+    rig_diag = controller_diag if rig_domain == here else Diagnostics(rig_domain)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            controller_diag.spin(0.2)
+            if rig_diag is not controller_diag:
+                rig_diag.spin(0.05)
+            if int(controller_diag.find('mode_controller').get('samples', 0)) > 0:
+                break
+        else:
+            raise RuntimeError(f'{config}: no samples reached the controller:\n'
+                               + '\n'.join(p.log()[-2000:] for p in procs.values()))
+        controller_diag.spin(2.0)  # start-up is not counted
+        samples0 = int(controller_diag.find('mode_controller').get('samples', 0))
+        cpu0 = {name: cpu_s(p.process.pid) for name, p in procs.items()}
+        t0 = time.monotonic()
+        end = t0 + seconds
+        while time.monotonic() < end:
+            controller_diag.spin(0.2)
+            if rig_diag is not controller_diag:
+                rig_diag.spin(0.05)
+        wall = time.monotonic() - t0
+        cpu = {name: cpu_s(p.process.pid) - cpu0[name] for name, p in procs.items()}
+        control = controller_diag.find('mode_controller')
+        plant = rig_diag.find('plant_emulator')
+        samples = int(control.get('samples', 0)) - samples0
+    finally:
+        for p in procs.values():
+            p.close()
+        if rig_diag is not controller_diag:
+            rig_diag.close()
+        controller_diag.close()
+    return {'cpu': cpu, 'wall': wall, 'samples': samples,
+            'stale_streams': control.get('stale_streams', '?'),
+            'own_overruns': control.get('own_overruns', '?'),
+            'missed_deadlines': plant.get('missed_deadlines', '?'),
+            'scheduling': control.get('scheduling', '?')}
+
+
+def rclpy_pair(rate_hz: float, out: Path, seconds: float) -> tuple[float, int]:
+    """The bare rclpy echo pair: (share of one core, samples)."""
+    bench = ROOT / 'bench'
+    echo = subprocess.Popen([sys.executable, str(bench / 'echo_node.py')],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    flood = subprocess.Popen([sys.executable, str(bench / 'flood_publisher.py'), 'joint_state',
+                              str(rate_hz), str(seconds + 4), 'joint_states'],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    time.sleep(3.0)
+    pids = (echo.pid, flood.pid)
+    cpu0, t0 = sum(cpu_s(p) for p in pids), time.monotonic()
+    time.sleep(seconds)
+    share = (sum(cpu_s(p) for p in pids) - cpu0) / (time.monotonic() - t0)
+    flood.wait(60)
+    echo.send_signal(signal.SIGINT)
+    echo.wait(30)
+    return share, int(rate_hz * seconds)
+
+
+def bare_can(rate_hz: float, seconds: float, interface: str) -> float:
+    """A bare python-can loop at the sample rate (4 frames a sample), its own process: share."""
+    code = f"""
+import threading, time, can, os, sys
+args = dict(interface={interface!r}, channel={(GROUP if interface == 'udp_multicast'
+                                              else 'bare_loop')!r})
+tx, rx = can.Bus(**args), can.Bus(**args)
+frames = [can.Message(arbitration_id=0x100 + i, data=bytes(8), is_extended_id=False)
+          for i in range(4)]
+stop = False
+def receive():
+    while not stop:
+        rx.recv(timeout=0.05)
+threading.Thread(target=receive, daemon=True).start()
+start, n = time.perf_counter(), 0
+while time.perf_counter() - start < {seconds + 3}:
+    due = int((time.perf_counter() - start) * {rate_hz}) + 1
+    while n < due:
+        for f in frames:
+            tx.send(f)
+        n += 1
+    time.sleep(0.0005)
+stop = True
+"""
+    proc = subprocess.Popen([sys.executable, '-c', code])
+    time.sleep(2.0)
+    cpu0, t0 = cpu_s(proc.pid), time.monotonic()
+    time.sleep(seconds)
+    share = (cpu_s(proc.pid) - cpu0) / (time.monotonic() - t0)
+    proc.wait(60)
+    return share
+
+
+def report(config: str, rate_hz: float, figures: dict[str, object]) -> None:
+    cpu: dict[str, float] = figures['cpu']  # type: ignore[assignment]
+    wall = float(figures['wall'])  # type: ignore[arg-type]
+    samples = max(int(figures['samples']), 1)  # type: ignore[call-overload]
+    total = sum(cpu.values()) / wall
+    print(f'\n{config} at {rate_hz:g} Hz: graph {100 * total:.0f}% of one core '
+          f'({50 * total:.0f}% of the machine), {samples} samples at the controller; stale '
+          f'trips {figures["stale_streams"]} stream / {figures["own_overruns"]} own overrun; '
+          f'plant deadline misses {figures["missed_deadlines"]}; controller '
+          f'{figures["scheduling"]}')
+    for name, used in sorted(cpu.items(), key=lambda kv: -kv[1]):
+        print(f'    {name:<26} {100 * used / wall:5.1f}% of a core  '
+              f'{1e6 * used / samples:7.1f} us/sample')
+
+
+def main() -> int:
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    from rbla_ros.nodes.common import prepare_environment
+    from rbla_ros.nodes.processes import netns_command, NETNS_MARK, netns_unavailable
+
+    if os.environ.get(NETNS_MARK) != '1':
+        reason = netns_unavailable()
+        if reason:
+            print(f'bench_hil_cpu: needs a network namespace for udp_multicast: {reason}')
+            return 2
+        return subprocess.run(netns_command([sys.executable, *sys.argv]),
+                              env=dict(os.environ, **{NETNS_MARK: '1'})).returncode
+    prepare_environment()
+    out = Path(tempfile.mkdtemp())
+    print(f'HIL graph CPU, {seconds:g} s per configuration on {os.cpu_count()} CPUs '
+          f'(ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}); logger and monitor included')
+    for rate in (200.0, 1000.0):
+        share, _ = rclpy_pair(rate, out, seconds)
+        print(f'  baseline, bare rclpy pair at {rate:g} Hz:            {100 * share:5.1f}% of a '
+              f'core ({1e6 * share / rate:6.1f} us/sample)')
+        for interface in ('virtual', 'udp_multicast'):
+            share = bare_can(rate, seconds, interface)
+            print(f'  baseline, bare python-can {interface:<13} at {rate:g} Hz: '
+                  f'{100 * share:5.1f}% of a core ({1e6 * share / rate:6.1f} us/sample)')
+    for config, rate in (('direct', 200.0), ('can virtual', 200.0),
+                         ('can udp_multicast', 200.0), ('can udp_multicast', 1000.0),
+                         ('before', 1000.0)):
+        report(config, rate, graph(config, rate, out, seconds))
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
