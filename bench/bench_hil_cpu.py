@@ -21,10 +21,10 @@ and a monitor (a subscriber of joint_states, bench/null_subscriber.py), each its
 Reported per process: CPU share of one core and CPU per sensor sample [us]; per configuration:
 the whole graph's share of one core and of the machine, the controller's stale trips by cause,
 and the plant's deadline misses (from /diagnostics).  The baselines, in the same run and at the
-same rate: a bare rclpy pair (bench/flood_publisher.py publishing JointState, bench/echo_node.py
-answering each) and a bare python-can loop (4 prepacked frames a sample sent and received on one
-bus, no ROS, no cantools).  Target: the full HIL-over-CAN graph, logger included, at <= 60% of
-one core at the default rates.
+same rate: a bare rclpy pair (a JointState publisher that sleeps to each sample's time,
+and bench/echo_node.py answering each) and a bare python-can loop (4 prepacked frames a
+sample sent and received on one bus, no ROS, no cantools).  Target: the full HIL-over-CAN
+graph, logger included, at <= 60% of one core at the default rates.
 """
 
 from __future__ import annotations
@@ -163,6 +163,7 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, o
             raise RuntimeError(f'{config}: no samples reached the controller:\n'
                                + '\n'.join(p.log()[-2000:] for p in procs.values()))
         controller_diag.spin(2.0)  # start-up is not counted
+        at_start = {**rig_diag.find('plant_emulator'), **controller_diag.find('mode_controller')}
         samples0 = int(controller_diag.find('mode_controller').get('samples', 0))
         cpu0 = {name: cpu_s(p.process.pid) for name, p in procs.items()}
         t0 = time.monotonic()
@@ -176,6 +177,13 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, o
         control = controller_diag.find('mode_controller')
         plant = rig_diag.find('plant_emulator')
         samples = int(control.get('samples', 0)) - samples0
+
+        def during(values: dict[str, str], key: str) -> str:
+            try:
+                return f'{int(values[key]) - int(at_start.get(key, 0))} ({values[key]} total)'
+            except (KeyError, ValueError):
+                return '?'
+
     finally:
         for p in procs.values():
             p.close()
@@ -183,9 +191,11 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, o
             rig_diag.close()
         controller_diag.close()
     return {'cpu': cpu, 'wall': wall, 'samples': samples,
-            'stale_streams': control.get('stale_streams', '?'),
-            'own_overruns': control.get('own_overruns', '?'),
-            'missed_deadlines': plant.get('missed_deadlines', '?'),
+            'stale_streams': during(control, 'stale_streams'),
+            'own_overruns': during(control, 'own_overruns'),
+            'missed_deadlines': during(plant, 'missed_deadlines'),
+            'gc': f'plant {plant.get("gc_pauses", "?")}, controller '
+                  f'{control.get("gc_pauses", "?")}',
             'scheduling': control.get('scheduling', '?')}
 
 
@@ -194,9 +204,25 @@ def rclpy_pair(rate_hz: float, out: Path, seconds: float) -> tuple[float, int]:
     bench = ROOT / 'bench'
     echo = subprocess.Popen([sys.executable, str(bench / 'echo_node.py')],
                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    flood = subprocess.Popen([sys.executable, str(bench / 'flood_publisher.py'), 'joint_state',
-                              str(rate_hz), str(seconds + 4), 'joint_states'],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    # A paced publisher that sleeps to each sample's time (one wake-up a sample, as the plant).
+    code = f"""
+import time, rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from rbla_ros.nodes.common import prepare_environment, STATE_QOS
+prepare_environment()
+rclpy.init()
+pub = Node('paced_publisher').create_publisher(JointState, 'joint_states', STATE_QOS)
+msg = JointState(name=['axle', 'spring', 'handle'], position=[0.0] * 3, velocity=[0.0] * 3,
+                 effort=[0.0] * 3)
+start, n = time.perf_counter(), 0
+while time.perf_counter() - start < {seconds + 4}:
+    pub.publish(msg)
+    n += 1
+    time.sleep(max(start + n / {rate_hz} - time.perf_counter(), 0.0))
+"""
+    flood = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.STDOUT)
     time.sleep(3.0)
     pids = (echo.pid, flood.pid)
     cpu0, t0 = sum(cpu_s(p) for p in pids), time.monotonic()
@@ -224,12 +250,10 @@ def receive():
 threading.Thread(target=receive, daemon=True).start()
 start, n = time.perf_counter(), 0
 while time.perf_counter() - start < {seconds + 3}:
-    due = int((time.perf_counter() - start) * {rate_hz}) + 1
-    while n < due:
-        for f in frames:
-            tx.send(f)
-        n += 1
-    time.sleep(0.0005)
+    for f in frames:
+        tx.send(f)
+    n += 1
+    time.sleep(max(start + n / {rate_hz} - time.perf_counter(), 0.0))
 stop = True
 """
     proc = subprocess.Popen([sys.executable, '-c', code])
@@ -249,8 +273,8 @@ def report(config: str, rate_hz: float, figures: dict[str, object]) -> None:
     print(f'\n{config} at {rate_hz:g} Hz: graph {100 * total:.0f}% of one core '
           f'({50 * total:.0f}% of the machine), {samples} samples at the controller; stale '
           f'trips {figures["stale_streams"]} stream / {figures["own_overruns"]} own overrun; '
-          f'plant deadline misses {figures["missed_deadlines"]}; controller '
-          f'{figures["scheduling"]}')
+          f'plant deadline misses {figures["missed_deadlines"]}; GC {figures["gc"]}; '
+          f'controller {figures["scheduling"]}')
     for name, used in sorted(cpu.items(), key=lambda kv: -kv[1]):
         print(f'    {name:<26} {100 * used / wall:5.1f}% of a core  '
               f'{1e6 * used / samples:7.1f} us/sample')

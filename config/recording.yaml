@@ -15,6 +15,7 @@ mcap_logger:
     flush_period_s: 1.0           # at most this much is lost to a SIGKILL
     max_bag_size_bytes: 0         # 0: one file
     max_bag_duration_s: 0.0       # 0: one file
+    drain_period_s: 0.05          # batch the takes: one wake-up per 50 ms, not per message
     realtime_priority: 50         # SCHED_FIFO where allowed, below the controller
     cpu_affinity: ''
     lock_memory: false

@@ -34,7 +34,7 @@ plant_emulator:
     lockstep_timeout_s: 1.0
     start_subscribers: 1
     max_catchup_steps: 100
-    spin_margin_us: 200.0        # spin, not sleep, for the last 200 us before each tick
+    spin_margin_us: 100.0        # spin, not sleep, for the last 100 us before each tick
     realtime_priority: 80        # SCHED_FIFO where allowed (root, CAP_SYS_NICE, rtprio limit)
     cpu_affinity: ''             # e.g. '1' to keep the plant on CPU 1 ('' = any)
     lock_memory: true            # mlockall where allowed (CAP_IPC_LOCK, memlock unlimited)

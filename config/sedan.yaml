@@ -45,7 +45,7 @@ plant_emulator:
     lockstep_timeout_s: 1.0
     start_subscribers: 1
     max_catchup_steps: 100
-    spin_margin_us: 200.0
+    spin_margin_us: 100.0
     realtime_priority: 80                 # wall timing only: lock-step runs unprivileged
     cpu_affinity: ''
     lock_memory: true

@@ -689,3 +689,32 @@ def embedded_metadata(file: Path) -> dict[str, Any] | None:
                 loaded = yaml.safe_load(record.metadata['serialized_metadata'])
                 return dict(loaded) if isinstance(loaded, dict) else None
     return None
+
+
+class SequenceGaps:
+    """Messages lost on one topic, counted from the writers' publication sequence numbers.
+
+    The middleware numbers each writer's messages 1, 2, 3 ... but does not say which writer a
+    message came from, so each number continues the writer track whose last number is the
+    closest below it (each writer's messages arrive in order); a number no track can continue
+    starts a new track (a new writer, or a late joiner's first message) and counts nothing.
+    A gap in a track is that many messages lost.
+    """
+
+    def __init__(self) -> None:
+        self._tracks: list[int] = []
+        self.lost = 0
+
+    def add(self, sequence: int | None) -> None:
+        """One received message's publication sequence number (None: the rmw gives none)."""
+        if sequence is None:
+            return
+        best = -1
+        for i, last in enumerate(self._tracks):
+            if last < sequence and (best < 0 or last > self._tracks[best]):
+                best = i
+        if best < 0:
+            self._tracks.append(sequence)
+            return
+        self.lost += sequence - self._tracks[best] - 1
+        self._tracks[best] = sequence

@@ -178,7 +178,7 @@ PLANT_LOOP = (
           'wait_for_controller', 1, 1000),
     _spec('max_catchup_steps', 100, '-',
           'most model steps run in one tick to catch up with the clock', 1, 100000),
-    _spec('spin_margin_us', 200.0, 'us',
+    _spec('spin_margin_us', 100.0, 'us',
           'wall: spin on the clock for this long before each deadline instead of sleeping '
           '(costs about margin x rate of one core)', 0.0, 1e5),
     *_realtime('plant (the wall timing thread; the rest of the process one below)', 80,
@@ -256,6 +256,9 @@ LOGGER_PARAMS = (
           'never)', 0, 1 << 50),
     _spec('max_bag_duration_s', 0.0, 's', 'start the next file after this much log time (0: '
           'never)', 0.0, 1e9),
+    _spec('drain_period_s', 0.05, 's', 'take what arrived every this often instead of waking '
+          'for each message (log times are the reception times either way; 0: each message '
+          'as it comes)', 0.0, 10.0),
     *_realtime('logger', 50, lock=False),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )

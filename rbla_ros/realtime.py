@@ -147,11 +147,15 @@ class GcPauses:
         if info.get('generation') == 2:
             self.full_collections += 1
 
-    @staticmethod
-    def freeze() -> None:
-        """Collect once, then exempt every object alive now from later collections."""
+    def freeze(self) -> None:
+        """Collect once, then exempt every object alive now from later collections.
+
+        The figures start afresh: that collection is part of start-up, not of the run.
+        """
         gc.collect()
         gc.freeze()
+        self.worst_ns = 0
+        self.full_collections = 0
 
     def describe(self) -> str:
         """The worst pause and the count of full collections, for /diagnostics."""

@@ -13,6 +13,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 import time
 
+import numpy as np
+
 from rbla_ros.errors import ConfigError
 
 
@@ -36,15 +38,15 @@ class PeriodHistogram:
             self.worst_ns = error_ns
 
     def quantile_us(self, q: float) -> float:
-        """The ``q`` quantile (0..1) [us], at the bin's lower edge; 0 with no samples."""
+        """The ``q`` quantile (0..1) [us], at the bin's lower edge; 0 with no samples.
+
+        numpy does the scan in one call, so a reader holds the GIL for microseconds, not for
+        the milliseconds a Python loop over 20,001 bins takes, while the timing thread waits.
+        """
         if not self.total:
             return 0.0
-        target, running = q * self.total, 0
-        for index, count in enumerate(self.counts):
-            running += count
-            if running >= target and count:
-                return index * self.bin_ns * 1e-3
-        return (len(self.counts) - 1) * self.bin_ns * 1e-3
+        cumulative = np.cumsum(np.asarray(self.counts, dtype=np.int64))
+        return float(np.searchsorted(cumulative, q * self.total)) * self.bin_ns * 1e-3
 
     def summary(self) -> tuple[float, float, float, int]:
         """p50, p99 and max [us], and the number of intervals."""

@@ -279,3 +279,21 @@ def test_sample_bags_read_with_rosbags_and_mcap_ros2(name: str) -> None:
     embedded = embedded_metadata(bag / f'{name}_0.mcap')
     assert embedded is not None and embedded['version'] == 9
     assert embedded['message_count'] == counted and embedded['ros_distro'] == 'jazzy'
+
+
+def test_sequence_gaps_count_losses_per_writer() -> None:
+    """Two writers interleaved, A numbered 1..10 and B 1..6, each in order.  A loses 4 and 5,
+    B loses 3: three lost.  A late joiner's first number (a latched topic's 57) counts none."""
+    from rbla_ros.bag import SequenceGaps
+
+    gaps = SequenceGaps()
+    a = [1, 2, 3, 6, 7, 8, 9, 10]
+    b = [1, 2, 4, 5, 6]
+    for pair in zip(a, b + [None] * 3, strict=True):
+        for seq in pair:
+            gaps.add(seq)
+    assert gaps.lost == 3
+    late = SequenceGaps()
+    late.add(57)
+    late.add(58)
+    assert late.lost == 0

@@ -149,3 +149,22 @@ def test_realtime_request_reports_what_it_got() -> None:
     bad = request(0, cpus=[4096], lock_memory=False, whole_process=False)
     assert bad.refused and 'cpu affinity [4096]' in bad.refused[0]
     assert bad.cpus == grant.cpus
+
+
+def test_dbc_bus_load_is_within_30_percent_at_500_kbit() -> None:
+    """Worst-case bit count of a classical base frame with n data bytes: 34 + 8n bits are
+    stuffed (SOF, ID, RTR, IDE, r0, DLC, data, CRC), at worst one stuff bit per 4 after the
+    first, plus 13 unstuffed (CRC and ACK delimiters, ACK, EOF, 3 bits of interframe space):
+    135 bits for 8 bytes, 75 for 2.  With each frame at its GenMsgCycleTime (GearCommand and
+    GearStatus at their 10 ms cycle; the on-change sends are rare) the DBC's load at
+    500 kbit/s is 800 x 135 + 200 x 135 + 20 x 75 = 136.5 kbit/s, 27.3%."""
+    codec = CanCodec(ROOT / 'config' / 'rbla_rig.dbc')
+
+    def bits(n_bytes: int) -> int:
+        stuffed = 34 + 8 * n_bytes
+        return stuffed + (stuffed - 1) // 4 + 13
+
+    assert (bits(8), bits(2)) == (135, 75)
+    load = sum(bits(m.length) / codec.cycle_time_s(m.name) for m in codec.db.messages)
+    assert load == pytest.approx(800 * 135 + 200 * 135 + 20 * 75)
+    assert load / 500_000 <= 0.30

@@ -121,11 +121,9 @@ class CanBridge(Node):
                                                        self._on_state, STATE_QOS)
             self.create_subscription(UInt8, 'derailleur/engaged', self._on_engaged, LATCHED_QOS)
             self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS)
-        self.create_timer(self._tx_period, self._cyclic, clock=steady)
         self.create_timer(float(v['diagnostics_period_s']), self._publish_diagnostics,  # type: ignore
                           clock=steady)
-        self.create_timer(float(v['heartbeat_period_s']), self._heartbeat,  # type: ignore[arg-type]
-                          clock=steady)
+        self._heartbeat_period = float(v['heartbeat_period_s'])  # type: ignore[arg-type]
         # The receive thread and the executor share the GIL: at CPython's default 5 ms switch
         # interval a frame can wait that long behind a callback.
         sys.setswitchinterval(SWITCH_INTERVAL_S)
@@ -208,10 +206,24 @@ class CanBridge(Node):
                 self._raw_log.on_message_received(message)
 
     def _rx_loop(self) -> None:
+        """Receive, and send the cyclic frames when they are due.
+
+        The cyclic gear command (or gear status) and the heartbeat go out from this thread, on
+        its own clock: as executor timers they would wake the executor 110 times a second, and
+        each wake-up of rclpy's executor costs hundreds of microseconds.
+        """
         delay = self._backoff[0]
         started, fail_after = time.monotonic(), injected_fault(RX_THREAD)
+        next_cyclic = next_beat = started
         while self._running:
             check_injected(RX_THREAD, started, fail_after)
+            now = time.monotonic()
+            if now >= next_cyclic:
+                next_cyclic = max(next_cyclic + self._tx_period, now)
+                self._cyclic()
+            if now >= next_beat:
+                next_beat = max(next_beat + self._heartbeat_period, now)
+                self._heartbeat()
             with self._bus_lock:
                 bus = self._bus
             if bus is None:
@@ -225,7 +237,7 @@ class CanBridge(Node):
                     delay = min(2 * delay, self._backoff[1])
                 continue
             try:
-                message = bus.recv(timeout=0.01)
+                message = bus.recv(timeout=max(min(next_cyclic, next_beat) - now, 0.0))
             except (can.CanError, OSError) as err:
                 if bus is self._bus:  # not one that a failed send has just closed
                     self._drop_bus(f'receive failed: {err}')

@@ -293,6 +293,9 @@ def guarded_thread(node: Node, target: Callable[[], None], name: str,
             finally:
                 node.context.try_shutdown()
 
+    # Start-up's garbage is collected now, while nothing runs against the clock yet: a
+    # collection holds the GIL, and the new thread would wait it out.
+    realtime.GC.freeze()
     thread = threading.Thread(target=body, name=name, daemon=True)
     thread.start()
     return thread

@@ -13,6 +13,7 @@ from typing import Any
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -23,13 +24,32 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from rbla_ros.bag import BagError, BagWriter, message_definition, Qos
+from rbla_ros.bag import BagError, BagWriter, message_definition, Qos, SequenceGaps
 from rbla_ros.errors import ConfigError
-from rbla_ros.nodes.common import declare_all, DIAGNOSTICS_QOS, run, take_queued
+from rbla_ros.nodes.common import (
+    declare_all,
+    DIAGNOSTICS_QOS,
+    request_realtime,
+    run,
+    take_queued,
+)
 from rbla_ros.params import LOGGER_PARAMS
 
 #: At most this many queued messages are taken per callback (see ``_writer_for``).
 DRAIN = 256
+
+
+class PolledGroup(ReentrantCallbackGroup):
+    """A callback group whose entities the executor never waits on.
+
+    rclpy's executor puts an entity in its wait set only if its group ``can_execute`` it, and
+    every wake-up costs hundreds of microseconds of Python; the logger takes its messages on a
+    timer instead (``drain_period_s``).
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        """Never: the drain timer takes the messages."""
+        return False
 
 
 def message_class(type_name: str) -> Any:
@@ -103,6 +123,9 @@ class McapLogger(Node):
         self._recorders: list[Any] = []
         self.error: BagError | None = None
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._grant = request_realtime(self, values)
+        drain = float(values['drain_period_s'])  # type: ignore[arg-type]
+        self._polled: CallbackGroup | None = PolledGroup() if drain > 0 else None
         # Wall-clock timers: under use_sim_time nothing may publish /clock until the logger
         # has found the topics (a lock-step plant waits for its subscribers).
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -112,6 +135,8 @@ class McapLogger(Node):
                           clock=steady)
         self.create_timer(float(values['diagnostics_period_s']),  # type: ignore[arg-type]
                           self._publish_diagnostics, clock=steady)
+        if drain > 0:
+            self.create_timer(drain, self._drain_all, clock=steady)
         self.get_logger().info(f'recording to {self.bag_path}/ '
                                f'({self._describe_selection()})')
         self._discover()
@@ -190,11 +215,16 @@ class McapLogger(Node):
         self._indexes[topic] = index
         self._counts[topic] = 0
         self._lost[topic] = 0
-        events = SubscriptionEventCallbacks(message_lost=self._lost_counter(topic))
+        # Polled, the subscription's QoS events cannot be waited on (their condition is set
+        # while data waits unread, and the executor would spin); losses are then counted from
+        # the writers' sequence numbers instead.
+        events = (SubscriptionEventCallbacks(message_lost=self._lost_counter(topic))
+                  if self._polled is None else
+                  SubscriptionEventCallbacks(use_default_callbacks=False))
         holder: list[Any] = []
         sub = self.create_subscription(
             cls, topic, self._writer_for(topic, index, holder), qos,  # type: ignore[arg-type]
-            raw=True, event_callbacks=events)
+            raw=True, event_callbacks=events, callback_group=self._polled)
         holder.append(sub)
         self._recorders.append(sub)
         self.get_logger().info(f'recording {topic} [{type_name}]')
@@ -220,6 +250,8 @@ class McapLogger(Node):
         """
         clock = self.get_clock()
         counts = self._counts
+        gaps = SequenceGaps() if self._polled is not None else None
+        lost = self._lost
 
         def on_message(data: bytes, info: dict[str, int]) -> None:
             bag = self._bag
@@ -237,9 +269,21 @@ class McapLogger(Node):
                 except BagError as err:
                     self._fail(err)
                     return
+                if gaps is not None:
+                    gaps.add(meta.get('publication_sequence_number'))
                 n += 1
             counts[topic] += n
+            if gaps is not None:
+                lost[topic] = gaps.lost
         return on_message
+
+    def _drain_all(self) -> None:
+        """Polled recording: write what every subscription has queued, oldest first."""
+        for sub in list(self._recorders):
+            for taken in take_queued(sub, 1 << 62):
+                if self._bag is None:
+                    return
+                sub.callback(*taken)  # which takes up to DRAIN - 1 more itself
 
     # -- output -------------------------------------------------------------------------------
 

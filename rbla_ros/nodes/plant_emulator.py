@@ -137,6 +137,7 @@ class PlantEmulator(Node):
         self._failure: ThreadFailure | None = None
         self._fail_after_s = injected_fault(WALL_THREAD)
         self._wall_stamps = not self.get_parameter('use_sim_time').value
+        self._clock_offset_ns: int | None = None
         self._reanchors = 0
         self._spin_margin_ns = int(float(values['spin_margin_us']) * 1000)  # type: ignore
         self._timeout_ns = int(float(values['lockstep_timeout_s']) * 1e9)  # type: ignore
@@ -301,10 +302,18 @@ class PlantEmulator(Node):
             self.get_logger().info(f'starting: {self._js_pub.get_subscription_count()} '
                                    'joint_states readers matched')
         self._t0_ns = self.get_clock().now().nanoseconds
+        start_ns = time.monotonic_ns()  # t0 on the deadlines' clock
+        # The t = 0 sample goes out before the first deadline: the stream starts with the
+        # plant's initial state, and the one-off set-up of the first send is not a late tick.
+        if port is not None:
+            port.send_state(self, time.monotonic())
+        else:
+            self._publish_state()
+            self._publish_demand()
         tick_ns = self._dt_ns * self._steps_per_tick
         schedule = DeadlineSchedule(tick_ns, max_catchup=max(self._max_catchup
                                                              // self._steps_per_tick, 1),
-                                    start_ns=time.monotonic_ns(), histogram=self._hist)
+                                    start_ns=start_ns, histogram=self._hist)
         self._schedule = schedule
         margin = self._spin_margin_ns
         while self._running and self.context.ok():
@@ -330,12 +339,20 @@ class PlantEmulator(Node):
             port.close()
 
     def _keep_stamps_on_wall_clock(self) -> None:
-        """Re-anchor the stamps if the wall clock and the monotonic deadlines drift apart."""
+        """Re-anchor the stamps if the wall clock moves against the monotonic deadlines.
+
+        The offset between the two clocks is read back to back, so a late wake-up, which
+        shifts neither, is not mistaken for drift; a clock that was stepped or slewed by more
+        than STAMP_SLACK_NS moves the stamps with it.
+        """
         if not self._wall_stamps or self._t0_ns is None:
             return
-        drift = time.time_ns() - (self._t0_ns + self._steps * self._dt_ns)
-        if abs(drift) > STAMP_SLACK_NS:
-            self._t0_ns += drift
+        offset = time.time_ns() - time.monotonic_ns()
+        if self._clock_offset_ns is None:
+            self._clock_offset_ns = offset
+        elif abs(offset - self._clock_offset_ns) > STAMP_SLACK_NS:
+            self._t0_ns += offset - self._clock_offset_ns
+            self._clock_offset_ns = offset
             self._reanchors += 1
 
     def _on_failure(self, failure: ThreadFailure) -> None:
