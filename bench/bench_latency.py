@@ -2,7 +2,8 @@
 
 Run: .venv/bin/python bench/bench_latency.py [seconds]
 
-This process plays the plant: it publishes demand + joint_states (sedan-like values) at 1 kHz
+This process plays the plant: it publishes the stamped demand and joint_states (sedan-like
+values) at 1 kHz
 and times each ``rbla/step_ack`` that comes back, which is the controller's gear for that state
 (mode_controller with lockstep:=true answers every sample).  The baseline, run the same way in
 the same invocation, is ``bench/echo_node.py``: a bare node that answers each joint_states with
@@ -24,9 +25,9 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Header
+from std_msgs.msg import Header
 
-from rbla_ros.nodes.common import STATE_QOS
+from rbla_ros.nodes.common import STATE_QOS, STEP_DEMAND, step_demand
 from rbla_ros.nodes.processes import node_command, NodeProcess
 
 
@@ -47,7 +48,7 @@ def measure(peer: list[str], seconds: float, log: Path) -> tuple[np.ndarray, int
 
     node.create_subscription(Header, 'rbla/step_ack', on_ack, STATE_QOS)
     js_pub = node.create_publisher(JointState, 'joint_states', STATE_QOS)
-    demand_pub = node.create_publisher(Float64, 'demand', STATE_QOS)
+    demand_pub = node.create_publisher(JointState, STEP_DEMAND, STATE_QOS)
     js = JointState()
     js.name = ['axle', 'spring']
     js.position = array.array('d', [0.0, 5.0])
@@ -67,7 +68,7 @@ def measure(peer: list[str], seconds: float, log: Path) -> tuple[np.ndarray, int
         for i in range(n):
             stamp = (i + 1) * period
             js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-            demand_pub.publish(Float64(data=-1.0))
+            demand_pub.publish(step_demand(stamp, -1.0))
             sent[stamp] = time.perf_counter_ns()
             js_pub.publish(js)
             next_ns += period

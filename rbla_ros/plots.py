@@ -26,19 +26,21 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path) -> Path:
+def fig10(lines: Sequence[tuple[str, TorqueLine, float, float]], path: Path, *,
+          transport: str = 'DDS') -> Path:
     """Axle torque against axle angle in the brake gear, one curve per spring, as in Fig. 10.
 
     Args:
         lines: (label, measured line, predicted slope [N·m/rad], drag [N·m]) per spring.
         path: the PNG to write.
+        transport: what joined the emulated rig to the controller, for the legend.
 
     """
     fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120)
     for label, line, slope, drag in lines:
         every = max(1, len(line.angle_rad) // 40)
         shown = ax.plot(line.angle_rad[::every], line.torque_nm[::every], 'o', ms=3.5,
-                        label=f'{label} (emulated over DDS)')
+                        label=f'{label} (emulated over {transport})')
         ax.plot(line.angle_rad, drag + slope * line.angle_rad, ls='-', lw=1.0,
                 color=shown[0].get_color(), label=f'{label}: {drag:g} + {slope:.4f}·θ (Eq. 5)')
     ax.set_xlabel('axle angle since brake engaged θ_w [rad]')

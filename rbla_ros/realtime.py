@@ -22,7 +22,7 @@ import resource
 import time
 
 #: Default SCHED_FIFO priority of each role (0: normal scheduling).
-PRIORITIES = {'plant': 80, 'bridge': 70, 'controller': 60, 'logger': 50}
+PRIORITIES = {'plant': 80, 'bridge': 70, 'controller': 60, 'logger': 50, 'monitor': 40}
 #: mlockall flags (sys/mman.h).
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
@@ -68,12 +68,14 @@ def _may_lock_memory() -> str | None:
 
 
 def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool = True,
-            whole_process: bool = True) -> RealtimeGrant:
+            whole_process: bool = True, reset_on_fork: bool = False) -> RealtimeGrant:
     """Ask for SCHED_FIFO ``priority`` (0: none), the ``cpus`` (None or []: all) and locked memory.
 
     With ``whole_process`` every thread that exists now is moved (DDS starts its receive
     threads before a node reads its parameters); threads started later inherit the policy of
-    the thread that starts them.  Otherwise only the calling thread is.
+    the thread that starts them.  Otherwise only the calling thread is.  ``reset_on_fork``
+    (for a process that starts others, such as a demo) makes every task it creates, threads
+    included, start with normal scheduling.
     """
     refused: list[str] = []
     targets = _threads() if whole_process else [0]
@@ -86,8 +88,9 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
     got = 0
     if priority:
         try:
+            policy = os.SCHED_FIFO | (os.SCHED_RESET_ON_FORK if reset_on_fork else 0)
             for tid in targets:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                os.sched_setscheduler(tid, policy, os.sched_param(priority))
             got = priority
         except OSError as err:
             refused.append(f'SCHED_FIFO {priority}: {err.strerror or err}')
@@ -113,7 +116,7 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
 
 def current() -> RealtimeGrant:
     """What the calling thread has now, asking for nothing."""
-    policy = os.sched_getscheduler(0)
+    policy = os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK
     priority = os.sched_getparam(0).sched_priority if policy == os.SCHED_FIFO else 0
     with open('/proc/self/status', encoding='ascii') as status:
         locked = any(line.startswith('VmLck:') and line.split()[1] != '0' for line in status)

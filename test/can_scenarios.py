@@ -198,7 +198,8 @@ def hil() -> dict[str, object]:
                 'engaged': [(t - t0, g) for t, g in run.engaged_events],  # type: ignore
                 'samples': len(rec.t_s), 'nodes': nodes}
 
-    with monitor_session('hil_monitor') as (context, monitor, executor):
+    # The monitor times gear events by their arrival: it is scheduled as the demo's is.
+    with monitor_session('hil_monitor', realtime_priority=40) as (context, monitor, executor):
         statuses: dict[str, dict[str, str]] = {}
         monitor.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.update(
             {s.name: {'message': s.message, **{kv.key: kv.value for kv in s.values}}

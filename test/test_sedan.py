@@ -167,16 +167,18 @@ def test_lockstep_handshake_and_lost_answers(ros: tuple[object, object],
 
     The controller must announce itself before anything is sent, and answer a re-sent state
     again with the same gear (in CI an answer was once lost while DDS was still matching the
-    controller's writer, and a controller that dropped re-sends deadlocked the run).  Re-sends
-    use up their own demand, so the next state is decided on its own demand: with a spring at
-    0 rad, a vehicle at 10 m/s and a braking demand of -1 m/s^2 the policy charges, whatever the
-    state before.
+    controller's writer, and a controller that dropped re-sends deadlocked the run).  Each
+    state is paired with the demand stamped like it (rbla/step_demand), so a lost half costs
+    its own step only: the demand of the step at 50 ms arrives without its state, that step is
+    never answered, and the next state is decided on its own demand: with a spring at 0 rad, a
+    vehicle at 10 m/s and a braking demand of -1 m/s^2 the policy charges, whatever the state
+    before.
     """
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64, Header
+    from std_msgs.msg import Header
 
-    from rbla_ros.nodes.common import READY, STATE_QOS
+    from rbla_ros.nodes.common import READY, STATE_QOS, STEP_DEMAND, step_demand
 
     context, executor = ros
     node = Node('fake_plant', context=context)
@@ -185,11 +187,11 @@ def test_lockstep_handshake_and_lost_answers(ros: tuple[object, object],
     node.create_subscription(Header, 'rbla/step_ack', lambda m: acks.append(
         (m.stamp.sec * 1_000_000_000 + m.stamp.nanosec, m.frame_id)), STATE_QOS)
     js_pub = node.create_publisher(JointState, 'joint_states', STATE_QOS)
-    demand_pub = node.create_publisher(Float64, 'demand', STATE_QOS)
+    demand_pub = node.create_publisher(JointState, STEP_DEMAND, STATE_QOS)
     wheel_radius = 0.31
 
     def send(stamp_ns: int, speed_mps: float, demand: float) -> None:
-        demand_pub.publish(Float64(data=demand))
+        demand_pub.publish(step_demand(stamp_ns, demand))
         msg = JointState(name=['axle', 'spring'], position=[0.0, 0.0],
                          velocity=[speed_mps / wheel_radius, 0.0], effort=[0.0, 0.0])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
@@ -209,8 +211,10 @@ def test_lockstep_handshake_and_lost_answers(ros: tuple[object, object],
         send(0, 0.0, 0.0)  # as if that answer had been lost: same stamp again
         assert spin_until(executor, lambda: len([a for a in acks if a[0] == 0]) >= 2, 5)
         assert [a for a in acks if a[0] == 0][1] == first[0]
+        demand_pub.publish(step_demand(50_000_000, 1.0))  # its state is lost
         send(100_000_000, 10.0, -1.0)
         assert spin_until(executor, lambda: any(s == 100_000_000 for s, _ in acks), 5)
+    assert not [s for s, _ in acks if s == 50_000_000]
     brake_gear = '2'  # sedan.yaml sprocket_ratios: [launch, idle, brake] = indices 0, 1, 2
     assert [f for s, f in acks if s == 100_000_000] == [brake_gear], controller.log()
 

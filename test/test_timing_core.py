@@ -168,3 +168,38 @@ def test_dbc_bus_load_is_within_30_percent_at_500_kbit() -> None:
     load = sum(bits(m.length) / codec.cycle_time_s(m.name) for m in codec.db.messages)
     assert load == pytest.approx(800 * 135 + 200 * 135 + 20 * 75)
     assert load / 500_000 <= 0.30
+
+
+@pytest.mark.parametrize('lost', ['state', 'demand'])
+def test_stamp_pairing_in_either_order_and_a_loss_costs_one_step(lost: str) -> None:
+    """Steps 1..6 at 10 ms; one half of step 3 is lost, and samples and demands arrive in
+    alternating orders.  Every other step pairs with its own demand (the value is the step
+    number); step 3's other half is dropped once step 4 completes, and counted."""
+    from rbla_ros.lockstep import StampPairer
+
+    pairer: StampPairer[str] = StampPairer(capacity=8)
+    done = []
+    for k in range(1, 7):
+        stamp = k * 10 * MS
+        halves = [('state', f's{k}'), ('demand', float(k))]
+        if k == 3:
+            halves = [h for h in halves if h[0] != lost]
+        elif k % 2:
+            halves.reverse()
+        for kind, value in halves:
+            got = (pairer.add_state(stamp, str(value)) if kind == 'state'
+                   else pairer.add_demand(stamp, float(value)))
+            done += [(p.stamp_ns // (10 * MS), p.state, p.demand) for p in got]
+    assert done == [(k, f's{k}', float(k)) for k in (1, 2, 4, 5, 6)]
+    assert (pairer.unpaired, pairer.pending, pairer.overflow) == (1, 0, 0)
+
+
+def test_stamp_pairing_is_bounded() -> None:
+    from rbla_ros.lockstep import StampPairer
+
+    pairer: StampPairer[int] = StampPairer(capacity=4)
+    for k in range(10):
+        assert pairer.add_state(k, k) == []
+    assert (pairer.pending, pairer.overflow) == (4, 6)
+    assert [p.state for p in pairer.add_demand(9, 0.5)] == [9]
+    assert pairer.pending == 0 and pairer.unpaired == 3

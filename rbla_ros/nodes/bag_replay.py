@@ -20,7 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header, UInt8
+from std_msgs.msg import Float64, Header, UInt8
 
 from rbla_ros.bag import bag_topics, BagError, BagMessage, BagTopic, Qos, read_bag, ReadResult
 from rbla_ros.errors import ConfigError
@@ -32,6 +32,8 @@ from rbla_ros.nodes.common import (
     shutdown,
     stamp_ns,
     STATE_QOS,
+    STEP_DEMAND,
+    step_demand,
 )
 from rbla_ros.nodes.mcap_logger import message_class
 from rbla_ros.params import REPLAY_PARAMS
@@ -255,12 +257,17 @@ class BagReplay(Node):
                 got.notify_all()
 
         self.create_subscription(Header, 'rbla/step_ack', on_ack, STATE_QOS)
+        # The controller pairs each sample with the demand stamped like it: the recording's
+        # order pairs them (pair_lockstep), and each step's demand goes out stamped.  The
+        # controller announces itself only once this writer exists.
+        stamped_pub = self.create_publisher(JointState, STEP_DEMAND, STATE_QOS)
         if not ready.wait(self.answer_timeout_s + self.start_delay_s):
             print('bag_replay: no lock-step mode_controller announced itself on rbla/step_ack '
                   f'within {self.answer_timeout_s + self.start_delay_s:g} s', file=sys.stderr)
             return None
         js_pub, demand_pub = self._pubs['/joint_states'], self._pubs['/demand']
-        while js_pub.get_subscription_count() == 0 or demand_pub.get_subscription_count() == 0:
+        while (js_pub.get_subscription_count() == 0
+               or stamped_pub.get_subscription_count() == 0):
             if not self._wait_until(time.monotonic() + 0.01):
                 return None
         for step in steps:
@@ -268,6 +275,8 @@ class BagReplay(Node):
                 return None
             self._publish_clock(step.stamp_ns)
             demand_pub.publish(step.demand)
+            stamped_pub.publish(step_demand(step.stamp_ns,
+                                            deserialize_message(step.demand, Float64).data))
             js_pub.publish(step.state)
             with got:
                 if not got.wait_for(lambda s=step.stamp_ns: s in answers,  # type: ignore

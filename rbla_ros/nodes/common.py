@@ -52,6 +52,19 @@ def stamp_ns(header: Any) -> int:
 #: ``frame_id`` of the lockstep hand-shake on rbla/step_ack: the controller is listening.
 READY = 'ready'
 
+#: Lock-step: each step's demand, stamped like its joint_states sample (sensor_msgs/JointState
+#: with one joint ``demand``, the value in ``position``), so the controller pairs them by stamp.
+STEP_DEMAND = 'rbla/step_demand'
+
+
+def step_demand(stamp: int, value: float) -> Any:
+    """The ``rbla/step_demand`` message of the step stamped ``stamp`` [ns]."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=['demand'], position=[float(value)])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+    return msg
+
 NodeT = TypeVar('NodeT', bound=Node)
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections import deque
 import math
 import time
 from typing import Any
@@ -18,6 +17,7 @@ from std_msgs.msg import Float64, Header, String, UInt8
 from rbla_ros import realtime
 from rbla_ros.drivetrain import Mode
 from rbla_ros.errors import ConfigError
+from rbla_ros.lockstep import Pair, StampPairer
 from rbla_ros.nodes.common import (
     declare_all,
     declare_model,
@@ -31,6 +31,7 @@ from rbla_ros.nodes.common import (
     stamp_ns,
     STATE_QOS,
     status,
+    STEP_DEMAND,
     take_queued,
     Unconvertible,
 )
@@ -48,6 +49,8 @@ from rbla_ros.watchdog import Staleness, StalenessWatchdog, Taken
 READY_PERIOD_S = 0.25
 """How long the endpoints must have been matched, and how long the plant must have been
 quiet, before the controller announces itself (wall time)."""
+#: Unmatched lock-step halves kept per side.
+PAIRING_CAPACITY = 64
 #: joint_states samples taken per wake-up: the whole queue (STATE_QOS depth) at most.
 DRAIN = 100
 #: A stamp further than this from the controller's clock is not on it (a bag played without
@@ -80,8 +83,10 @@ class ModeController(Node):
       a whole ``READY_PERIOD_S``, and again every period in which no sample arrived; the plant
       starts (or re-sends its pending step) only on that.  Input from before the first
       announcement is dropped and counted (``early_samples``).
-    * **Pairing.**  The plant sends one demand and one sample per send, re-sends included, so
-      samples and demands are paired first-in first-out, in either arrival order.
+    * **Pairing.**  The plant sends each step's demand stamped on ``rbla/step_demand``
+      (sensor_msgs/JointState, one joint ``demand``, its value in ``position``) with the
+      sample's stamp; :class:`rbla_ros.lockstep.StampPairer` pairs them by stamp, in either
+      arrival order, so a lost half costs one step and shifts nothing.
     * **New runs.**  A sample stamped 0 after later ones starts a new run with a fresh policy.
     * **Re-sends.**  A sample at or before the last answered stamp is a re-send: it uses up its
       demand, and a re-send of the last answered stamp is answered again with the same gear
@@ -106,8 +111,7 @@ class ModeController(Node):
             {'realtime_priority': 0, 'lock_memory': False} if self._lockstep else {}))
         self._staleness = StalenessWatchdog(self._policy.config.stale_timeout_s)
         self._overrun = False
-        self._states: deque[tuple[int, float, float, bool]] = deque()
-        self._demands: deque[float] = deque()
+        self._pairer: StampPairer[tuple[float, float, bool]] = StampPairer(PAIRING_CAPACITY)
         self._answered = -1
         self._announced = False
         self._heard = False
@@ -138,8 +142,10 @@ class ModeController(Node):
         self._js_sub = self.create_subscription(JointState, 'joint_states',
                                                 self._on_joint_states,  # type: ignore[arg-type]
                                                 STATE_QOS)
-        self._demand_sub = self.create_subscription(Float64, 'demand', self._on_demand,
-                                                    STATE_QOS)
+        self._demand_sub = (
+            self.create_subscription(JointState, STEP_DEMAND, self._on_step_demand, STATE_QOS)
+            if self._lockstep else
+            self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS))
         self._watchdog = (None if self._lockstep else
                           self.create_timer(self._policy.config.stale_timeout_s,
                                             self._on_watchdog))
@@ -254,9 +260,8 @@ class ModeController(Node):
             self._counts['early_samples'] += 1
             return
         self._heard = True
-        self._states.append((stamp, speed, angle, math.isfinite(speed)
-                             and math.isfinite(angle)))
-        self._pair()
+        valid = math.isfinite(speed) and math.isfinite(angle)
+        self._answer(self._pairer.add_state(stamp, (speed, angle, valid)))
 
     def _count_missing(self, stamp: int) -> None:
         """Samples missing from the stream, judged against the smallest stamp interval seen."""
@@ -271,25 +276,27 @@ class ModeController(Node):
     def _on_demand(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
             self._counts['bad_demand'] += 1
-        if self._lockstep:
-            if not self._announced:
-                return
-            self._demands.append(msg.data)
-            self._pair()
-            return
         self._demand = msg.data
 
-    def _pair(self) -> None:
-        """Lockstep: decide the (sample, demand) pair on the sample's stamp, then answer."""
-        while self._states and self._demands:
-            stamp, speed, angle, valid = self._states.popleft()
-            demand = self._demands.popleft()
+    def _on_step_demand(self, msg: JointState) -> None:
+        value = msg.position[0] if len(msg.position) else math.nan
+        if not math.isfinite(value):
+            self._counts['bad_demand'] += 1
+        if self._announced:
+            self._answer(self._pairer.add_demand(stamp_ns(msg.header), value))
+
+    def _answer(self, pairs: list[Pair[tuple[float, float, bool]]]) -> None:
+        """Lockstep: decide each completed step on the sample's stamp, then answer."""
+        for pair in pairs:
+            stamp, demand = pair.stamp_ns, pair.demand
+            speed, angle, valid = pair.state
             if stamp == 0 and self._answered > 0:
                 # Stamp 0 after later ones: a new lock-step run (a restarted plant, or a bag
                 # replayed for regression).  It starts from a fresh policy, as the first did.
                 self._policy = ModePolicy(self._policy.config)
                 self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
                 self._answered = -1
+                self._pairer.reset()
             if stamp <= self._answered:
                 self._counts['resent_samples'] += 1
                 if stamp == self._answered:

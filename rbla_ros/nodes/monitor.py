@@ -15,6 +15,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String, UInt8
 
+from rbla_ros import realtime
 from rbla_ros.analysis import RigRecording
 from rbla_ros.nodes.common import LATCHED_QOS, STATE_QOS
 from rbla_ros.nodes.processes import NodeProcess
@@ -97,10 +98,18 @@ class RigMonitor(Node):
 
 
 @contextmanager
-def monitor_session(name: str) -> Iterator[tuple[Context, RigMonitor, SingleThreadedExecutor]]:
-    """A private rclpy context with a :class:`RigMonitor` on its own executor, cleaned up after."""
+def monitor_session(name: str, *, realtime_priority: int = 0,
+                    ) -> Iterator[tuple[Context, RigMonitor, SingleThreadedExecutor]]:
+    """A private rclpy context with a :class:`RigMonitor` on its own executor, cleaned up after.
+
+    The monitor times gear events by their arrival, so a demo gives it ``realtime_priority``
+    (below the logger's) where allowed; the processes the demo starts do not inherit it.
+    """
     context = Context()
     rclpy.init(context=context)
+    grant = realtime.request(realtime_priority, lock_memory=False, reset_on_fork=True)
+    if grant.refused:
+        print(f'{name}: scheduling {grant.describe()}', flush=True)
     monitor = RigMonitor(name, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(monitor)

@@ -35,6 +35,8 @@ from rbla_ros.nodes.common import (
     stamp_ns,
     STATE_QOS,
     status,
+    STEP_DEMAND,
+    step_demand,
     SWITCH_INTERVAL_S,
     ThreadFailure,
 )
@@ -200,6 +202,7 @@ class PlantEmulator(Node):
             self._clock_msg = Clock()
             self._ack_sub = self.create_subscription(Header, 'rbla/step_ack', self._on_ack,
                                                      STATE_QOS)
+            self._step_demand_pub = self.create_publisher(JointState, STEP_DEMAND, STATE_QOS)
             self.create_timer(0.02, self._lockstep_watch)
         self.get_logger().info(f'{model} plant, {rate:g} Hz, timing {self._timing}'
                                + (' (waiting for the controller)' if self._waiting else ''))
@@ -400,13 +403,14 @@ class PlantEmulator(Node):
 
     def _writers_matched(self) -> bool:
         return (self._js_pub.get_subscription_count() >= self._min_subscribers
-                and self._demand_pub.get_subscription_count() > 0)
+                and self._step_demand_pub.get_subscription_count() > 0)
 
     def _lockstep_send(self) -> None:
         stamp = self._steps * self._dt_ns
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(stamp, 1_000_000_000)
         self._clock_pub.publish(self._clock_msg)
         self._publish_demand()
+        self._step_demand_pub.publish(step_demand(stamp, float(self._plant.demand)))
         self._publish_state()
         self._pending_stamp = stamp
         self._sent_wall_ns = time.monotonic_ns()

@@ -43,6 +43,7 @@ from rbla_ros.nodes.processes import (
 )
 from rbla_ros.params import build_profile, build_rig, load_params_file, PLANT_PARAMS
 from rbla_ros.paths import config_file
+from rbla_ros.realtime import PRIORITIES
 
 #: The three springs of the §6 tests [N/mm].
 PAPER_SPRINGS = (0.36, 0.72, 1.44)
@@ -289,7 +290,8 @@ def main(argv: list[str] | None = None) -> int:
               f'ROS_DOMAIN_ID={hop.rig_domain}, no direct topic link to the controller')
     runs = []
     try:
-        with monitor_session('rig_monitor') as (context, monitor, executor):
+        with monitor_session('rig_monitor', realtime_priority=PRIORITIES['monitor']) as (
+                context, monitor, executor):
             for k in springs:
                 print(f'running spring k = {k:g} N/mm ...', flush=True)
                 t0 = time.time()
@@ -310,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     from rbla_ros.plots import fig10
 
     png = fig10([(f'k = {r.stiffness_n_per_mm:g} N/mm', r.line, r.predicted_slope, r.drag_nm)
-                 for r in runs], out / 'fig10_brake_torque.png')
+                 for r in runs], out / 'fig10_brake_torque.png',
+               transport='DDS' if hop is None else f'CAN ({hop.mode})')
     print(f'\nplot: {png}')
     return 0
 

@@ -1,0 +1,84 @@
+"""Lock-step pairing: each sample meets the demand of the same step by its stamp.
+
+Pure.  In lock-step the plant sends, per control period, a joint_states sample and a stamped
+demand (``rbla/step_demand``) with the same stamp, on two topics whose messages can arrive in
+either order.  :class:`StampPairer` keeps each side's unmatched messages by stamp and hands
+back a step once both halves are in.  A half whose partner was lost is dropped as soon as a
+later step completes: one loss costs one step (the plant re-sends it after its timeout) and
+shifts nothing after it, where a first-in first-out pairing would have put every later sample
+with the wrong demand.  Both sides are bounded by ``capacity``: the oldest unmatched entry goes
+first, and is counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Generic, TypeVar
+
+from rbla_ros.errors import ConfigError
+
+S = TypeVar('S')
+
+
+@dataclass(frozen=True)
+class Pair(Generic[S]):
+    """One step: its stamp, the sample and the demand."""
+
+    stamp_ns: int
+    state: S
+    demand: float
+
+
+class StampPairer(Generic[S]):
+    """Pairs samples and demands by stamp; see the module docstring."""
+
+    def __init__(self, capacity: int = 64) -> None:
+        """Raises ConfigError if ``capacity`` is below 1."""
+        if capacity < 1:
+            raise ConfigError('capacity', f'{capacity} must be at least 1')
+        self.capacity = capacity
+        self._states: dict[int, S] = {}
+        self._demands: dict[int, float] = {}
+        self.unpaired = 0
+        self.overflow = 0
+
+    def add_state(self, stamp_ns: int, state: S) -> list[Pair[S]]:
+        """A sample arrived; the steps it completes (at most one)."""
+        demand = self._demands.pop(stamp_ns, None)
+        if demand is None:
+            self._keep(self._states, stamp_ns, state)
+            return []
+        return self._complete(Pair(stamp_ns, state, demand))
+
+    def add_demand(self, stamp_ns: int, demand: float) -> list[Pair[S]]:
+        """A stamped demand arrived; the steps it completes (at most one)."""
+        state = self._states.pop(stamp_ns, None)
+        if state is None:
+            self._keep(self._demands, stamp_ns, demand)
+            return []
+        return self._complete(Pair(stamp_ns, state, demand))
+
+    def reset(self) -> None:
+        """Forget everything pending (a new run); the counts are kept."""
+        self._states.clear()
+        self._demands.clear()
+
+    @property
+    def pending(self) -> int:
+        """Unmatched halves held now."""
+        return len(self._states) + len(self._demands)
+
+    def _keep(self, side: dict[int, S] | dict[int, float], stamp_ns: int, value: object) -> None:
+        side[stamp_ns] = value  # type: ignore[assignment]
+        if len(side) > self.capacity:
+            del side[min(side)]
+            self.overflow += 1
+
+    def _complete(self, pair: Pair[S]) -> list[Pair[S]]:
+        # Halves older than a completed step can no longer be answered in order.
+        for side in (self._states, self._demands):
+            stale = [s for s in side if s < pair.stamp_ns]
+            for s in stale:
+                del side[s]
+            self.unpaired += len(stale)
+        return [pair]
