@@ -13,12 +13,13 @@ its stamp.  Both peers are separate processes over Fast DDS on loopback.
 from __future__ import annotations
 
 import array
+import os
 from pathlib import Path
 import sys
 import tempfile
 import time
 
-from common import ROOT  # sets the environment: loopback discovery, own domain, PYTHONPATH
+from common import hog, ROOT  # sets the environment: loopback discovery, own domain, PYTHONPATH
 import numpy as np
 import rclpy
 from rclpy.context import Context
@@ -95,16 +96,25 @@ def main() -> None:
     controller = node_command('mode_controller', params_file=str(ROOT / 'config/sedan.yaml'),
                               overrides={'lockstep': True}, scratch_dir=out)
     echo = [sys.executable, str(ROOT / 'bench' / 'echo_node.py')]
-    results = {}
-    for name, argv in (('echo baseline', echo), ('mode_controller', controller)):
-        rtt, lost = measure(argv, seconds, out / f'{name.replace(" ", "_")}.log')
-        results[name] = rtt
-        p50, p99 = np.percentile(rtt, [50, 99])
-        print(f'{name:16s}: {rtt.size} answers, {lost} unanswered, round trip p50 '
-              f'{p50:7.1f} us, p99 {p99:7.1f} us, max {rtt.max():8.1f} us')
-    ratio = np.percentile(results['mode_controller'], 99) / np.percentile(
-        results['echo baseline'], 99)
-    print(f'controller p99 / echo p99 = {ratio:.2f}  (target: p99 <= 1000 us and <= 1.5x)')
+    for load in ('idle', 'a busy loop on every CPU'):
+        burners = [hog(cpu) for cpu in sorted(os.sched_getaffinity(0))] if load != 'idle' else []
+        try:
+            results = {}
+            for name, argv in (('echo baseline', echo), ('mode_controller', controller)):
+                rtt, lost = measure(argv, seconds, out / f'{name.replace(" ", "_")}.log')
+                results[name] = rtt
+                p50, p99 = np.percentile(rtt, [50, 99])
+                print(f'[{load}] {name:16s}: {rtt.size} answers, {lost} unanswered, round trip '
+                      f'p50 {p50:7.1f} us, p99 {p99:7.1f} us, max {rtt.max():8.1f} us',
+                      flush=True)
+            ratio = np.percentile(results['mode_controller'], 99) / np.percentile(
+                results['echo baseline'], 99)
+            print(f'[{load}] controller p99 / echo p99 = {ratio:.2f}  (target: p99 <= 1000 us '
+                  'and <= 1.5x)', flush=True)
+        finally:
+            for burner in burners:
+                burner.kill()
+                burner.wait()
 
 
 if __name__ == '__main__':

@@ -4,8 +4,10 @@ Run: .venv/bin/python bench/bench_loop_period.py [seconds=60]
 
 For each load (idle; a busy loop pinned to CPU 1) it runs, pinned to CPU 0, first the plain
 rclpy ``create_timer`` baseline (bench/timer_loop.py), then plant_emulator (rig, timing: wall,
-its real-time thread on absolute deadlines), each for ``seconds``.  Both report |tick interval -
-1 ms| (p50, p99, max) from every tick; "missed" counts ticks that came more than one period late
+its real-time thread on absolute deadlines, waking at 1 kHz with publish_rate_hz 1000),
+without and with SCHED_FIFO, then at its default 200 Hz sensor rate, each for ``seconds``.
+Each reports |tick interval - period| (p50, p99, max) from every tick; "missed" counts ticks
+that came more than one period late
 (plant: deadlines it had to catch up; baseline: intervals over 2 ms).  The plant's figures come
 from its /diagnostics.  Target: plant p99 <= 50 us, 0 missed.
 """
@@ -34,10 +36,10 @@ def baseline(seconds: float, out: Path) -> str:
             f'missed {missed} of {ticks}')
 
 
-def plant(seconds: float, out: Path, priority: int) -> str:
+def plant(seconds: float, out: Path, priority: int, rate_hz: float = 1000.0) -> str:
     argv = node_command('plant_emulator', params_file=str(ROOT / 'config' / 'rig.yaml'),
                         overrides={'diagnostics_period_s': 0.5, 'realtime_priority': priority,
-                                   'profile.loop': True},
+                                   'profile.loop': True, 'publish_rate_hz': rate_hz},
                         scratch_dir=out)
     reader = DiagnosticsReader()
     proc = pinned(argv, 0, out / 'plant.log')
@@ -62,8 +64,10 @@ def main() -> None:
         burner = hog(1) if load != 'idle' else None
         try:
             print(f'  [{load}] create_timer baseline     : {baseline(seconds, out)}', flush=True)
-            print(f'  [{load}] plant_emulator (RT thread): {plant(seconds, out, 0)}', flush=True)
-            print(f'  [{load}] plant, SCHED_FIFO 50      : {plant(seconds, out, 50)}', flush=True)
+            print(f'  [{load}] plant_emulator, no RT     : {plant(seconds, out, 0)}', flush=True)
+            print(f'  [{load}] plant, SCHED_FIFO 80      : {plant(seconds, out, 80)}', flush=True)
+            print(f'  [{load}] plant, FIFO 80, 200 Hz    : '
+                  f'{plant(seconds, out, 80, 200.0)} (|interval - 5 ms|)', flush=True)
         finally:
             if burner is not None:
                 burner.kill()

@@ -85,6 +85,21 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
                 os.sched_setaffinity(tid, set(cpus))
         except (OSError, ValueError) as err:
             refused.append(f'cpu affinity {cpus}: {err}')
+    # Memory first, at normal priority: mlockall faults in every mapped page (100 MB and
+    # more for a Python node), and done at SCHED_FIFO that work counts against the kernel's
+    # RT budget, which a few nodes starting at once could use up (RT throttling then stops
+    # every real-time task on that CPU, the plant's timing thread among them).
+    locked = False
+    if lock_memory:
+        why = _may_lock_memory()
+        if why is None:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+                locked = True
+            else:
+                refused.append(f'mlockall: {os.strerror(ctypes.get_errno())}')
+        else:
+            refused.append(f'mlockall: {why}')
     got = 0
     if priority:
         try:
@@ -99,17 +114,6 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
                     os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
                 except OSError:
                     pass
-    locked = False
-    if lock_memory:
-        why = _may_lock_memory()
-        if why is None:
-            libc = ctypes.CDLL(None, use_errno=True)
-            if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
-                locked = True
-            else:
-                refused.append(f'mlockall: {os.strerror(ctypes.get_errno())}')
-        else:
-            refused.append(f'mlockall: {why}')
     return RealtimeGrant(priority=got, cpus=tuple(sorted(os.sched_getaffinity(0))),
                          memory_locked=locked, refused=tuple(refused))
 
