@@ -171,3 +171,20 @@ class GcPauses:
 
 #: This process's pauses (one collector a process).
 GC = GcPauses()
+
+
+def host_steal_ns() -> int:
+    """CPU time the hypervisor took from this machine's CPUs since boot [ns] (0 on bare metal).
+
+    On a virtual machine the host can deschedule a virtual CPU while a real-time thread runs
+    on it; no guest priority prevents that, and the guest sees the time as *steal*.
+    ``/proc/stat`` counts it in clock ticks, so it resolves 1/CLK_TCK (10 ms) steps.
+    """
+    try:
+        with open('/proc/stat', encoding='ascii') as stat:
+            fields = stat.readline().split()
+    except OSError:
+        return 0
+    if len(fields) < 9 or fields[0] != 'cpu':
+        return 0
+    return int(fields[8]) * 1_000_000_000 // os.sysconf('SC_CLK_TCK')

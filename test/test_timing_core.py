@@ -6,6 +6,7 @@ Every clock here is a fake one: plain integers of nanoseconds chosen in the test
 from __future__ import annotations
 
 import math
+import os
 
 from conftest import ROOT
 import pytest
@@ -203,3 +204,15 @@ def test_stamp_pairing_is_bounded() -> None:
     assert (pairer.pending, pairer.overflow) == (4, 6)
     assert [p.state for p in pairer.add_demand(9, 0.5)] == [9]
     assert pairer.pending == 0 and pairer.unpaired == 3
+
+
+def test_host_steal_reads_proc_stat() -> None:
+    """The steal field of /proc/stat's first line (the 8th number), in ns: 0 or more, and
+    never less on a second read."""
+    from rbla_ros.realtime import host_steal_ns
+
+    fields = open('/proc/stat', encoding='ascii').readline().split()
+    ticks = int(fields[8])
+    first = host_steal_ns()
+    assert first >= ticks * 1_000_000_000 // os.sysconf('SC_CLK_TCK') >= 0
+    assert host_steal_ns() >= first

@@ -95,6 +95,9 @@ class CanBridge(Node):
         self._bus_lock = threading.Lock()
         self._raw_log: can.Listener | None = None
         self._log_lock = threading.Lock()  # the RX thread and the executor both log
+        # Both threads send too (the executor its event frames, the RX thread the cyclic
+        # ones): a frame's send and its log line go together, so the log is in bus order.
+        self._tx_lock = threading.Lock()
         self._counts = {'tx_errors': 0, 'reconnects': 0, 'published': 0, 'peer_faults': 0,
                         'connect_failures': 0, 'clock_reanchors': 0}
         self._failure: ThreadFailure | None = None
@@ -188,14 +191,15 @@ class CanBridge(Node):
         logging = self._raw_log is not None
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, QUIET_SIGNALS) if logging else None
         try:
-            try:
-                bus.send(message, timeout=0.01)
-            except (can.CanError, OSError) as err:
-                self._counts['tx_errors'] += 1
-                self._drop_bus(f'send failed: {err}')
-                return
-            self._link.counts['tx_frames'] += 1
-            self._log(message)
+            with self._tx_lock:
+                try:
+                    bus.send(message, timeout=0.01)
+                except (can.CanError, OSError) as err:
+                    self._counts['tx_errors'] += 1
+                    self._drop_bus(f'send failed: {err}')
+                    return
+                self._link.counts['tx_frames'] += 1
+                self._log(message)
         finally:
             if mask is not None:
                 signal.pthread_sigmask(signal.SIG_SETMASK, mask)

@@ -141,6 +141,7 @@ class PlantEmulator(Node):
         self._wall_stamps = not self.get_parameter('use_sim_time').value
         self._clock_offset_ns: int | None = None
         self._reanchors = 0
+        self._steal0_ns: int | None = None
         self._spin_margin_ns = int(float(values['spin_margin_us']) * 1000)  # type: ignore
         self._timeout_ns = int(float(values['lockstep_timeout_s']) * 1e9)  # type: ignore
         self._waiting = bool(values['wait_for_controller'])
@@ -306,6 +307,7 @@ class PlantEmulator(Node):
                                    'joint_states readers matched')
         self._t0_ns = self.get_clock().now().nanoseconds
         start_ns = time.monotonic_ns()  # t0 on the deadlines' clock
+        self._steal0_ns = realtime.host_steal_ns()
         # The t = 0 sample goes out before the first deadline: the stream starts with the
         # plant's initial state, and the one-off set-up of the first send is not a late tick.
         if port is not None:
@@ -357,6 +359,12 @@ class PlantEmulator(Node):
             self._t0_ns += offset - self._clock_offset_ns
             self._clock_offset_ns = offset
             self._reanchors += 1
+
+    def _host_steal_ms(self) -> int:
+        """CPU time the hypervisor took from the machine since the wall loop started [ms]."""
+        if self._steal0_ns is None:
+            return 0
+        return (realtime.host_steal_ns() - self._steal0_ns) // 1_000_000
 
     def _on_failure(self, failure: ThreadFailure) -> None:
         self._failure = failure
@@ -519,6 +527,7 @@ class PlantEmulator(Node):
             'strap_jams': getattr(plant, 'jam_count', 0),
             'limit_events': getattr(plant, 'limit_events', 0),
             'tick_period_ms': f'{self._dt_s * self._steps_per_tick * 1e3:g}',
+            'host_steal_ms': self._host_steal_ms(),
             'stamp_reanchors': self._reanchors,
             'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
@@ -541,6 +550,7 @@ class PlantEmulator(Node):
             'missed_deadlines': schedule.missed_deadlines if schedule else 0,
             'skipped_steps': self._counts['skipped_steps'],
             'period_error_p99_us': f'{p99:.1f}', 'period_error_max_us': f'{worst:.1f}',
+            'host_steal_ms': self._host_steal_ms(),
             'scheduling': (self._thread_grant or self._grant).describe(),
             'gc_pauses': realtime.GC.describe(),
             'failure': str(self._failure) if self._failure else 'none'})

@@ -232,7 +232,8 @@ def print_health(run: SpringRun) -> None:
     print(f'  plant timing:   {plant.get("missed_deadlines", "?")} missed deadlines, '
           f'{plant.get("skipped_steps", "?")} skipped steps, period error p99 '
           f'{plant.get("period_error_p99_us", "?")} us '
-          f'(max {plant.get("period_error_max_us", "?")})')
+          f'(max {plant.get("period_error_max_us", "?")}); host steal '
+          f'{plant.get("host_steal_ms", "?")} ms')
     print(f'  stale trips:    {control.get("stale_streams", "?")} stale stream (plant or bus '
           f'late), {control.get("own_overruns", "?")} own overrun (controller late); '
           f'{control.get("drained_backlogs", "?")} drained backlogs')
