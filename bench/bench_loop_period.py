@@ -31,7 +31,11 @@ def baseline(seconds: float, out: Path) -> str:
     time.sleep(seconds + 1.0)
     proc.send_signal(signal.SIGINT)
     proc.wait(30)
-    p50, p99, worst, missed, ticks = (out / 'timer.log').read_text().split()[-5:]
+    # The figures are the last line of five numbers (rclpy may log after it at shutdown).
+    lines = [ln.split() for ln in (out / 'timer.log').read_text().splitlines()]
+    p50, p99, worst, missed, ticks = next(
+        f for f in reversed(lines)
+        if len(f) == 5 and all(x.replace('.', '', 1).isdigit() for x in f))
     return (f'p50 {float(p50):7.1f} us  p99 {float(p99):7.1f} us  max {float(worst):8.1f} us  '
             f'missed {missed} of {ticks}')
 

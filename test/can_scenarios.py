@@ -215,8 +215,10 @@ def hil() -> dict[str, object]:
         monitor.reset()
         statuses.clear()
         tag = scratch / 'killed'
+        # Diagnostics every 0.1 s: the counts just before the kill are then at most 0.1 s old.
         controller = NodeProcess(node_command('mode_controller', params_file=rig_yaml,
-                                              overrides=k, scratch_dir=tag),
+                                              overrides={**k, 'diagnostics_period_s': 0.1},
+                                              scratch_dir=tag),
                                  log_path=tag / 'ctl.log')
         bridge, plant = hop.processes(tag, 'k', params_file=rig_yaml, plant_overrides={
             **k, 'wait_for_controller': True, 'start_subscribers': 2})
@@ -226,6 +228,7 @@ def hil() -> dict[str, object]:
                        lambda: bool(monitor.gear_commands) and monitor.gear_commands[-1][1] == 0
                        and monitor.rows[-1][0] - monitor.rows[0][0] > 3.0,
                        startup_timeout_s=30.0, timeout_s=60)
+            before = dict(statuses.get('rbla_ros: /mode_controller', {}))
             killed_at = time.time()
             plant.close(signal.SIGKILL)
             count = len(monitor.rows)
@@ -241,6 +244,8 @@ def hil() -> dict[str, object]:
                                      for t, g in monitor.gear_commands if t > killed_at],
                 'stale_streams': int(control.get('stale_streams', -1)),
                 'own_overruns': int(control.get('own_overruns', -1)),
+                'stale_streams_before_kill': int(before.get('stale_streams', -1)),
+                'own_overruns_before_kill': int(before.get('own_overruns', -1)),
             }
         finally:
             for p in procs:

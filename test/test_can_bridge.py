@@ -111,7 +111,8 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     (the signals are quantized: 0.01 rad/s, 0.2 mrad, 1 mN·m), and Fig. 10's line with the
     drag as its offset (0.73 ± 0.02 N·m, §6) and Eq. (5)'s slope within 1%.  Killing the rig
     mid-brake stops joint_states at once (the bridge publishes only what it receives); the
-    controller calls it a stale stream, not its own overrun, and sends the derailleur to idle.
+    controller calls it one more stale stream, not its own overrun, and sends the derailleur to
+    idle (counts read 0.1 s before the kill and after it).
     """
     result = scenario('hil', tmp_path, timeout_s=300)
     direct, can = result['direct'], result['can']
@@ -153,7 +154,9 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     assert isinstance(killed, dict)
     assert killed['last_stamp_after_kill_s'] <= 0.05, killed
     assert [g for _, g in killed['gears_after_kill']][-1:] == [1], killed
-    assert (killed['stale_streams'], killed['own_overruns']) == (1, 0), killed
+    # What the kill did: one stale stream more (the rig is gone), no overrun of the controller.
+    assert killed['stale_streams'] - killed['stale_streams_before_kill'] == 1, killed
+    assert killed['own_overruns'] - killed['own_overruns_before_kill'] == 0, killed
 
 
 def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -> None:
