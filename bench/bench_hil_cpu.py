@@ -37,6 +37,7 @@ import sys
 import tempfile
 import time
 
+from common import DiagnosticsReader as Diagnostics
 from common import ROOT
 
 GROUP = '239.74.163.11'
@@ -50,42 +51,6 @@ def cpu_s(pid: int) -> float:
     except OSError:
         return 0.0
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
-class Diagnostics:
-    """Latest /diagnostics values per status name on one ROS domain."""
-
-    def __init__(self, domain: int) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = Node('bench_hil_diag', context=self.context)
-        self.latest: dict[str, dict[str, str]] = {}
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 50)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def _on(self, msg: object) -> None:
-        for st in msg.status:  # type: ignore[attr-defined]
-            self.latest[st.name] = {kv.key: kv.value for kv in st.values}
-
-    def spin(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def find(self, fragment: str) -> dict[str, str]:
-        return next((v for k, v in self.latest.items() if fragment in k), {})
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, object]:

@@ -45,7 +45,7 @@ def rss_kib(pid: int) -> tuple[int, int]:
 class DiagnosticsReader:
     """Collects the latest /diagnostics values per status name, in its own rclpy context."""
 
-    def __init__(self) -> None:
+    def __init__(self, domain: int | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.context import Context
@@ -53,7 +53,10 @@ class DiagnosticsReader:
         from rclpy.node import Node
 
         self.context = Context()
-        rclpy.init(context=self.context)
+        if domain is None:
+            rclpy.init(context=self.context)
+        else:
+            rclpy.init(context=self.context, domain_id=domain)
         self.node = Node('bench_diagnostics', context=self.context)
         self.latest: dict[str, dict[str, str]] = {}
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
