@@ -118,16 +118,6 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
                          memory_locked=locked, refused=tuple(refused))
 
 
-def current() -> RealtimeGrant:
-    """What the calling thread has now, asking for nothing."""
-    policy = os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK
-    priority = os.sched_getparam(0).sched_priority if policy == os.SCHED_FIFO else 0
-    with open('/proc/self/status', encoding='ascii') as status:
-        locked = any(line.startswith('VmLck:') and line.split()[1] != '0' for line in status)
-    return RealtimeGrant(priority=priority, cpus=tuple(sorted(os.sched_getaffinity(0))),
-                         memory_locked=locked)
-
-
 class GcPauses:
     """The garbage collector's pauses in this process: a real-time thread waits them out.
 

@@ -31,6 +31,7 @@ from rbla_ros import realtime
 from rbla_ros.can_codec import CanCodec, Frame, RigState, STATE_FRAMES
 from rbla_ros.can_link import CanLink, DROP_KINDS
 from rbla_ros.errors import ConfigError, RblaError
+from rbla_ros.nodes.canbus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.nodes.common import (
     check_injected,
     declare_all,
@@ -140,15 +141,8 @@ class CanBridge(Node):
 
     def _connect(self) -> bool:
         try:
-            bus = can.Bus(**self._bus_args)
-            if self._bus_args['interface'] == 'socketcan' and self._kernel_filters:
-                # Kernel filters on the DBC's IDs: other frames never wake this process (error
-                # frames still do; python-can asks for all of them).  On interfaces where
-                # filtering would be done in Python anyway, and with kernel_filters false,
-                # every frame is taken, so that unknown IDs are counted, not hidden.
-                bus.set_filters([{'can_id': i, 'can_mask': 0x7FF, 'extended': False}
-                                 for i in self._link.codec.frame_ids])
-        except (can.CanError, OSError, ValueError, ImportError) as err:
+            bus = open_bus(self._bus_args, self._link.codec, kernel_filters=self._kernel_filters)
+        except OPEN_ERRORS as err:
             self._link.error = f'cannot open {self._bus_args}: {err}'
             self._counts['connect_failures'] += 1
             return False
@@ -162,11 +156,7 @@ class CanBridge(Node):
     def _drop_bus(self, why: str) -> None:
         with self._bus_lock:
             bus, self._bus = self._bus, None
-        if bus is not None:
-            try:
-                bus.shutdown()
-            except (can.CanError, OSError):
-                pass  # it is being replaced because it failed
+        shutdown_quietly(bus)
         self._link.error = why
         self._link.reset_counters()
         if self._running:

@@ -219,14 +219,21 @@ class ModeController(Node):
             return None
         return self._index
 
-    def _take(self, msg: JointState, info: dict[str, Any], taken: list[Taken]) -> None:
-        """One wall-time sample: the newest valid one sets what the policy sees."""
+    def _read(self, msg: JointState) -> tuple[float, float, int] | None:
+        """Axle speed, spring angle and stamp of a sample (None: malformed, counted)."""
         index = self._indices(msg)
         if index is None:
-            return
-        speed, angle = msg.velocity[index[0]], msg.position[index[1]]
+            return None
         stamp = stamp_ns(msg.header)
         self._count_missing(stamp)
+        return msg.velocity[index[0]], msg.position[index[1]], stamp
+
+    def _take(self, msg: JointState, info: dict[str, Any], taken: list[Taken]) -> None:
+        """One wall-time sample: the newest valid one sets what the policy sees."""
+        sample = self._read(msg)
+        if sample is None:
+            return
+        speed, angle, stamp = sample
         now_ns = self.get_clock().now().nanoseconds
         if abs(now_ns - stamp) > FOREIGN_STAMP_NS:
             self._counts['foreign_stamps'] += 1
@@ -250,12 +257,10 @@ class ModeController(Node):
         self._decide(now_ns)
 
     def _lockstep_sample(self, msg: JointState) -> None:
-        index = self._indices(msg)
-        if index is None:
+        sample = self._read(msg)
+        if sample is None:
             return
-        speed, angle = msg.velocity[index[0]], msg.position[index[1]]
-        stamp = stamp_ns(msg.header)
-        self._count_missing(stamp)
+        speed, angle, stamp = sample
         if not self._announced:
             self._counts['early_samples'] += 1
             return

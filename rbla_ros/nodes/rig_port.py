@@ -18,6 +18,7 @@ import can
 from rbla_ros.can_codec import CanCodec, Frame, RigState
 from rbla_ros.can_link import CanLink
 from rbla_ros.errors import ConfigError, RblaError
+from rbla_ros.nodes.canbus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.params import ParamValue
 from rbla_ros.paths import config_file
 
@@ -91,11 +92,8 @@ class RigCanPort:
         if self._bus is not None or now_s < self._next_open_s:
             return self._bus
         try:
-            bus = can.Bus(**self.bus_args)
-            if self.bus_args['interface'] == 'socketcan':
-                bus.set_filters([{'can_id': i, 'can_mask': 0x7FF, 'extended': False}
-                                 for i in self.link.codec.frame_ids])
-        except (can.CanError, OSError, ValueError, ImportError) as err:
+            bus = open_bus(self.bus_args, self.link.codec, kernel_filters=True)
+        except OPEN_ERRORS as err:
             self._fail(plant, now_s, f'cannot open {self.bus_args}: {err}')
             return None
         self._bus = bus
@@ -105,11 +103,7 @@ class RigCanPort:
 
     def _fail(self, plant: PlantSide, now_s: float, why: str) -> None:
         bus, self._bus = self._bus, None
-        if bus is not None:
-            try:
-                bus.shutdown()
-            except (can.CanError, OSError):
-                pass  # it is being replaced because it failed
+        shutdown_quietly(bus)
         self.counts['bus_failures'] += 1
         self.link.reset_counters()
         self._next_open_s = now_s + REOPEN_S
