@@ -91,7 +91,7 @@ class Bench:
         import rclpy
         from rclpy.context import Context
 
-        from rbla_ros.can_codec import CanCodec
+        from rbla_ros.can.codec import CanCodec
         from rbla_ros.nodes.common import prepare_environment
 
         prepare_environment()  # the venv's ament index, for the installed DBC
@@ -106,7 +106,7 @@ class Bench:
     def samples(self, n: int) -> list[list[tuple[int, bytes]]]:
         """``n`` valid rig-state samples, prepacked: counter i mod 16, sample time i ms, and
         the axle angle i mrad, by which the receiver tells which sample it got."""
-        from rbla_ros.can_codec import encode_state, RigState
+        from rbla_ros.can.codec import encode_state, RigState
 
         out = []
         for i in range(n):
@@ -148,7 +148,7 @@ class Bench:
                 node.destroy_node()
 
             return node, os.getpid(), close
-        from rbla_ros.nodes.processes import node_command, NodeProcess
+        from rbla_ros.apps.processes import node_command, NodeProcess
 
         proc = NodeProcess(node_command('can_bridge', overrides=overrides,
                                         scratch_dir=self.scratch / side),
@@ -355,7 +355,7 @@ def main() -> int:
         result = run_kind(sys.argv[2], seconds)
         Path(sys.argv[3]).write_text(json.dumps(result), encoding='utf-8')
         return 0
-    from rbla_ros.nodes.processes import netns_command, NETNS_MARK, netns_unavailable
+    from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
 
     print(f'can_bridge vs bare python-can, {seconds:g} s per rate', flush=True)
     results: dict[str, dict[str, object]] = {}

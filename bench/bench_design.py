@@ -2,7 +2,7 @@
 
     python bench/bench_design.py [REPEATS] [GENERATIONS]
 
-1. One full-UDDS evaluation (``rbla_ros.epa.evaluate`` of Table 1, which steps the
+1. One full-UDDS evaluation (``rbla_ros.evaluation.epa.evaluate`` of Table 1, which steps the
    controller's ModePolicy), against a plain-Python per-step reference with the same equations
    and the paper's rule written inline.  Target: <= 1 ms per evaluation.
 2. The optimization (differential evolution, GENERATIONS x 15 x 8) against a single-start
@@ -17,10 +17,10 @@ import time
 
 from common import ROOT  # noqa: F401  (puts the project on sys.path)
 
-from rbla_ros.cycle import load_cycle
-from rbla_ros.design import effective_inertia_kinetic
-from rbla_ros.epa import evaluate, size_spring, TABLE1, Vehicle
-from rbla_ros.optimize import local_baseline, optimize, Problem
+from rbla_ros.evaluation.epa import evaluate, size_spring, TABLE1, Vehicle
+from rbla_ros.evaluation.optimize import local_baseline, optimize, Problem
+from rbla_ros.model.cycle import load_cycle
+from rbla_ros.model.design import effective_inertia_kinetic
 
 
 def reference(cycle: object) -> tuple[float, float]:
@@ -72,7 +72,7 @@ def main() -> int:
     ref = (time.perf_counter() - t0) / repeats
     assert e == r.e_j, (e, r.e_j)
     print(f'one full-UDDS evaluation ({len(cycle.t_s)} samples), {repeats} repeats:')
-    print(f'  rbla_ros.epa.evaluate (ModePolicy per step): {1e3 * core:8.3f} ms')
+    print(f'  rbla_ros.evaluation.epa.evaluate (ModePolicy per step): {1e3 * core:8.3f} ms')
     print(f'  plain-Python per-step reference          : {1e3 * ref:8.3f} ms')
     print(f'  ratio {core / ref:.2f}; target <= 1 ms: {"met" if core <= 1e-3 else "not met"}')
     print(f'  spring energy released: {r.spring_released_j / 1e3:.3f} kJ (policy), '

@@ -55,8 +55,8 @@ def cpu_s(pid: int) -> float:
 
 def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, object]:
     """Run one configuration; its figures."""
-    from rbla_ros.nodes.processes import node_command, NodeProcess
-    from rbla_ros.nodes.rig_demo import CanHop
+    from rbla_ros.apps.processes import node_command, NodeProcess
+    from rbla_ros.apps.rig_demo import CanHop
 
     rig_yaml = str(ROOT / 'config' / 'rig.yaml')
     here = int(os.environ['ROS_DOMAIN_ID'])
@@ -247,8 +247,8 @@ def report(config: str, rate_hz: float, figures: dict[str, object]) -> None:
 
 def main() -> int:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
     from rbla_ros.nodes.common import prepare_environment
-    from rbla_ros.nodes.processes import netns_command, NETNS_MARK, netns_unavailable
 
     if os.environ.get(NETNS_MARK) != '1':
         reason = netns_unavailable()

@@ -28,8 +28,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
+from rbla_ros.apps.processes import node_command, NodeProcess
 from rbla_ros.nodes.common import STATE_QOS, STEP_DEMAND, step_demand
-from rbla_ros.nodes.processes import node_command, NodeProcess
 
 
 def measure(peer: list[str], seconds: float, log: Path) -> tuple[np.ndarray, int]:

@@ -18,15 +18,15 @@ import time
 
 from common import ROOT, rss_kib
 
-from rbla_ros.params import (
+from rbla_ros.control.policy import ModePolicy, PolicyInput
+from rbla_ros.model.vehicle import VehicleModel
+from rbla_ros.params.specs import (
     build_policy,
     build_vehicle,
     controller_specs,
     load_params_file,
     plant_specs,
 )
-from rbla_ros.policy import ModePolicy, PolicyInput
-from rbla_ros.vehicle import VehicleModel
 
 SEDAN = str(ROOT / 'config' / 'sedan.yaml')
 
@@ -65,8 +65,8 @@ def graph(control_period_s: float, out: Path) -> tuple[float, float, dict[str, i
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from rbla_ros.nodes.monitor import RigMonitor
-    from rbla_ros.nodes.sedan_demo import run_sedan
+    from rbla_ros.apps.monitor import RigMonitor
+    from rbla_ros.apps.sedan_demo import run_sedan
 
     context = Context()
     rclpy.init(context=context)

@@ -68,7 +68,7 @@ def received(which: str, proc: object, bag: Path, work: Path, tag: str,
         text = (work / f'{tag}.log').read_text()
         return {t: int(line.split()[-1]) for line in text.splitlines()
                 for t in topics if line.startswith(f'{t} received')}
-    from rbla_ros.bag import bag_topics
+    from rbla_ros.bag.format import bag_topics
 
     found = bag_topics(bag)
     return {t: found[t].message_count if t in found else 0 for t in topics}
@@ -142,10 +142,10 @@ def replay_timing() -> None:
     import numpy as np
     import rclpy
 
-    from rbla_ros.bag import read_bag
+    from rbla_ros.bag.format import read_bag
+    from rbla_ros.bag.replay import Schedule
     from rbla_ros.nodes.bag_replay import BagReplay
     from rbla_ros.nodes.common import prepare_environment
-    from rbla_ros.replay import Schedule
 
     bag = ROOT / 'bags' / 'rig_k0p72'
     prepare_environment()

@@ -22,7 +22,7 @@ import time
 
 from common import DiagnosticsReader, hog, pinned, ROOT
 
-from rbla_ros.nodes.processes import node_command
+from rbla_ros.apps.processes import node_command
 
 
 def baseline(seconds: float, out: Path) -> str:

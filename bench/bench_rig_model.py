@@ -13,8 +13,8 @@ from __future__ import annotations
 import sys
 import time
 
-from rbla_ros.params import build_rig, defaults, PLANT_PARAMS
-from rbla_ros.rig import Drive, RigModel
+from rbla_ros.model.rig import Drive, RigModel
+from rbla_ros.params.specs import build_rig, defaults, PLANT_PARAMS
 
 #: A steady handle torque above the drag, so the axle never comes to rest (no cheap path).
 HANDLE_NM = 1.0

@@ -23,7 +23,7 @@ import time
 
 from common import DiagnosticsReader, ROOT, rss_kib
 
-from rbla_ros.nodes.processes import node_command
+from rbla_ros.apps.processes import node_command
 
 
 def main() -> None:

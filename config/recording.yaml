@@ -1,4 +1,4 @@
-# mcap_logger and bag_replay: every parameter at its default (rbla_ros/params.py has the table).
+# mcap_logger and bag_replay: every parameter at its default (rbla_ros/params/specs.py has the table).
 #   mcap_logger --ros-args --params-file config/recording.yaml -p output:=run1
 #   bag_replay  --ros-args --params-file config/recording.yaml -p bag:=run1
 # `topics` is not listed: its default is an empty list, which rcl's YAML parser cannot read.

@@ -1,4 +1,11 @@
-"""The package's error hierarchy: every failure the core reports is one of these."""
+"""The package's one error tree: every failure rbla_ros raises on purpose is one of these.
+
+RblaError
+ConfigError (also a ValueError): a parameter; ProfileError: the operator profile
+BagError: a bag file
+FrameError: a CAN frame or lock-step message, with its ``kind``
+InjectedFaultError: a fault injected on purpose
+"""
 
 from __future__ import annotations
 
@@ -24,6 +31,25 @@ class ConfigError(RblaError, ValueError):
 
 class ProfileError(ConfigError):
     """The scripted operator profile is malformed."""
+
+
+class BagError(RblaError):
+    """A bag that cannot be written or read; the message names the file and the problem."""
+
+
+class FrameError(RblaError):
+    """A CAN frame or lock-step message that must not be acted on.
+
+    ``kind`` is what the diagnostics count it as (``crc``, ``counter``, ``range``, ...).
+    """
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+class InjectedFaultError(RblaError):
+    """A fault injected on purpose (``RBLA_FAIL_THREAD``): how a thread's death is shown."""
 
 
 def check_number(name: str, value: float, *, minimum: float, strict: bool = True) -> None:

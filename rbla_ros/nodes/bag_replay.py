@@ -22,22 +22,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, UInt8
 
-from rbla_ros.bag import bag_topics, BagError, BagMessage, BagTopic, Qos, read_bag, ReadResult
-from rbla_ros.errors import ConfigError
-from rbla_ros.nodes.common import (
-    declare_all,
-    LATCHED_QOS,
-    prepare_environment,
-    READY,
-    shutdown,
-    stamp_ns,
-    STATE_QOS,
-    STEP_DEMAND,
-    step_demand,
-)
-from rbla_ros.nodes.mcap_logger import message_class
-from rbla_ros.params import REPLAY_PARAMS
-from rbla_ros.replay import (
+from rbla_ros import graph
+from rbla_ros.bag.format import bag_topics, BagMessage, BagTopic, Qos, read_bag, ReadResult
+from rbla_ros.bag.replay import (
     compare_answers,
     compare_changes,
     Difference,
@@ -45,10 +32,22 @@ from rbla_ros.replay import (
     pair_lockstep,
     Schedule,
 )
+from rbla_ros.errors import BagError, ConfigError
+from rbla_ros.nodes.common import (
+    declare_all,
+    LATCHED_QOS,
+    message_class,
+    prepare_environment,
+    shutdown,
+    stamp_ns,
+    STATE_QOS,
+    step_demand,
+)
+from rbla_ros.params.specs import REPLAY_PARAMS
 
 MODES = ('play', 'regression')
 #: The plant topics a regression replays; everything else in the bag is the old graph's output.
-PLANT_TOPICS = ('/joint_states', '/demand')
+PLANT_TOPICS = ('/' + graph.JOINT_STATES, '/' + graph.DEMAND)
 SPIN_S = 200e-6  # the last 200 us before a message are spun, not slept: sleeps wake late
 
 
@@ -103,14 +102,15 @@ class BagReplay(Node):
         self.report_file = str(values['report_file'])
         self.decisions: list[tuple[str, int, int]] = []
         self.bag_error: BagError | None = None
-        self._clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+        self._clock_pub = self.create_publisher(Clock, graph.CLOCK, QoSProfile(depth=10))
         self._clock_msg = Clock()
         self._pubs: dict[str, Any] = {}
         self.published = 0
         if self.mode == 'regression':
-            if '/joint_states' not in self.topics:
+            if '/' + graph.JOINT_STATES not in self.topics:
                 raise ConfigError('bag', f'{self.path} has no /joint_states to replay')
-            self.lockstep = self.topics.get('/rbla/step_ack', BagTopic('', '')).message_count > 0
+            acks = self.topics.get('/' + graph.STEP_ACK, BagTopic('', ''))
+            self.lockstep = acks.message_count > 0
         for name in sorted(self.selected):
             if self.mode == 'regression' and name not in PLANT_TOPICS:
                 continue
@@ -232,40 +232,42 @@ class BagReplay(Node):
                   file=sys.stderr)
 
     def _regress_lockstep(self) -> list[Difference] | None:
-        self.selected |= {'/rbla/step_ack'}
+        self.selected |= {'/' + graph.STEP_ACK}
         messages, _ = self._messages()
         samples = [(stamp_ns(deserialize_message(m.data, JointState).header), m.data)
-                   for m in messages if m.topic == '/joint_states']
-        demands = [m.data for m in messages if m.topic == '/demand']
+                   for m in messages if m.topic == '/' + graph.JOINT_STATES]
+        demands = [m.data for m in messages if m.topic == '/' + graph.DEMAND]
         recorded: dict[int, int] = {}
         for m in messages:
-            if m.topic == '/rbla/step_ack':
+            if m.topic == '/' + graph.STEP_ACK:
                 ack = deserialize_message(m.data, Header)
-                if ack.frame_id != READY:
-                    recorded.setdefault(stamp_ns(ack), int(ack.frame_id))
+                gear = graph.decode_ack(ack.frame_id)
+                if gear is not None:
+                    recorded.setdefault(stamp_ns(ack), gear)
         steps = pair_lockstep(samples, demands)
         answers: dict[int, int] = {}
         ready = threading.Event()
         got = threading.Condition()
 
         def on_ack(msg: Header) -> None:
-            if msg.frame_id == READY:
+            gear = graph.decode_ack(msg.frame_id)
+            if gear is None:
                 ready.set()
                 return
             with got:
-                answers.setdefault(stamp_ns(msg), int(msg.frame_id))
+                answers.setdefault(stamp_ns(msg), gear)
                 got.notify_all()
 
-        self.create_subscription(Header, 'rbla/step_ack', on_ack, STATE_QOS)
+        self.create_subscription(Header, graph.STEP_ACK, on_ack, STATE_QOS)
         # The controller pairs each sample with the demand stamped like it: the recording's
         # order pairs them (pair_lockstep), and each step's demand goes out stamped.  The
         # controller announces itself only once this writer exists.
-        stamped_pub = self.create_publisher(JointState, STEP_DEMAND, STATE_QOS)
+        stamped_pub = self.create_publisher(JointState, graph.STEP_DEMAND, STATE_QOS)
         if not ready.wait(self.answer_timeout_s + self.start_delay_s):
             print('bag_replay: no lock-step mode_controller announced itself on rbla/step_ack '
                   f'within {self.answer_timeout_s + self.start_delay_s:g} s', file=sys.stderr)
             return None
-        js_pub, demand_pub = self._pubs['/joint_states'], self._pubs['/demand']
+        js_pub, demand_pub = self._pubs['/' + graph.JOINT_STATES], self._pubs['/' + graph.DEMAND]
         while (js_pub.get_subscription_count() == 0
                or stamped_pub.get_subscription_count() == 0):
             if not self._wait_until(time.monotonic() + 0.01):
@@ -293,11 +295,11 @@ class BagReplay(Node):
         return compare_answers(recorded, answers, start, (s.stamp_ns for s in steps))
 
     def _regress_wall(self) -> list[Difference] | None:
-        self.selected |= {'/derailleur/gear'}
+        self.selected |= {'/' + graph.GEAR}
         messages, _ = self._messages()
         first = min((m.log_time_ns for m in messages), default=0)
         recorded = gear_changes((m.log_time_ns, deserialize_message(m.data, UInt8).data)
-                                for m in messages if m.topic == '/derailleur/gear')
+                                for m in messages if m.topic == '/' + graph.GEAR)
         replayed: list[tuple[int, int]] = []
         lock = threading.Lock()
 
@@ -306,9 +308,9 @@ class BagReplay(Node):
                 replayed.append((self._clock_now_ns, int(msg.data)))
 
         self._clock_now_ns = first
-        self.create_subscription(UInt8, 'derailleur/gear', on_gear, LATCHED_QOS)
+        self.create_subscription(UInt8, graph.GEAR, on_gear, LATCHED_QOS)
         self._publish_clock(first)
-        js_pub = self._pubs['/joint_states']
+        js_pub = self._pubs['/' + graph.JOINT_STATES]
         deadline = time.monotonic() + self.answer_timeout_s + self.start_delay_s
         while js_pub.get_subscription_count() == 0:
             if time.monotonic() > deadline or not self._wait_until(time.monotonic() + 0.01):

@@ -27,11 +27,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, UInt8
 
-from rbla_ros import realtime
-from rbla_ros.can_codec import CanCodec, Frame, RigState, STATE_FRAMES
-from rbla_ros.can_link import CanLink, DROP_KINDS
+from rbla_ros import graph
+from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
+from rbla_ros.can.codec import CanCodec, Frame, RigState, STATE_FRAMES
+from rbla_ros.can.link import CanLink, DROP_KINDS
+from rbla_ros.control import realtime
 from rbla_ros.errors import ConfigError, RblaError
-from rbla_ros.nodes.canbus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.nodes.common import (
     check_injected,
     declare_all,
@@ -48,8 +49,8 @@ from rbla_ros.nodes.common import (
     take_queued,
     ThreadFailure,
 )
-from rbla_ros.params import CAN_BRIDGE_PARAMS
-from rbla_ros.paths import config_file
+from rbla_ros.params.paths import config_file
+from rbla_ros.params.specs import CAN_BRIDGE_PARAMS
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -111,20 +112,21 @@ class CanBridge(Node):
         self._min_readers = int(v['start_subscribers'])  # type: ignore[arg-type]
         self._released = self._side == 'rig'
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
         if self._side == 'controller':
-            self._js_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
-            self._demand_pub = self.create_publisher(Float64, 'demand', STATE_QOS)
-            self._engaged_pub = self.create_publisher(UInt8, 'derailleur/engaged', LATCHED_QOS)
-            self.create_subscription(UInt8, 'derailleur/gear', self._on_gear, LATCHED_QOS)
-            self._js = JointState(name=['axle', 'spring', 'handle'], position=[0.0] * 3,
+            self._js_pub = self.create_publisher(JointState, graph.JOINT_STATES, STATE_QOS)
+            self._demand_pub = self.create_publisher(Float64, graph.DEMAND, STATE_QOS)
+            self._engaged_pub = self.create_publisher(UInt8, graph.ENGAGED, LATCHED_QOS)
+            self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
+            self._js = JointState(name=[graph.AXLE, graph.SPRING, graph.HANDLE],
+                                  position=[0.0] * 3,
                                   velocity=[0.0] * 3, effort=[0.0] * 3)
         else:
-            self._gear_pub = self.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
-            self._state_sub = self.create_subscription(JointState, 'joint_states',
+            self._gear_pub = self.create_publisher(UInt8, graph.GEAR, LATCHED_QOS)
+            self._state_sub = self.create_subscription(JointState, graph.JOINT_STATES,
                                                        self._on_state, STATE_QOS)
-            self.create_subscription(UInt8, 'derailleur/engaged', self._on_engaged, LATCHED_QOS)
-            self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS)
+            self.create_subscription(UInt8, graph.ENGAGED, self._on_engaged, LATCHED_QOS)
+            self.create_subscription(Float64, graph.DEMAND, self._on_demand, STATE_QOS)
         self.create_timer(float(v['diagnostics_period_s']), self._publish_diagnostics,  # type: ignore
                           clock=steady)
         self._heartbeat_period = float(v['heartbeat_period_s'])  # type: ignore[arg-type]
@@ -336,7 +338,7 @@ class CanBridge(Node):
 
     def _bridge_state(self, msg: JointState) -> None:
         try:
-            axle, spring = msg.name.index('axle'), msg.name.index('spring')
+            axle, spring = msg.name.index(graph.AXLE), msg.name.index(graph.SPRING)
         except ValueError:
             self._link.counts['range'] += 1
             return

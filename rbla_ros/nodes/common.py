@@ -5,6 +5,7 @@ from __future__ import annotations
 import array
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+import importlib
 import os
 import sys
 import threading
@@ -23,9 +24,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from rbla_ros import realtime
-from rbla_ros.errors import ConfigError, RblaError
-from rbla_ros.params import ParamSpec, ParamValue
+from rbla_ros import graph
+from rbla_ros.control import realtime
+from rbla_ros.errors import ConfigError, InjectedFaultError
+from rbla_ros.params.specs import ParamSpec, ParamValue
 
 #: High-rate plant state (joint_states, demand).  Reliable: the logger, the energy accounting and
 #: bag regression need every sample; depth 100 absorbs a 100 ms subscriber stall at 1 kHz.
@@ -49,21 +51,23 @@ def stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-#: ``frame_id`` of the lockstep hand-shake on rbla/step_ack: the controller is listening.
-READY = 'ready'
-
-#: Lock-step: each step's demand, stamped like its joint_states sample (sensor_msgs/JointState
-#: with one joint ``demand``, the value in ``position``), so the controller pairs them by stamp.
-STEP_DEMAND = 'rbla/step_demand'
-
-
 def step_demand(stamp: int, value: float) -> Any:
-    """The ``rbla/step_demand`` message of the step stamped ``stamp`` [ns]."""
+    """The ``rbla/step_demand`` message of the step stamped ``stamp`` [ns].
+
+    Each step's demand is stamped like its joint_states sample, so the controller pairs the two
+    by stamp (sensor_msgs/JointState with one joint, the value in ``position``).
+    """
     from sensor_msgs.msg import JointState
 
-    msg = JointState(name=['demand'], position=[float(value)])
+    msg = JointState(name=[graph.DEMAND_JOINT], position=[float(value)])
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
     return msg
+
+def message_class(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type`` (its package must be installed)."""
+    package, _, short = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), short)
+
 
 NodeT = TypeVar('NodeT', bound=Node)
 
@@ -143,7 +147,7 @@ def declare_model(node: Node) -> str:
         ConfigError: if it is not a known model.
 
     """
-    from rbla_ros.params import MODEL, MODELS
+    from rbla_ros.params.specs import MODEL, MODELS
 
     value = str(declare_all(node, (MODEL,))['model'])
     if value not in MODELS:
@@ -259,10 +263,6 @@ class ThreadFailure:
 
     def __str__(self) -> str:
         return f'thread {self.thread} died: {type(self.error).__name__}: {self.error}'
-
-
-class InjectedFaultError(RblaError):
-    """Raised on purpose in a thread named by ``RBLA_FAIL_THREAD`` (the fault tests)."""
 
 
 #: ``NAME[:DELAY_S]``: the thread of that name raises InjectedFaultError after DELAY_S seconds.

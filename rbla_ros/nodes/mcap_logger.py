@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import datetime
-import importlib
 import itertools
 from pathlib import Path
 import re
@@ -24,16 +23,18 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from rbla_ros.bag import BagError, BagWriter, message_definition, Qos, SequenceGaps
-from rbla_ros.errors import ConfigError
+from rbla_ros import graph
+from rbla_ros.bag.format import BagWriter, message_definition, Qos, SequenceGaps
+from rbla_ros.errors import BagError, ConfigError
 from rbla_ros.nodes.common import (
     declare_all,
     DIAGNOSTICS_QOS,
+    message_class,
     request_realtime,
     run,
     take_queued,
 )
-from rbla_ros.params import LOGGER_PARAMS
+from rbla_ros.params.specs import LOGGER_PARAMS
 
 #: At most this many queued messages are taken per callback (see ``_writer_for``).
 DRAIN = 256
@@ -50,12 +51,6 @@ class PolledGroup(ReentrantCallbackGroup):
     def can_execute(self, entity: Any) -> bool:
         """Never: the drain timer takes the messages."""
         return False
-
-
-def message_class(type_name: str) -> Any:
-    """The Python class of ``pkg/msg/Type`` (its package must be installed)."""
-    package, _, short = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), short)
 
 
 def share_dir(package: str) -> Path:
@@ -122,7 +117,7 @@ class McapLogger(Node):
         self._skipped: dict[str, str] = {}
         self._recorders: list[Any] = []
         self.error: BagError | None = None
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._grant = request_realtime(self, values)
         drain = float(values['drain_period_s'])  # type: ignore[arg-type]
         self._polled: CallbackGroup | None = PolledGroup() if drain > 0 else None

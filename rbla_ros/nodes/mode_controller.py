@@ -14,10 +14,14 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, String, UInt8
 
-from rbla_ros import realtime
-from rbla_ros.drivetrain import Mode
+from rbla_ros import graph
+from rbla_ros.control import realtime
+from rbla_ros.control.lockstep import Pair, StampPairer
+from rbla_ros.control.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
+from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
 from rbla_ros.errors import ConfigError
-from rbla_ros.lockstep import Pair, StampPairer
+from rbla_ros.model.drivetrain import Mode
+from rbla_ros.model.vehicle import VehicleConfig
 from rbla_ros.nodes.common import (
     declare_all,
     declare_model,
@@ -25,26 +29,21 @@ from rbla_ros.nodes.common import (
     LATCHED_QOS,
     log_summary,
     plain,
-    READY,
     request_realtime,
     run,
     stamp_ns,
     STATE_QOS,
     status,
-    STEP_DEMAND,
     take_queued,
     Unconvertible,
 )
-from rbla_ros.params import (
+from rbla_ros.params.specs import (
     build_policy,
     build_transmission,
     build_vehicle,
     controller_specs,
     ParamValue,
 )
-from rbla_ros.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
-from rbla_ros.vehicle import VehicleConfig
-from rbla_ros.watchdog import Staleness, StalenessWatchdog, Taken
 
 READY_PERIOD_S = 0.25
 """How long the endpoints must have been matched, and how long the plant must have been
@@ -59,13 +58,13 @@ FOREIGN_STAMP_NS = 1_000_000_000
 
 
 class ModeController(Node):
-    """Feeds joint_states and demand to :class:`rbla_ros.policy.ModePolicy`, publishes the gear.
+    """Feeds joint_states and demand to :class:`~.policy.ModePolicy` and publishes the gear.
 
     Edges: a joint_states message without the ``axle`` and ``spring`` joints is counted and
     ignored; one with non-finite values is counted and sends the derailleur to idle at once.
 
     Staleness (wall time) is judged on the newest sample's *stamp*, after the queue has been
-    drained, by :class:`rbla_ros.watchdog.StalenessWatchdog`, which names the cause: a stale
+    drained, by :class:`~.watchdog.StalenessWatchdog`, which names the cause: a stale
     stream (the stamps stopped: the plant or the bus is late) or the controller's own overrun
     (a sample waited in its queue for longer than ``stale_timeout_s``).  Both mean idle, and
     each is counted on /diagnostics.  A watchdog timer with period ``stale_timeout_s`` is
@@ -85,7 +84,7 @@ class ModeController(Node):
       announcement is dropped and counted (``early_samples``).
     * **Pairing.**  The plant sends each step's demand stamped on ``rbla/step_demand``
       (sensor_msgs/JointState, one joint ``demand``, its value in ``position``) with the
-      sample's stamp; :class:`rbla_ros.lockstep.StampPairer` pairs them by stamp, in either
+      sample's stamp; :class:`rbla_ros.control.lockstep.StampPairer` pairs them by stamp, in either
       arrival order, so a lost half costs one step and shifts nothing.
     * **New runs.**  A sample stamped 0 after later ones starts a new run with a fresh policy.
     * **Re-sends.**  A sample at or before the last answered stamp is a re-send: it uses up its
@@ -132,20 +131,21 @@ class ModeController(Node):
         self._last_stamp = 0
         self._min_gap = 0
 
-        self._gear_pub = self.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
-        self._mode_pub = self.create_publisher(String, 'rbla/mode', LATCHED_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
-        self._ack_pub = self.create_publisher(Header, 'rbla/step_ack', STATE_QOS)
+        self._gear_pub = self.create_publisher(UInt8, graph.GEAR, LATCHED_QOS)
+        self._mode_pub = self.create_publisher(String, graph.MODE, LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self._ack_pub = self.create_publisher(Header, graph.STEP_ACK, STATE_QOS)
         self._ack = Header()
-        self._ready = Header(frame_id=READY)
+        self._ready = Header(frame_id=graph.encode_ack(None))
         # Two arguments: rclpy hands the message info (reception time) to the callback too.
-        self._js_sub = self.create_subscription(JointState, 'joint_states',
+        self._js_sub = self.create_subscription(JointState, graph.JOINT_STATES,
                                                 self._on_joint_states,  # type: ignore[arg-type]
                                                 STATE_QOS)
         self._demand_sub = (
-            self.create_subscription(JointState, STEP_DEMAND, self._on_step_demand, STATE_QOS)
+            self.create_subscription(JointState, graph.STEP_DEMAND, self._on_step_demand,
+                                     STATE_QOS)
             if self._lockstep else
-            self.create_subscription(Float64, 'demand', self._on_demand, STATE_QOS))
+            self.create_subscription(Float64, graph.DEMAND, self._on_demand, STATE_QOS))
         self._watchdog = (None if self._lockstep else
                           self.create_timer(self._policy.config.stale_timeout_s,
                                             self._on_watchdog))
@@ -209,7 +209,7 @@ class ModeController(Node):
         if msg.name != self._names:
             self._names = list(msg.name)
             try:
-                self._index = (self._names.index('axle'), self._names.index('spring'))
+                self._index = (self._names.index(graph.AXLE), self._names.index(graph.SPRING))
             except ValueError:
                 self._index = None
         axle, spring = self._index or (-1, -1)
@@ -316,7 +316,7 @@ class ModeController(Node):
                 self._counts['non_finite'] += 1
             self._decide(stamp)
             self._ack.stamp.sec, self._ack.stamp.nanosec = divmod(stamp, 1_000_000_000)
-            self._ack.frame_id = str(self._transmission.gear_for(self._decision.mode))
+            self._ack.frame_id = graph.encode_ack(self._transmission.gear_for(self._decision.mode))
             self._ack_pub.publish(self._ack)
             self._answered = stamp
 

@@ -17,9 +17,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension, UInt8
 
-from rbla_ros import realtime
-from rbla_ros.can_codec import RigState
-from rbla_ros.errors import ConfigError
+from rbla_ros import graph
+from rbla_ros.can.codec import RigState
+from rbla_ros.can.rig_port import RigCanPort
+from rbla_ros.control import realtime
+from rbla_ros.control.timing import DeadlineSchedule, PeriodHistogram, wait_until
+from rbla_ros.errors import ConfigError, FrameError
+from rbla_ros.model.rig import check_gear, RigModel, RigPlant
+from rbla_ros.model.vehicle import ACCOUNT_LABELS, VehicleModel
 from rbla_ros.nodes.common import (
     check_injected,
     declare_all,
@@ -29,22 +34,22 @@ from rbla_ros.nodes.common import (
     injected_fault,
     LATCHED_QOS,
     log_summary,
-    READY,
     request_realtime,
     run,
     stamp_ns,
     STATE_QOS,
     status,
-    STEP_DEMAND,
     step_demand,
     SWITCH_INTERVAL_S,
     ThreadFailure,
 )
-from rbla_ros.nodes.rig_port import RigCanPort
-from rbla_ros.params import build_profile, build_rig, build_vehicle, check_plant_rates, plant_specs
-from rbla_ros.rig import check_gear, RigModel, RigPlant
-from rbla_ros.timing import DeadlineSchedule, PeriodHistogram, wait_until
-from rbla_ros.vehicle import ACCOUNT_LABELS, VehicleModel
+from rbla_ros.params.specs import (
+    build_profile,
+    build_rig,
+    build_vehicle,
+    check_plant_rates,
+    plant_specs,
+)
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -66,7 +71,7 @@ class PlantEmulator(Node):
 
     * ``wall``: a dedicated thread wakes on absolute deadlines of the monotonic clock, one per
       sensor period (1/publish_rate_hz; with ``can_interface``, the DBC's RigState cycle), and
-      integrates the rate_hz steps of that period (:class:`rbla_ros.timing.DeadlineSchedule`).
+      integrates the rate_hz steps of that period (:class:`~.timing.DeadlineSchedule`).
       The thread has 1 ns timer slack and SCHED_FIFO ``realtime_priority`` where allowed.  It
       sleeps until ``spin_margin_us`` before each deadline and spins for the rest, because a
       sleeping thread wakes up tens of microseconds late.  A late wake-up runs the steps that
@@ -88,7 +93,7 @@ class PlantEmulator(Node):
 
     With ``can_interface`` set (wall timing only) the plant is the rig's firmware on the bus:
     its timing thread sends the RigState frames, GearStatus and its heartbeat itself and polls
-    the gear commands once per tick (:class:`rbla_ros.nodes.rig_port.RigCanPort`), and it
+    the gear commands once per tick (:class:`rbla_ros.can.rig_port.RigCanPort`), and it
     publishes no joint_states or demand on ROS.
 
     Every parameter is read-only: rclpy itself refuses a change at run time.
@@ -151,10 +156,10 @@ class PlantEmulator(Node):
         if model == 'rig':
             self._plant: RigPlant | VehicleModel = RigPlant(RigModel(build_rig(values)),
                                                             build_profile(values))
-            names = ['axle', 'spring', 'handle']
+            names = [graph.AXLE, graph.SPRING, graph.HANDLE]
         else:
             self._plant = VehicleModel(build_vehicle(values))
-            names = ['axle', 'spring']
+            names = [graph.AXLE, graph.SPRING]
         self._model = model
 
         self._steps = 0
@@ -179,13 +184,13 @@ class PlantEmulator(Node):
         self._energy = Float64MultiArray()
         self._energy.layout.dim = [MultiArrayDimension(label=','.join(ACCOUNT_LABELS),
                                                        size=len(ACCOUNT_LABELS), stride=1)]
-        self._js_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
-        self._demand_pub = self.create_publisher(Float64, 'demand', STATE_QOS)
-        self._energy_pub = (self.create_publisher(Float64MultiArray, 'rbla/energy', STATE_QOS)
+        self._js_pub = self.create_publisher(JointState, graph.JOINT_STATES, STATE_QOS)
+        self._demand_pub = self.create_publisher(Float64, graph.DEMAND, STATE_QOS)
+        self._energy_pub = (self.create_publisher(Float64MultiArray, graph.ENERGY, STATE_QOS)
                             if model == 'sedan' else None)
-        self._engaged_pub = self.create_publisher(UInt8, 'derailleur/engaged', LATCHED_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
-        self.create_subscription(UInt8, 'derailleur/gear', self._on_gear, LATCHED_QOS)
+        self._engaged_pub = self.create_publisher(UInt8, graph.ENGAGED, LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
         self.create_timer(float(values['diagnostics_period_s']),  # type: ignore[arg-type]
                           self._publish_diagnostics)
         self._publish_engaged()
@@ -199,11 +204,11 @@ class PlantEmulator(Node):
         elif self._timing == 'follow':
             self.create_timer(self._dt_s, self._follow_tick)
         else:
-            self._clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+            self._clock_pub = self.create_publisher(Clock, graph.CLOCK, QoSProfile(depth=10))
             self._clock_msg = Clock()
-            self._ack_sub = self.create_subscription(Header, 'rbla/step_ack', self._on_ack,
+            self._ack_sub = self.create_subscription(Header, graph.STEP_ACK, self._on_ack,
                                                      STATE_QOS)
-            self._step_demand_pub = self.create_publisher(JointState, STEP_DEMAND, STATE_QOS)
+            self._step_demand_pub = self.create_publisher(JointState, graph.STEP_DEMAND, STATE_QOS)
             self.create_timer(0.02, self._lockstep_watch)
         self.get_logger().info(f'{model} plant, {rate:g} Hz, timing {self._timing}'
                                + (' (waiting for the controller)' if self._waiting else ''))
@@ -424,7 +429,13 @@ class PlantEmulator(Node):
         self._sent_wall_ns = time.monotonic_ns()
 
     def _on_ack(self, msg: Header) -> None:
-        if msg.frame_id == READY:
+        try:
+            gear = graph.decode_ack(msg.frame_id)
+        except FrameError as err:
+            self._counts['rejected_gear_commands'] += 1
+            self.get_logger().warning(str(err))
+            return
+        if gear is None:
             self._ready_seen = True
             if self._pending_stamp is not None and self._writers_matched():
                 self._counts['ready_resends'] += 1
@@ -436,8 +447,8 @@ class PlantEmulator(Node):
             return
         self._controller_seen = True
         try:
-            self._plant.request_gear(int(msg.frame_id))
-        except (ConfigError, ValueError) as err:
+            self._plant.request_gear(gear)
+        except ConfigError as err:
             self._counts['rejected_gear_commands'] += 1
             self.get_logger().warning(f'rejected gear in rbla/step_ack: {err}')
         self._pending_stamp = None

@@ -1,0 +1,161 @@
+"""Start rbla_ros nodes as separate OS processes, as ``ros2 run`` would, without launch."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from types import TracebackType
+
+#: Executable name -> module, the same mapping as setup.py's console_scripts.
+EXECUTABLES = {
+    'plant_emulator': 'rbla_ros.nodes.plant_emulator',
+    'mode_controller': 'rbla_ros.nodes.mode_controller',
+    'mcap_logger': 'rbla_ros.nodes.mcap_logger',
+    'bag_replay': 'rbla_ros.nodes.bag_replay',
+    'can_bridge': 'rbla_ros.nodes.can_bridge',
+    'can_hop': 'rbla_ros.apps.can_hop',
+}
+
+
+def node_command(executable: str, *, params_file: str | None = None,
+                 overrides: dict[str, object] | None = None,
+                 scratch_dir: Path | None = None) -> list[str]:
+    """The argv that runs ``executable`` with this interpreter and ``--ros-args``.
+
+    ``overrides`` go into a second params file, ``<scratch_dir>/<executable>.overrides.yaml``,
+    under the node's own name.  A plain ``-p name:=value`` would not do: rcl ranks it with the
+    ``/**`` wildcard, below the node-specific section of ``params_file``.  Later params files
+    win at equal rank, so the overrides file comes last.
+    """
+    argv = [sys.executable, '-m', EXECUTABLES[executable], '--ros-args']
+    if params_file:
+        argv += ['--params-file', params_file]
+    if overrides:
+        import yaml
+
+        folder = scratch_dir if scratch_dir is not None else Path(tempfile.mkdtemp())
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f'{executable}.overrides.yaml'
+        path.write_text(yaml.safe_dump({executable: {'ros__parameters': overrides}}),
+                        encoding='utf-8')
+        argv += ['--params-file', str(path)]
+    return argv
+
+
+def new_bag_path(folder: Path, stem: str) -> Path:
+    """A bag directory name in ``folder`` that does not exist yet (bags are never overwritten)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = stem.replace('.', 'p')
+    path, n = folder / stem, 1
+    while path.exists():
+        path, n = folder / f'{stem}_{n}', n + 1
+    return path
+
+
+class NodeProcess:
+    """A node in its own process; stdout and stderr go to ``log_path``.
+
+    ``close()`` sends SIGINT, waits, and escalates to SIGKILL after ``timeout_s``; it is
+    idempotent.  The exit code is in ``returncode``.
+    """
+
+    def __init__(self, argv: list[str], *, log_path: Path, env: dict[str, str] | None = None,
+                 timeout_s: float = 10.0) -> None:
+        self.argv = argv
+        self.log_path = log_path
+        self.timeout_s = timeout_s
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(log_path, 'wb')  # noqa: SIM115 - closed in close()
+        full_env = dict(os.environ)
+        full_env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        full_env.update(env or {})
+        self.process = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                        env=full_env)
+        self.started_s = time.monotonic()
+        self.returncode: int | None = None
+
+    def alive(self) -> bool:
+        """True while the process runs."""
+        return self.process.poll() is None
+
+    def send(self, sig: signal.Signals) -> None:
+        """Deliver ``sig`` if the process still runs."""
+        if self.alive():
+            self.process.send_signal(sig)
+
+    def close(self, sig: signal.Signals = signal.SIGINT) -> int:
+        """Stop the process with ``sig`` (SIGKILL after the timeout); return its exit code."""
+        if self.returncode is None:
+            self.send(sig)
+            try:
+                self.returncode = self.process.wait(self.timeout_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.returncode = self.process.wait()
+            self._log.close()
+        return self.returncode
+
+    def cpu_seconds(self) -> float:
+        """User + system CPU time the process has used so far [s] (0 once it is gone)."""
+        try:
+            fields = Path(f'/proc/{self.process.pid}/stat').read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            return 0.0
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+    def log(self) -> str:
+        """What the process printed so far."""
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(encoding='utf-8', errors='replace')
+
+    def __enter__(self) -> NodeProcess:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def summaries(log: str) -> dict[str, dict[str, str]]:
+    """The ``rbla summary:`` lines the nodes of a process logged when they stopped, by node."""
+    found: dict[str, dict[str, str]] = {}
+    for line in log.splitlines():
+        head, mark, text = line.partition(': rbla summary: ')
+        if mark:
+            name = head.rsplit('[', 1)[-1].rstrip(']')
+            found[name] = dict(item.split('=', 1) for item in text.split('; ') if '=' in item)
+    return found
+
+
+#: Set in the environment of a command that ``netns_command`` wraps.
+NETNS_MARK = 'RBLA_IN_NETNS'
+#: Inside the new namespace: loopback up, with multicast (DDS and udp_multicast CAN need it).
+NETNS_SETUP = ('ip link set lo up && ip link set lo multicast on && '
+               'ip route add 239.0.0.0/8 dev lo && exec "$@"')
+
+
+def netns_command(argv: list[str]) -> list[str]:
+    """``argv`` run in a network namespace of its own, with multicast on its loopback.
+
+    ROS-ON-PIP.md: CAN between processes (udp_multicast) goes only through a namespace that
+    the caller makes, so that no frame reaches the machine's network.  ``unshare -n`` needs
+    root (or CAP_SYS_ADMIN); the caller sets ``NETNS_MARK`` in the environment.
+    """
+    return ['unshare', '-n', 'bash', '-c', NETNS_SETUP, 'bash', *argv]
+
+
+def netns_unavailable() -> str | None:
+    """Why ``netns_command`` cannot work here, or None if it can."""
+    try:
+        done = subprocess.run(['unshare', '-n', 'true'], capture_output=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        return f'unshare unavailable: {err}'
+    if done.returncode:
+        return f'unshare -n refused: {done.stderr.decode(errors="replace").strip()}'
+    return None

@@ -1,0 +1,207 @@
+"""One side of the rig's CAN link: receive checks, the link timeout, heartbeats, what to send.
+
+Pure (no python-can, no rclpy): frames come in as identifier and payload with the caller's
+monotonic time, and go out as :class:`~rbla_ros.can.codec.Frame`.  The same
+:class:`CanLink` serves ``can_bridge`` on either side and the plant emulator when it talks
+CAN itself, as the rig's firmware would.
+
+* **Receive checks.**  Every frame is checked (DLC, known ID, E2E profile 2 CRC and counter)
+  before it is acted on; a failure is dropped and counted by kind (:data:`DROP_KINDS`).  An
+  error frame with the bus-off class sets ``bus_off`` until the next good frame.
+* **Link timeout.**  Only the frames this side exists for keep the link alive: rig state on the
+  controller side, gear commands on the rig side.  A heartbeat or a gear status alone is no
+  sample.  After ``rx_timeout_s`` of silence the link is timed out: the state assembler, the
+  counters and the sample clock start afresh.
+* **Heartbeats.**  This side's State is fault on bus-off, starting until the first frame it
+  exists for, degraded while timed out or when frames were dropped since the last heartbeat,
+  and running otherwise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from rbla_ros.can.codec import (
+    CanCodec,
+    CounterCheck,
+    encode_state,
+    Frame,
+    RigState,
+    SampleClock,
+    STATE_FRAMES,
+    StateAssembler,
+)
+from rbla_ros.errors import ConfigError, FrameError, RblaError
+
+SIDES = ('controller', 'rig')
+DROP_KINDS = ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame', 'range')
+#: SocketCAN error class bit for bus-off in an error frame's ID (linux/can/error.h CAN_ERR_BUSOFF).
+CAN_ERR_BUSOFF = 0x40
+#: Heartbeat State values, as in the DBC's VAL_ table.
+STARTING, RUNNING, DEGRADED, FAULT = range(4)
+HEARTBEAT_STATES = ('starting', 'running', 'degraded', 'fault')
+
+
+@dataclass(frozen=True)
+class Received:
+    """A frame that passed every check: its DBC name and physical values."""
+
+    name: str
+    values: Mapping[str, float]
+
+
+class CanLink:
+    """The checks and the state of one side of the link; see the module docstring."""
+
+    def __init__(self, codec: CanCodec, side: str, *, rx_timeout_s: float,
+                 counter_tolerance: int = 1) -> None:
+        """Raises ConfigError naming ``side`` or ``counter_tolerance`` if either is invalid."""
+        if side not in SIDES:
+            raise ConfigError('side', f'{side!r} is not one of {", ".join(SIDES)}')
+        try:
+            self.counters = CounterCheck(counter_tolerance)
+        except RblaError as err:
+            raise ConfigError('counter_tolerance', str(err).split(': ', 1)[-1]) from err
+        self.codec = codec
+        self.side = side
+        self.rx_timeout_s = rx_timeout_s
+        self.own_heartbeat, self.peer_heartbeat = (
+            ('ControllerHeartbeat', 'RigHeartbeat') if side == 'controller'
+            else ('RigHeartbeat', 'ControllerHeartbeat'))
+        #: Frames this side sends; a bus that loops them back must not feed them to the checks.
+        self.own_ids = codec.sent_by('CONTROLLER' if side == 'controller' else 'RIG')
+        self.expected = (STATE_FRAMES + ('GearStatus',) if side == 'controller'
+                         else ('GearCommand',))
+        self.counts = {k: 0 for k in DROP_KINDS} | {
+            'rx_frames': 0, 'tx_frames': 0, 'bus_off': 0, 'rx_timeouts': 0, 'echoes': 0}
+        self.assembler = StateAssembler()
+        # Rig sample time -> the receiver's clock; a step beyond the RX timeout re-anchors.
+        self.sample_clock = SampleClock(int(rx_timeout_s * 1e6))
+        self.last_rx_s = 0.0
+        self.timed_out = True
+        self.bus_off = False
+        self.peer_state: int | None = None
+        self.peer_seen_s = 0.0
+        self.error = ''
+        self._alive = 0
+        self._tx_counter: dict[str, int] = {}
+        self._drops_seen = 0
+
+    @property
+    def dropped(self) -> int:
+        """Frames dropped by a check so far."""
+        return sum(self.counts[k] for k in DROP_KINDS)
+
+    # -- receive ------------------------------------------------------------------------------
+
+    def is_echo(self, frame_id: int, *, error_frame: bool = False) -> bool:
+        """True (and counted) for a frame this side sent itself, looped back by the bus."""
+        if frame_id in self.own_ids and not error_frame:
+            self.counts['echoes'] += 1
+            return True
+        return False
+
+    def receive(self, frame_id: int, data: bytes, now_s: float, *,
+                error_frame: bool = False) -> Received | None:
+        """Check one received frame; what it carries if it passed and is for this side."""
+        if error_frame:
+            self.counts['error_frame'] += 1
+            if frame_id & CAN_ERR_BUSOFF:
+                self.counts['bus_off'] += 1
+                self.bus_off = True
+            return None
+        try:
+            name, values = self.codec.decode(frame_id, data)
+            if self.codec.protected(name):
+                self.counters.check(name, int(values[f'{name}_Counter']))
+        except FrameError as err:
+            self.counts[err.kind] += 1
+            self.error = str(err)
+            return None
+        self.counts['rx_frames'] += 1
+        self.bus_off = False
+        if name == self.peer_heartbeat:
+            self.peer_state = int(values[f'{name}_State'])
+            self.peer_seen_s = now_s
+            return None
+        if name not in self.expected:
+            return None
+        if name != 'GearStatus':
+            self.last_rx_s = now_s
+            self.timed_out = False
+        return Received(name, values)
+
+    def check_timeout(self, now_s: float) -> bool:
+        """True if the link has just timed out (once per silence)."""
+        if self.timed_out or now_s - self.last_rx_s <= self.rx_timeout_s:
+            return False
+        self.timed_out = True
+        self.counts['rx_timeouts'] += 1
+        self.assembler = StateAssembler()
+        self.counters.reset()
+        self.sample_clock.reset()
+        return True
+
+    def reset_counters(self) -> None:
+        """Forget the E2E counters (after a reconnect)."""
+        self.counters.reset()
+
+    # -- send ---------------------------------------------------------------------------------
+
+    def encode(self, name: str, values: Mapping[str, float]) -> Frame | None:
+        """Frame ``name`` with its next counter; None (counted as 'range') if it cannot be."""
+        counter = self._tx_counter.get(name, 0)
+        try:
+            frame = self.codec.encode(name, values, counter)
+        except FrameError as err:
+            self.counts['range'] += 1
+            self.error = str(err)
+            return None
+        self._tx_counter[name] = (counter + 1) % 16
+        return frame
+
+    def encode_state(self, state: RigState) -> list[Frame]:
+        """The four frames of one sample, on one counter; [] (counted) if out of range."""
+        counter = self._tx_counter.get('RigState', 0)
+        try:
+            frames = encode_state(self.codec, state, counter)
+        except FrameError as err:
+            self.counts['range'] += 1
+            self.error = str(err)
+            return []
+        self._tx_counter['RigState'] = (counter + 1) % 16
+        return frames
+
+    def own_state(self) -> int:
+        """The heartbeat State of this side now."""
+        if self.bus_off:
+            return FAULT
+        if self.last_rx_s == 0.0:
+            return STARTING
+        dropped = self.dropped
+        degraded = self.timed_out or dropped != self._drops_seen
+        self._drops_seen = dropped
+        return DEGRADED if degraded else RUNNING
+
+    def heartbeat(self) -> Frame | None:
+        """The next heartbeat frame of this side."""
+        name = self.own_heartbeat
+        frame = self.encode(name, {f'{name}_Alive': self._alive,
+                                   f'{name}_State': self.own_state()})
+        self._alive = (self._alive + 1) % 256
+        return frame
+
+    def gear_status(self, engaged: int, commanded: int | None) -> Frame | None:
+        """The rig side's GearStatus frame.
+
+        Shifting while the engaged gear is not the commanded one; a fault while a command was
+        given and the link has since timed out.
+        """
+        shifting = int(commanded is not None and commanded != engaged)
+        return self.encode('GearStatus', {'EngagedGear': engaged, 'Shifting': shifting,
+                                          'Fault': int(commanded is not None and self.timed_out)})
+
+    def peer_description(self) -> str:
+        """The other side's last heartbeat State, or 'never'."""
+        return 'never' if self.peer_state is None else HEARTBEAT_STATES[self.peer_state]

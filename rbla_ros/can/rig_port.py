@@ -1,0 +1,179 @@
+"""The emulated rig's own CAN port: the plant puts its frames on the bus as the rig firmware would.
+
+Everything runs in the plant's timing thread, once per tick, with no ROS hop and no thread of
+its own: the gear commands queued on the bus are taken without blocking, the model steps, and
+the sample goes out as the four RigState frames.  GearStatus follows the DBC's cycle and goes out
+at once when the engaged gear changes; the heartbeat follows its cycle.  The checks, counters
+and heartbeat states are :class:`rbla_ros.can.link.CanLink`'s, the same as ``can_bridge``'s.
+A bus that fails is closed and reopened once a second, and the plant keeps running meanwhile.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+import can
+
+from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
+from rbla_ros.can.codec import CanCodec, Frame, RigState
+from rbla_ros.can.link import CanLink
+from rbla_ros.errors import ConfigError, RblaError
+from rbla_ros.params.paths import config_file
+from rbla_ros.params.specs import ParamValue
+
+#: Most frames taken from the bus per tick.
+POLL_LIMIT = 32
+#: Wait between attempts to reopen a failed bus [s].
+REOPEN_S = 1.0
+
+
+class PlantSide(Protocol):
+    """What the port needs from the plant node."""
+
+    def apply_gear_command(self, gear: int) -> None:
+        """A gear command that passed every check."""
+
+    def rig_sample(self) -> tuple[RigState, int]:
+        """The current sample, and the engaged gear."""
+
+    def get_logger(self) -> Any:
+        """The node's logger."""
+
+
+class RigCanPort:
+    """The plant's frames on a python-can bus; see the module docstring."""
+
+    def __init__(self, codec: CanCodec, bus_args: dict[str, Any], *,
+                 rx_timeout_s: float) -> None:
+        """Raises ConfigError naming ``dbc_file`` if the DBC lacks a cycle time it needs."""
+        self.link = CanLink(codec, 'rig', rx_timeout_s=rx_timeout_s)
+        self.bus_args = bus_args
+        self.state_cycle_s = codec.cycle_time_s('RigStateA')
+        self._status_cycle_s = codec.cycle_time_s('GearStatus')
+        self._heartbeat_cycle_s = codec.cycle_time_s('RigHeartbeat')
+        for name, cycle in (('RigStateA', self.state_cycle_s),
+                            ('GearStatus', self._status_cycle_s),
+                            ('RigHeartbeat', self._heartbeat_cycle_s)):
+            if cycle <= 0:
+                raise ConfigError('dbc_file', f'{name} has no GenMsgCycleTime')
+        self._bus: can.BusABC | None = None
+        self._next_open_s = 0.0
+        self._next_status_s = 0.0
+        self._next_heartbeat_s = 0.0
+        self._commanded: int | None = None
+        self._engaged: int | None = None
+        self.counts = {'tx_errors': 0, 'bus_opens': 0, 'bus_failures': 0}
+        self.error = ''
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, ParamValue]) -> RigCanPort:
+        """The port the plant's ``can_*`` and ``dbc_file`` parameters describe.
+
+        Raises:
+            ConfigError: naming ``dbc_file`` for a DBC that cannot be loaded.
+
+        """
+        dbc = str(values['dbc_file']) or str(config_file('rbla_rig.dbc'))
+        try:
+            codec = CanCodec(dbc)
+        except RblaError as err:
+            raise ConfigError('dbc_file', str(err).split(': ', 1)[-1]) from err
+        bus_args: dict[str, Any] = {'interface': str(values['can_interface']),
+                                    'channel': str(values['can_channel'])}
+        if int(values['can_bitrate']):  # type: ignore[arg-type]
+            bus_args['bitrate'] = int(values['can_bitrate'])  # type: ignore[arg-type]
+        return cls(codec, bus_args,
+                   rx_timeout_s=float(values['can_rx_timeout_s']))  # type: ignore[arg-type]
+
+    # -- the bus ------------------------------------------------------------------------------
+
+    def _open(self, plant: PlantSide, now_s: float) -> can.BusABC | None:
+        if self._bus is not None or now_s < self._next_open_s:
+            return self._bus
+        try:
+            bus = open_bus(self.bus_args, self.link.codec, kernel_filters=True)
+        except OPEN_ERRORS as err:
+            self._fail(plant, now_s, f'cannot open {self.bus_args}: {err}')
+            return None
+        self._bus = bus
+        self.counts['bus_opens'] += 1
+        self.error = ''
+        return bus
+
+    def _fail(self, plant: PlantSide, now_s: float, why: str) -> None:
+        bus, self._bus = self._bus, None
+        shutdown_quietly(bus)
+        self.counts['bus_failures'] += 1
+        self.link.reset_counters()
+        self._next_open_s = now_s + REOPEN_S
+        if why != self.error:
+            plant.get_logger().warning(f'{why}; trying again every {REOPEN_S:g} s')
+        self.error = why
+
+    def _send(self, plant: PlantSide, frame: Frame | None, now_s: float) -> None:
+        bus = self._bus
+        if frame is None or bus is None:
+            return
+        try:
+            bus.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,
+                                 is_extended_id=False), timeout=0.001)
+        except (can.CanError, OSError) as err:
+            self.counts['tx_errors'] += 1
+            self._fail(plant, now_s, f'send failed: {err}')
+            return
+        self.link.counts['tx_frames'] += 1
+
+    # -- once per tick ------------------------------------------------------------------------
+
+    def poll(self, plant: PlantSide, now_s: float) -> None:
+        """Take the frames queued on the bus (without waiting) and act on the gear commands."""
+        bus = self._open(plant, now_s)
+        for _ in range(POLL_LIMIT):
+            if bus is None:
+                break
+            try:
+                message = bus.recv(timeout=0.0)
+            except (can.CanError, OSError) as err:
+                self._fail(plant, now_s, f'receive failed: {err}')
+                break
+            if message is None:
+                break
+            if self.link.is_echo(message.arbitration_id, error_frame=message.is_error_frame):
+                continue
+            got = self.link.receive(message.arbitration_id, bytes(message.data), now_s,
+                                    error_frame=message.is_error_frame)
+            if got is not None and got.name == 'GearCommand':
+                self._commanded = int(got.values['GearIndex'])
+                plant.apply_gear_command(self._commanded)
+        self.link.check_timeout(now_s)
+
+    def send_state(self, plant: PlantSide, now_s: float) -> None:
+        """The sample of this tick, and GearStatus and the heartbeat when they are due."""
+        if self._bus is None:
+            return
+        state, engaged = plant.rig_sample()
+        for frame in self.link.encode_state(state):
+            self._send(plant, frame, now_s)
+        if engaged != self._engaged or now_s >= self._next_status_s:
+            self._engaged = engaged
+            self._next_status_s = now_s + self._status_cycle_s
+            self._send(plant, self.link.gear_status(engaged, self._commanded), now_s)
+        if now_s >= self._next_heartbeat_s:
+            self._next_heartbeat_s = now_s + self._heartbeat_cycle_s
+            self._send(plant, self.link.heartbeat(), now_s)
+
+    def diagnostics(self) -> dict[str, object]:
+        """The port's counts for the plant's /diagnostics, each key prefixed with ``can_``."""
+        values: dict[str, object] = {f'can_{k}': v for k, v in self.link.counts.items()}
+        values.update({f'can_{k}': v for k, v in self.counts.items()})
+        values['can_link'] = ('timed out' if self.link.timed_out else 'up')
+        values['can_peer_heartbeat'] = self.link.peer_description()
+        values['can_error'] = self.error or 'none'
+        return values
+
+    def close(self) -> None:
+        """Close the bus; idempotent."""
+        bus, self._bus = self._bus, None
+        if bus is not None:
+            bus.shutdown()

@@ -1,0 +1,4 @@
+"""Parameters (pure core).
+
+The ParamSpec tables, the typed settings built from them, and finding the config files.
+"""

@@ -1,0 +1,183 @@
+"""The CAN codec without a bus: DBC round trip, E2E profile 2, and the receive checks.
+
+The CRC is recomputed here from the AUTOSAR E2E profile 2 definition (CRC-8, polynomial 0x2F,
+initial value 0xFF, final XOR 0xFF, over payload bytes 1..7 followed by the data ID), written
+out bit by bit below, not taken from the code under test.
+"""
+
+from __future__ import annotations
+
+import random
+
+from conftest import ROOT
+import pytest
+
+from rbla_ros.can.codec import (
+    CanCodec,
+    CounterCheck,
+    encode_state,
+    RigState,
+    SampleClock,
+    StateAssembler,
+)
+from rbla_ros.errors import FrameError
+
+DBC = ROOT / 'config' / 'rbla_rig.dbc'
+
+
+def crc8_2f(data: bytes) -> int:
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x2F) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+@pytest.fixture(scope='module')
+def codec() -> CanCodec:
+    return CanCodec(DBC)
+
+
+def test_every_signal_round_trips_within_one_scale_step(codec: CanCodec) -> None:
+    """encode -> python-can virtual bus -> decode, for every signal of every frame: the
+    minimum, the maximum and 48 random values each, back within one scale step."""
+    import can
+
+    rng = random.Random(7)
+    with can.Bus(interface='virtual', channel='round_trip') as tx, \
+            can.Bus(interface='virtual', channel='round_trip') as rx:
+        _round_trips(codec, rng, tx, rx)
+
+
+def _round_trips(codec: CanCodec, rng: random.Random, tx: object, rx: object) -> None:
+    import can
+
+    for message in codec.db.messages:
+        for trial in range(50):
+            values = {}
+            for signal in message.signals:
+                if signal.name.endswith(('_CRC', '_Counter')):
+                    continue
+                low, high = float(signal.minimum), float(signal.maximum)
+                values[signal.name] = (low if trial == 0 else high if trial == 1
+                                       else rng.uniform(low, high))
+            frame = codec.encode(message.name, values, counter=trial % 16)
+            tx.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,  # type: ignore
+                                is_extended_id=False))
+            got = rx.recv(timeout=1.0)  # type: ignore[attr-defined]
+            assert got is not None and got.arbitration_id == frame.frame_id
+            name, decoded = codec.decode(got.arbitration_id, bytes(got.data))
+            assert name == message.name
+            for signal in message.signals:
+                if signal.name in values:
+                    assert abs(decoded[signal.name] - values[signal.name]) <= signal.scale, \
+                        (message.name, signal.name)
+
+
+def test_profile2_crc_and_data_ids(codec: CanCodec) -> None:
+    """Byte 0 is CRC-8/0x2F over bytes 1..7 and DataIDList[counter] = base + counter."""
+    bases = {'RigStateA': 16, 'RigStateB': 32, 'RigStateC': 48, 'RigStateD': 96,
+             'GearCommand': 64, 'GearStatus': 80}
+    for name, base in bases.items():
+        message = codec.by_name[name]
+        values = {s.name: 0.0 for s in message.signals if not s.name.endswith(('_CRC',
+                                                                                  '_Counter'))}
+        for counter in range(16):
+            frame = codec.encode(name, values, counter)
+            assert frame.data[1] & 0x0F == counter
+            assert frame.data[0] == crc8_2f(frame.data[1:8] + bytes([(base + counter) % 256]))
+    assert not codec.protected('RigHeartbeat')
+
+
+def test_out_of_range_names_the_signal(codec: CanCodec) -> None:
+    with pytest.raises(FrameError, match='AxleSpeed') as err:
+        codec.encode('RigStateA', {'AxleSpeed': 400.0, 'SpringAngle': 1.0, 'AxleTorque': 0.0})
+    assert err.value.kind == 'range'
+    with pytest.raises(FrameError, match='GearIndex'):
+        codec.encode('GearCommand', {'GearIndex': 16})
+
+
+def test_bad_frames_are_classified(codec: CanCodec) -> None:
+    good = codec.encode('GearCommand', {'GearIndex': 2}, counter=3)
+    flipped = bytearray(good.data)
+    flipped[2] ^= 0x01
+    cases = [(0x7FF, good.data, 'unknown_id'), (good.frame_id, good.data[:7], 'dlc'),
+             (good.frame_id, bytes(flipped), 'crc')]
+    for frame_id, data, kind in cases:
+        with pytest.raises(FrameError) as err:
+            codec.decode(frame_id, data)
+        assert err.value.kind == kind
+
+
+def test_counter_check() -> None:
+    strict = CounterCheck(1)
+    strict.check('GearCommand', 14)
+    strict.check('GearCommand', 15)
+    strict.check('GearCommand', 0)  # wraps
+    with pytest.raises(FrameError, match='repeated'):
+        strict.check('GearCommand', 0)
+    with pytest.raises(FrameError, match='2 frames missing'):
+        strict.check('GearCommand', 3)
+    tolerant = CounterCheck(3)
+    tolerant.check('RigStateA', 1)
+    tolerant.check('RigStateA', 4)  # two lost: within tolerance
+    with pytest.raises(FrameError):
+        tolerant.check('RigStateA', 8)
+    with pytest.raises(Exception, match='counter_tolerance'):
+        CounterCheck(0)
+
+
+def test_state_frames_assemble_into_one_sample(codec: CanCodec) -> None:
+    state = RigState(axle_speed=12.5664, spring_angle=4.7351, axle_torque=-0.73,
+                     axle_angle=78.125, spring_torque=238.91, spring_speed=-3.2,
+                     handle_torque=15.59, demand=-2.0, sample_time_us=(1 << 32) + 5)
+    assembler = StateAssembler()
+    frames = encode_state(codec, state, counter=9)
+    results = [assembler.add(*codec.decode(f.frame_id, f.data)) for f in reversed(frames)]
+    assert results[:3] == [None, None, None]
+    got = results[3]
+    assert got is not None
+    assert got.axle_speed == pytest.approx(12.57, abs=0.01)
+    assert got.spring_angle == pytest.approx(4.7351, abs=2e-4)
+    assert got.spring_torque == pytest.approx(238.91, abs=0.01)
+    assert got.handle_torque == pytest.approx(15.59, abs=1e-3)
+    assert got.demand == pytest.approx(-2.0) and got.sample_time_us == 5  # wrapped at 2^32
+
+
+def test_sample_clock_wraps_late_samples_and_jumps() -> None:
+    """Stamps follow the rig's clock: +1 ms per 1000 us, across the 2^32 us wrap; an older
+    sample lands before the last; a 10 s jump (beyond the 50 ms limit) re-anchors on now.
+    drift_ppm 0 here, so the offset only ever falls."""
+    clock = SampleClock(max_step_us=50_000, drift_ppm=0.0)
+    now = 5_000_000_000
+    assert clock.stamp_ns(4_000, now) == now  # first: the receiver's time
+    assert clock.stamp_ns(5_000, now + 1_000_007) == now + 1_000_000  # arrived 7 ns later
+    wrap = SampleClock(max_step_us=50_000, drift_ppm=0.0)
+    wrap.stamp_ns((1 << 32) - 500, now)
+    assert wrap.stamp_ns(500, now + 1_000_000) == now + 1_000_000  # 1000 us across the wrap
+    assert wrap.stamp_ns((1 << 32) - 1500, now + 1_000_000) == now - 1_000_000  # late, older
+    assert wrap.stamp_ns(1_500, now + 2_000_000) == now + 2_000_000  # the late one moved nothing
+    assert wrap.stamp_ns(1_500 + 10_000_000, now + 99) == now + 99  # a jump: re-anchored
+    assert wrap.reanchors == 1
+    wrap.reset()
+    assert wrap.stamp_ns(1_501 + 10_000_000, now + 123) == now + 123
+
+
+def test_sample_clock_slews_to_the_fastest_arrival() -> None:
+    """Samples every 1 ms; the first arrives 2.5 ms late, the rest 0.2 ms late, and one in
+    the middle is stalled by 30 ms.  The offset starts at 2.5 ms and falls by at most 10% of a
+    step (0.1 ms) per sample, less the 200 ppm drift allowance (+0.2 us per step): 0.0998 ms a
+    sample, so after 23 samples it is at the floor, 0.2 ms.  The stall moves nothing.  Every
+    stamp interval is within 1 ms - 0.0998 ms and 1 ms + 0.2 us."""
+    base = 10_000_000_000
+    clock = SampleClock(max_step_us=50_000, drift_ppm=200.0, slew=0.1)
+    delays = [2_500_000] + [200_000] * 39
+    delays[30] = 30_000_000
+    stamps = [clock.stamp_ns(1000 * i, base + 1_000_000 * i + d) for i, d in enumerate(delays)]
+    assert stamps[0] == base + 2_500_000
+    assert stamps[1] == base + 1_000_000 + 2_500_000 + 200 - 100_000
+    assert stamps[24] - (base + 24_000_000) == 200_000  # 2.3 ms / 0.0998 ms = 23.05 steps
+    assert stamps[31] - (base + 31_000_000) == 200_000  # the stalled one moved nothing
+    gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    assert min(gaps) >= 1_000_000 - 99_800 and max(gaps) <= 1_000_200

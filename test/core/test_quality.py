@@ -1,0 +1,81 @@
+"""ruff over the whole package, mypy (strict outside the ROS shells), and the layering rule."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+import subprocess
+import sys
+
+from conftest import ROOT
+import pytest
+
+BIN = Path(sys.executable).parent
+PACKAGE = ROOT / 'rbla_ros'
+#: The folders that may use ROS: the node shells and the apps that start and watch them.
+ROS_LAYERS = {'nodes', 'apps'}
+#: What the pure layers import beyond the standard library, numpy, scipy and yaml, per folder:
+#: the bag format is the mcap library's, frames are packed by cantools and sent by python-can,
+#: plots are matplotlib's, and a ROS install's share directory is found by ament_index_python.
+LAYER_IMPORTS = {'bag': {'mcap'}, 'can': {'cantools', 'can'}, 'evaluation': {'matplotlib'},
+                 'params': {'ament_index_python'}}
+
+
+def layer(path: Path) -> str:
+    """The folder under rbla_ros/ that ``path`` lies in ('' for a top-level module)."""
+    parts = path.relative_to(PACKAGE).parts
+    return parts[0] if len(parts) > 1 else ''
+
+
+CORE = sorted(p for p in PACKAGE.rglob('*.py') if layer(p) not in ROS_LAYERS)
+
+
+def _run(argv: list[str]) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=600)
+
+
+def test_ruff() -> None:
+    done = _run([str(BIN / 'ruff'), 'check', 'rbla_ros', 'test', 'bench', 'setup.py'])
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_mypy_strict_core() -> None:
+    done = _run([str(BIN / 'mypy'), '--strict'] + [str(p.relative_to(ROOT)) for p in CORE])
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_mypy_package() -> None:
+    done = _run([str(BIN / 'mypy'), 'rbla_ros'])
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_layers_are_the_folders() -> None:
+    """Every module sits in a layer folder; only errors.py and graph.py are shared by all."""
+    top = {p.name for p in PACKAGE.glob('*.py')}
+    assert top == {'__init__.py', 'errors.py', 'graph.py'}, top
+
+
+@pytest.mark.parametrize('path', CORE, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_core_never_imports_ros(path: Path) -> None:
+    """Outside nodes/ and apps/: the standard library, numpy, scipy, yaml, rbla_ros and the
+    folder's own libraries (LAYER_IMPORTS), never rclpy or a message package."""
+    allowed = ({'numpy', 'scipy', 'yaml', 'rbla_ros'} | set(sys.stdlib_module_names)
+               | LAYER_IMPORTS.get(layer(path), set()))
+    for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+        names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                 [node.module or ''] if isinstance(node, ast.ImportFrom) and node.level == 0
+                 else [])
+        for name in names:
+            assert name.split('.')[0] in allowed, f'{path.relative_to(ROOT)} imports {name}'
+
+
+def test_no_layer_imports_a_node() -> None:
+    """Nothing imports a node module except its own entry point: shared code lives elsewhere."""
+    for path in PACKAGE.rglob('*.py'):
+        if path.name == 'common.py' or layer(path) == 'apps':
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            if isinstance(node, ast.ImportFrom) and (node.module or '').startswith(
+                    'rbla_ros.nodes.'):
+                assert node.module == 'rbla_ros.nodes.common', (
+                    f'{path.relative_to(ROOT)} imports {node.module}')

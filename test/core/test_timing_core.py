@@ -1,0 +1,218 @@
+"""The pure timing core: deadline schedule, staleness watchdog, turn counter, RT fallback.
+
+Every clock here is a fake one: plain integers of nanoseconds chosen in the test.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from conftest import ROOT
+import pytest
+
+from rbla_ros.can.codec import CanCodec, RigState, split_turns, StateAssembler
+from rbla_ros.can.link import CanLink
+from rbla_ros.control.policy import Mode, ModePolicy, PolicyConfig, PolicyInput, Reason
+from rbla_ros.control.realtime import request
+from rbla_ros.control.timing import DeadlineSchedule, PeriodHistogram, wait_until
+from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+
+MS = 1_000_000
+
+
+def test_schedule_on_time_runs_one_period_per_wake_up() -> None:
+    s = DeadlineSchedule(5 * MS, max_catchup=4, start_ns=0)
+    for k in range(1, 11):
+        tick = s.due(k * 5 * MS + 20_000)  # 20 us late each time: within the period
+        assert (tick.run, tick.missed, tick.skipped) == (1, 0, 0)
+    assert s.deadline_ns == 55 * MS  # on the grid, no drift from the 20 us
+    assert (s.overrun_ticks, s.missed_deadlines, s.skipped_ticks) == (0, 0, 0)
+    assert s.histogram.total == 9 and s.histogram.worst_ns == 0
+
+
+def test_schedule_late_wake_up_catches_up_then_skips() -> None:
+    """Waking 7.5 periods late: 8 periods fell due (the one waited for and 7 missed); with a
+    catch-up limit of 4, 4 run and 4 are skipped, and the next deadline is the 9th."""
+    s = DeadlineSchedule(5 * MS, max_catchup=4, start_ns=0)
+    tick = s.due(5 * MS + 37_500_000)
+    assert (tick.run, tick.missed, tick.skipped) == (4, 7, 4)
+    assert s.deadline_ns == 45 * MS
+    assert (s.overrun_ticks, s.missed_deadlines, s.skipped_ticks) == (1, 7, 4)
+
+
+def test_histogram_quantiles() -> None:
+    """99 intervals 3 us off and one 900 us off: p50 3 us, p99 3 us, max 900 us."""
+    h = PeriodHistogram()
+    for _ in range(99):
+        h.add(3_000)
+    h.add(900_000)
+    assert h.summary() == (3.0, 3.0, 900.0, 100)
+
+
+def test_wait_until_sleeps_to_the_margin_then_spins() -> None:
+    now = [0]
+    slept: list[float] = []
+
+    def clock() -> int:
+        now[0] += 10_000  # each reading advances 10 us
+        return now[0]
+
+    def sleep(seconds: float) -> None:
+        slept.append(seconds)
+        now[0] += int(seconds * 1e9)
+
+    woke = wait_until(1 * MS, spin_margin_ns=200_000, now_ns=clock, sleep=sleep)
+    assert slept == [pytest.approx((1 * MS - 10_000 - 200_000) * 1e-9)]
+    assert 1 * MS <= woke < 1 * MS + 10_000
+
+
+def test_watchdog_stale_stream() -> None:
+    """Samples every 5 ms, then none: 20 ms after the last stamp with an empty queue the
+    stream is stale (timeout 15 ms), counted once however often it is evaluated."""
+    w = StalenessWatchdog(0.015)
+    for k in range(5):
+        t = k * 5 * MS
+        assert w.evaluate(t + 300_000, t + 300_000, [Taken(t, t + 200_000)]) is Staleness.FRESH
+    last = 20 * MS
+    assert w.evaluate(last + 15 * MS, 0, []) is Staleness.FRESH  # exactly the timeout: fresh
+    assert w.evaluate(last + 20 * MS, 0, []) is Staleness.STALE_STREAM
+    assert w.evaluate(last + 35 * MS, 0, []) is Staleness.STALE_STREAM
+    assert (w.stale_streams, w.own_overruns, w.backlogs) == (1, 0, 0)
+
+
+def test_watchdog_own_overrun() -> None:
+    """The consumer sleeps for 40 ms while samples keep arriving every 5 ms: when it wakes,
+    the oldest waited 40 - 0.2 ms in its queue, more than the timeout: its own overrun, even
+    though the newest sample is fresh."""
+    w = StalenessWatchdog(0.015)
+    taken = [Taken(k * 5 * MS, k * 5 * MS + 200_000) for k in range(9)]
+    wake = 40 * MS + 300_000
+    assert w.evaluate(wake, wake, taken) is Staleness.OWN_OVERRUN
+    assert (w.stale_streams, w.own_overruns, w.backlogs) == (0, 1, 0)
+
+
+def test_watchdog_drained_backlog_is_not_a_fault() -> None:
+    """Woken 9 ms late with two samples queued, both received 0.2 ms after their stamps: each
+    waited at most 9 ms < 15 ms, so fresh, and counted as one backlog of one extra sample."""
+    w = StalenessWatchdog(0.015)
+    taken = [Taken(0, 200_000), Taken(5 * MS, 5 * MS + 200_000)]
+    assert w.evaluate(9 * MS + 200_000, 9 * MS + 200_000, taken) is Staleness.FRESH
+    assert (w.stale_streams, w.own_overruns, w.backlogs, w.backlog_samples) == (0, 0, 1, 1)
+
+
+def test_policy_idles_on_own_overrun() -> None:
+    policy = ModePolicy(PolicyConfig(spring_angle_max_rad=4.8, min_dwell_s=0.0))
+    base = {'demand': -2.0, 'spring_angle_rad': 1.0, 'axle_speed_rad_s': 12.0,
+            'sample_time_ns': 0}
+    assert policy.decide(PolicyInput(now_ns=1000, **base)).mode is Mode.BRAKE
+    late = policy.decide(PolicyInput(now_ns=2000, overrun=True, **base))
+    assert (late.mode, late.reason) == (Mode.IDLE, Reason.OVERRUN)
+
+
+@pytest.mark.parametrize('angle', [0.0, 1.0, -0.3, 2 * math.pi - 1e-6, 8388.0, 1e5, -1e5])
+def test_split_turns_round_trip(angle: float) -> None:
+    parts = split_turns(angle)
+    assert 0 <= parts['AxleTurns'] < 65536 and 0.0 <= parts['AxleTurnAngle'] < 6.5536
+    turns = parts['AxleTurns'] - 65536 if parts['AxleTurns'] >= 32768 else parts['AxleTurns']
+    assert 2 * math.pi * turns + parts['AxleTurnAngle'] == pytest.approx(angle, abs=1e-9)
+
+
+def test_axle_angle_past_the_old_range_keeps_its_frames() -> None:
+    """2 rev/s for 12 minutes is 1440 turns = 9048 rad, past the old 24-bit signal's 8388.6 rad.
+    Every sample still encodes (no 'range' drop), and the receiver's unwrapped angle follows
+    the true one to the signal's 0.1 mrad.  Then on, 100 turns a sample (a step the counter
+    still unwraps: less than half its 65536), past 70000 turns: across the counter's wrap."""
+    codec = CanCodec(ROOT / 'config' / 'rbla_rig.dbc')
+    rig, controller = (CanLink(codec, side, rx_timeout_s=1.0) for side in ('rig', 'controller'))
+    assembler = StateAssembler()
+    slow = [i * 0.5 for i in range(18200)]
+    fast = [slow[-1] + i * 200 * math.pi + 0.25 for i in range(1, 700)]
+    assert fast[-1] > 70000 * 2 * math.pi
+    for angle in slow + fast:
+        state = RigState(12.56, 1.0, 0.1, angle, 1.0, 0.1, 0.0, 0.0, 0)
+        frames = rig.encode_state(state)
+        assert len(frames) == 4
+        got = None
+        for f in frames:
+            received = controller.receive(f.frame_id, f.data, 0.0)
+            assert received is not None
+            got = assembler.add(received.name, received.values) or got
+        assert got is not None and got.axle_angle == pytest.approx(angle, abs=1.5e-4)
+    assert rig.counts['range'] == 0 and controller.dropped == 0
+
+
+def test_realtime_request_reports_what_it_got() -> None:
+    """Asking for nothing gets nothing and refuses nothing; an impossible CPU is refused and
+    named, and the process keeps its CPUs."""
+    grant = request(0, lock_memory=False, whole_process=False)
+    assert (grant.priority, grant.memory_locked, grant.refused) == (0, False, ())
+    bad = request(0, cpus=[4096], lock_memory=False, whole_process=False)
+    assert bad.refused and 'cpu affinity [4096]' in bad.refused[0]
+    assert bad.cpus == grant.cpus
+
+
+def test_dbc_bus_load_is_within_30_percent_at_500_kbit() -> None:
+    """Worst-case bit count of a classical base frame with n data bytes: 34 + 8n bits are
+    stuffed (SOF, ID, RTR, IDE, r0, DLC, data, CRC), at worst one stuff bit per 4 after the
+    first, plus 13 unstuffed (CRC and ACK delimiters, ACK, EOF, 3 bits of interframe space):
+    135 bits for 8 bytes, 75 for 2.  With each frame at its GenMsgCycleTime (GearCommand and
+    GearStatus at their 10 ms cycle; the on-change sends are rare) the DBC's load at
+    500 kbit/s is 800 x 135 + 200 x 135 + 20 x 75 = 136.5 kbit/s, 27.3%."""
+    codec = CanCodec(ROOT / 'config' / 'rbla_rig.dbc')
+
+    def bits(n_bytes: int) -> int:
+        stuffed = 34 + 8 * n_bytes
+        return stuffed + (stuffed - 1) // 4 + 13
+
+    assert (bits(8), bits(2)) == (135, 75)
+    load = sum(bits(m.length) / codec.cycle_time_s(m.name) for m in codec.db.messages)
+    assert load == pytest.approx(800 * 135 + 200 * 135 + 20 * 75)
+    assert load / 500_000 <= 0.30
+
+
+@pytest.mark.parametrize('lost', ['state', 'demand'])
+def test_stamp_pairing_in_either_order_and_a_loss_costs_one_step(lost: str) -> None:
+    """Steps 1..6 at 10 ms; one half of step 3 is lost, and samples and demands arrive in
+    alternating orders.  Every other step pairs with its own demand (the value is the step
+    number); step 3's other half is dropped once step 4 completes, and counted."""
+    from rbla_ros.control.lockstep import StampPairer
+
+    pairer: StampPairer[str] = StampPairer(capacity=8)
+    done = []
+    for k in range(1, 7):
+        stamp = k * 10 * MS
+        halves = [('state', f's{k}'), ('demand', float(k))]
+        if k == 3:
+            halves = [h for h in halves if h[0] != lost]
+        elif k % 2:
+            halves.reverse()
+        for kind, value in halves:
+            got = (pairer.add_state(stamp, str(value)) if kind == 'state'
+                   else pairer.add_demand(stamp, float(value)))
+            done += [(p.stamp_ns // (10 * MS), p.state, p.demand) for p in got]
+    assert done == [(k, f's{k}', float(k)) for k in (1, 2, 4, 5, 6)]
+    assert (pairer.unpaired, pairer.pending, pairer.overflow) == (1, 0, 0)
+
+
+def test_stamp_pairing_is_bounded() -> None:
+    from rbla_ros.control.lockstep import StampPairer
+
+    pairer: StampPairer[int] = StampPairer(capacity=4)
+    for k in range(10):
+        assert pairer.add_state(k, k) == []
+    assert (pairer.pending, pairer.overflow) == (4, 6)
+    assert [p.state for p in pairer.add_demand(9, 0.5)] == [9]
+    assert pairer.pending == 0 and pairer.unpaired == 3
+
+
+def test_host_steal_reads_proc_stat() -> None:
+    """The steal field of /proc/stat's first line (the 8th number), in ns: 0 or more, and
+    never less on a second read."""
+    from rbla_ros.control.realtime import host_steal_ns
+
+    fields = open('/proc/stat', encoding='ascii').readline().split()
+    ticks = int(fields[8])
+    first = host_steal_ns()
+    assert first >= ticks * 1_000_000_000 // os.sysconf('SC_CLK_TCK') >= 0
+    assert host_steal_ns() >= first

@@ -1,0 +1,219 @@
+"""can_bridge over a real python-can bus between processes, in a network namespace of its own.
+
+ROS-ON-PIP.md: CAN between processes only through a namespace the test makes.  Each test runs
+test/nodes/can_scenarios.py inside ``unshare -n`` with loopback multicast set up, and asserts on
+the JSON it writes.  Where namespaces cannot be made, the tests skip and say why.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+from conftest import ROOT
+import pytest
+
+from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
+
+
+def scenario(name: str, tmp_path: Path, timeout_s: float = 120) -> dict[str, object]:
+    reason = netns_unavailable()
+    if reason:
+        pytest.skip(reason)
+    out = tmp_path / f'{name}.json'
+    script = ROOT / 'test' / 'nodes' / 'can_scenarios.py'
+    command = netns_command([sys.executable, str(script), name, str(out)])
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', **{NETNS_MARK: '1'})
+    done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s, env=env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return json.loads(out.read_text(encoding='utf-8'))  # type: ignore[no-any-return]
+
+
+@pytest.fixture(scope='module')
+def listener_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """One rig-side bridge run, heard by an independent listener (two tests read it)."""
+    return scenario('listener', tmp_path_factory.mktemp('listener'))
+
+
+def test_independent_listener_decodes_the_bridge_frames(
+        listener_run: dict[str, object]) -> None:
+    """A plain python-can receiver with cantools and the project's DBC sees what was published:
+    every state sample (A to D, one counter), the demand, and the engaged gear."""
+    result = listener_run
+    got = result['got']
+    assert isinstance(got, dict)
+    sent = result['sent']
+    assert isinstance(sent, list)
+    a, b, c, d = (got.get(n, []) for n in ('RigStateA', 'RigStateB', 'RigStateC', 'RigStateD'))
+    assert len(a) == len(b) == len(c) == len(d) == len(sent), result['log']
+    for i, row in enumerate(sent):
+        axle, spring, speed, spring_speed, torque, spring_torque, handle = row
+        assert abs(a[i]['AxleSpeed'] - speed) <= 0.01
+        assert abs(a[i]['SpringAngle'] - spring) <= 2e-4
+        assert abs(a[i]['AxleTorque'] - torque) <= 1e-3
+        # The DBC: absolute angle = 2 pi AxleTurns + AxleTurnAngle, the angle at 0.1 mrad.
+        assert abs(2 * math.pi * b[i]['AxleTurns'] + b[i]['AxleTurnAngle'] - axle) <= 1e-4
+        assert abs(b[i]['SpringTorque'] - spring_torque) <= 0.01
+        assert abs(c[i]['SpringSpeed'] - spring_speed) <= 1e-3
+        assert abs(c[i]['HandleTorque'] - handle) <= 1e-3
+        assert d[i]['Demand'] == pytest.approx(-1.5)
+        assert d[i]['SampleTimeUs'] == (100 * 1_000_000 + i * 1000) % (1 << 32)
+        assert a[i]['RigStateA_Counter'] == d[i]['RigStateD_Counter'] == i % 16
+    assert {s['EngagedGear'] for s in got.get('GearStatus', [])} == {2.0}
+    # Heartbeats every 50 ms, Alive counting up by one; State stays 'starting' (0): no
+    # controller is on this bus, so no gear command ever arrived.
+    beats = got.get('RigHeartbeat', [])
+    assert len(beats) >= 10
+    alive = [int(b['RigHeartbeat_Alive']) for b in beats]
+    assert all((b - a) % 256 == 1 for a, b in zip(alive, alive[1:], strict=False)), alive
+    assert {b['RigHeartbeat_State'] for b in beats} == {0.0}
+
+
+def test_raw_log_is_the_bus_traffic_in_candump_format(listener_run: dict[str, object]) -> None:
+    """The bridge's raw_log (candump .log through python-can's Logger), read back with
+    python-can's LogReader, holds exactly the frames the independent listener heard, in order,
+    each once (udp_multicast loops a sender's frames back; they are not logged again)."""
+    result = listener_run
+    assert result['exit_code'] == 0, result['log']
+    frames, logged = result['frames'], result['logged']
+    assert isinstance(frames, list) and len(frames) > 200
+    assert logged == frames
+    head = result['raw_log_head']
+    assert isinstance(head, list)
+    # candump -l: "(seconds.micro) interface ID#DATA", and T for a transmitted frame.
+    assert head[0].startswith('(') and ' 701#' in head[0] and head[0].endswith(' T'), head
+
+
+def test_bad_frames_are_dropped_counted_and_never_published(tmp_path: Path) -> None:
+    """A bad CRC, a repeated counter, a wrong DLC, an unknown ID and an error frame: each is
+    counted on /diagnostics, and no joint_states carries their values (111.11, 222.22)."""
+    result = scenario('bad_frames', tmp_path)
+    speeds = result['speeds']
+    diag = result['diag']
+    assert isinstance(speeds, list) and isinstance(diag, dict)
+    assert not any(abs(s - 111.11) < 0.01 or abs(s - 222.22) < 0.01 for s in speeds)
+    assert speeds[:5] == pytest.approx([1.0, 2.0, 3.0, 4.0, 5.0], abs=0.01), result['log']
+    assert speeds[-1] == pytest.approx(23.0, abs=0.01)  # the valid ones after them do arrive
+    for kind in ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame'):
+        assert int(diag[kind]) >= 1, (kind, diag)
+
+
+def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> None:
+    """Plant and controller in two ROS domains joined only by the bus, the emulated rig putting
+    its frames on the bus itself; one attempt each, at the default 15 ms staleness limit.
+
+    Over CAN the run gives the direct run's results: no stale trip of either cause in either
+    run, the same gear sequence with each change within 20 ms, the energy figures within 0.5%
+    (the signals are quantized: 0.01 rad/s, 0.2 mrad, 1 mN·m), and Fig. 10's line with the
+    drag as its offset (0.73 ± 0.02 N·m, §6) and Eq. (5)'s slope within 1%.  Killing the rig
+    mid-brake stops joint_states at once (the bridge publishes only what it receives); the
+    controller calls it one more stale stream, not its own overrun, and sends the derailleur to
+    idle (counts read 0.1 s before the kill and after it).
+    """
+    result = scenario('hil', tmp_path, timeout_s=300)
+    direct, can = result['direct'], result['can']
+    assert isinstance(direct, dict) and isinstance(can, dict)
+    for run in (direct, can):
+        control = run['nodes']['mode_controller']
+        assert (control['stale_streams'], control['own_overruns']) == ('0', '0'), run['nodes']
+        assert run['offset_nm'] == pytest.approx(0.73, abs=0.02), run
+        assert run['slope_nm_per_rad'] == pytest.approx(run['predicted_slope'], rel=0.01), run
+    # The decisions from the first brake command on (the start-up idle is not a decision), each
+    # timed from what causes it.  Brake and launch follow the operator's demand: from the first
+    # brake command (each run's own stamps start at a slightly different point, by the first
+    # sample's latency, so the first demand is the anchor).  Idle follows the spring filling or
+    # emptying: from the engagement of the gear it ends.  The shift takes half an axle turn of
+    # chain travel from wherever the axle is when the command lands, so a command a millisecond
+    # later can engage a tenth of a second later (README: "Same decisions over CAN").
+    def decisions(fig: dict[str, list[list[float]]]) -> list[tuple[float, int]]:
+        command = next(t for t, g in fig['gears'] if g == 0)
+        out = []
+        for t, g in fig['gears']:
+            if t < command:
+                continue
+            if g == 1:
+                engaged = [te for te, ge in fig['engaged'] if ge != 1 and te <= t]
+                assert engaged, fig
+                t -= engaged[-1]
+            else:
+                t -= command
+            out.append((t, int(g)))
+        return out
+
+    d_direct, d_can = decisions(direct), decisions(can)  # type: ignore[arg-type]
+    assert [g for _, g in d_can] == [g for _, g in d_direct], (d_direct, d_can, can['nodes'])
+    for (t_d, _), (t_c, _) in zip(d_direct[1:], d_can[1:], strict=True):
+        assert abs(t_c - t_d) <= 0.02, (d_direct, d_can)
+    for key in ('stored_j', 'released_j', 'kinetic_gain_j', 'operator_work_j'):
+        assert can[key] == pytest.approx(direct[key], rel=0.005), key
+    killed = result['killed']
+    assert isinstance(killed, dict)
+    assert killed['last_stamp_after_kill_s'] <= 0.05, killed
+    assert [g for _, g in killed['gears_after_kill']][-1:] == [1], killed
+    # What the kill did: one stale stream more (the rig is gone), no overrun of the controller.
+    assert killed['stale_streams'] - killed['stale_streams_before_kill'] == 1, killed
+    assert killed['own_overruns'] - killed['own_overruns_before_kill'] == 0, killed
+
+
+def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -> None:
+    """A SocketCAN channel that does not exist: the bridge stays up, reports ERROR with the
+    reason and keeps retrying.  A bus that fails mid-run (the namespace's loopback taken down for
+    1 s while samples flow): nothing is published while it is down, the bridge reopens the bus
+    within the backoff (0.05 s doubling to 0.4 s) once it is back, and samples flow again."""
+    result = scenario('reconnect', tmp_path)
+    assert result['alive'] == [True, True] and result['codes'] == [0, 0], result['log']
+    diag = result['diag']
+    assert isinstance(diag, dict)
+    nosuch = diag['can_bridge_nosuch']
+    assert all(level == 2 and 'cannot open' in text and 'nosuch0' in text
+               for _, level, text, _ in nosuch[2:])
+    assert int(nosuch[-1][3]['connect_failures']) >= 5  # retried, with backoff
+    assert int(nosuch[-1][3]['published']) == 0
+    down, up = result['down_at'], result['up_at']
+    assert isinstance(down, float) and isinstance(up, float)
+    stamps = result['stamps']
+    assert isinstance(stamps, list)
+    assert not [t for t in stamps if down + 0.05 < t < up]  # nothing while the bus is down
+    after = [t - up for t in stamps if t > up]
+    assert after and after[0] < 1.0 and len(after) > 100, after[:3]
+    udp = diag['can_bridge_udp']
+    assert any(level == 2 for t, level, _, _ in udp if down < t < up)
+    last = udp[-1][3]
+    assert int(last['reconnects']) >= 1 and udp[-1][1] == 0, udp[-1]
+
+
+def _vcan_reason() -> str | None:
+    if not Path('/sys/class/net/vcan0').exists():
+        return ('no vcan0 here (create it with: modprobe vcan; ip link add dev vcan0 type vcan; '
+                'ip link set up vcan0)')
+    try:
+        import can
+
+        can.Bus(interface='socketcan', channel='vcan0').shutdown()
+    except Exception as err:  # noqa: BLE001 (any reason the socket cannot be opened is the skip)
+        return f'vcan0 exists but cannot be opened: {err}'
+    return None
+
+
+def test_socketcan_vcan0_round_trip() -> None:
+    """On a rig PC with vcan0: a frame the codec builds goes through the kernel and back."""
+    reason = _vcan_reason()
+    if reason:
+        pytest.skip(reason)
+    import can
+
+    from rbla_ros.can.codec import CanCodec
+
+    codec = CanCodec(ROOT / 'config' / 'rbla_rig.dbc')
+    frame = codec.encode('GearCommand', {'GearIndex': 2}, counter=7)
+    with can.Bus(interface='socketcan', channel='vcan0', receive_own_messages=True) as bus:
+        bus.set_filters([{'can_id': frame.frame_id, 'can_mask': 0x7FF, 'extended': False}])
+        bus.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,
+                             is_extended_id=False))
+        got = bus.recv(timeout=1.0)
+    assert got is not None
+    assert codec.decode(got.arbitration_id, bytes(got.data))[1]['GearIndex'] == 2
