@@ -29,7 +29,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from rbla_ros.apps.processes import node_command, NodeProcess
-from rbla_ros.nodes.common import STATE_QOS, STEP_DEMAND, step_demand
+from rbla_ros.graph import STEP_DEMAND
+from rbla_ros.nodes.common import STATE_QOS, step_demand
 
 
 def measure(peer: list[str], seconds: float, log: Path) -> tuple[np.ndarray, int]:

@@ -26,7 +26,7 @@ def core(steps: int) -> float:
     model.spring_angle_rad = 4.5
     t0 = time.perf_counter()
     for _ in range(steps):
-        model.step(1e-3, Drive.TORQUE, HANDLE_NM)
+        model.advance(1e-3, Drive.TORQUE, HANDLE_NM)
     return time.perf_counter() - t0
 
 

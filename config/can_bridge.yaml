@@ -1,7 +1,7 @@
 # can_bridge: every parameter at its default (rbla_ros/params/specs.py has the table).
 #   controller PC:  can_bridge --ros-args --params-file config/can_bridge.yaml
 #   rig side:       can_bridge --ros-args --params-file config/can_bridge.yaml -p side:=rig
-#   real adapter:   ... -p channel:=can0   (set the bitrate with ip link; README "CAN bridge")
+#   real adapter:   ... -p channel:=can0   (set the bitrate with ip link; docs/can.md)
 can_bridge:
   ros__parameters:
     interface: socketcan          # socketcan | virtual | udp_multicast | any python-can interface

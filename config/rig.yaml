@@ -1,5 +1,5 @@
 # Benchtop RBLA rig of the paper's §6, as run by `plant_emulator` and `mode_controller`.
-# Every value is the paper's prototype value or a documented estimate (see README, "Rig model").
+# Every value is the paper's prototype value or a documented estimate (see docs/paper-notes.md, "Rig model").
 # test/core/test_config.py checks that these equal the defaults declared in rbla_ros/params/specs.py.
 /**:
   ros__parameters:

@@ -1,6 +1,7 @@
 # The paper's §5 sedan: an 1150 kg car with the Table 1 RBLA design, driving the EPA city cycle.
 # Table 1 "Sedan": R_A 2.23, R_BL 2.04, R_BB 3.35, R_s 0.34, theta_smax 18.8 rad, N_a 53,
-# d_s 17.4 mm, D_s 202 mm.  Run both nodes with this file; see README "The sedan on the UDDS".
+# d_s 17.4 mm, D_s 202 mm (rbla_ros/model/sedan.py; test_config checks this file against it).
+# Run both nodes with this file; see docs/demos.md.
 /**:
   ros__parameters:
     model: sedan

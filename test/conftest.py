@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 import sys
 import time
+from typing import NoReturn
 
 import pytest
 
@@ -21,6 +22,21 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 os.environ['PYTHONPATH'] = os.pathsep.join(
     [str(ROOT)] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p])
 sys.path.insert(0, str(ROOT))
+
+
+#: Under ``CI=true`` a bus-level CAN test that cannot run fails the run instead of skipping,
+#: unless this variable names its kind (comma-separated: ``netns``, ``vcan0``).  A green CI run
+#: then never hides CAN tests that did not run.
+ALLOW_CAN_SKIP = 'RBLA_ALLOW_CAN_SKIP'
+
+
+def skip_bus_test(kind: str, reason: str) -> NoReturn:
+    """Skip a bus-level CAN test of ``kind`` for ``reason``; under CI=true, fail unless allowed."""
+    allowed = {k.strip() for k in os.environ.get(ALLOW_CAN_SKIP, '').split(',') if k.strip()}
+    if os.environ.get('CI') == 'true' and kind not in allowed:
+        pytest.fail(f'{reason}; under CI=true a bus-level CAN test may not skip '
+                    f'(set {ALLOW_CAN_SKIP}={kind} to allow it)')
+    pytest.skip(reason)
 
 
 @pytest.fixture()

@@ -241,7 +241,8 @@ def print_health(run: SpringRun) -> None:
           f'(max {plant.get("period_error_max_us", "?")}); host steal '
           f'{plant.get("host_steal_ms", "?")} ms')
     print(f'  stale trips:    {control.get("stale_streams", "?")} stale stream (plant or bus '
-          f'late), {control.get("own_overruns", "?")} own overrun (controller late); '
+          f'late), {control.get("own_overruns", "?")} own overrun (controller late), '
+          f'{control.get("host_stalls", "?")} host stall (hypervisor); '
           f'{control.get("drained_backlogs", "?")} drained backlogs')
     for name, values in sorted(nodes.items()):
         if 'scheduling' in values:

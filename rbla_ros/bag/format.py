@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import io
 from pathlib import Path
 import re
+import struct
 from typing import Any
 
 from mcap.exceptions import McapError
@@ -33,6 +34,7 @@ from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 import yaml
+import zstandard
 
 from rbla_ros.errors import BagError
 
@@ -55,6 +57,14 @@ LIVELINESS = {0: 'system_default', 1: 'automatic', 2: 'manual_by_node', 3: 'manu
               4: 'unknown', 5: 'best_available'}
 #: RMW_DURATION_INFINITE, as rosbag2 writes it: {sec: 9223372036, nsec: 854775807}.
 INFINITE_NS = 2**63 - 1
+
+
+#: What reading a damaged or truncated MCAP file raises: the mcap library's own errors, short or
+#: garbled records (EOFError, struct.error, ValueError, KeyError, IndexError), a corrupt
+#: zstd chunk, and a length field so wrong that its allocation fails.
+DAMAGE: tuple[type[BaseException], ...] = (McapError, ValueError, EOFError, OSError,
+                                           MemoryError, KeyError, IndexError, struct.error,
+                                           zstandard.ZstdError)
 
 
 # -- QoS ----------------------------------------------------------------------------------------
@@ -456,6 +466,25 @@ class BagWriter:
         write_metadata_file(self.directory, metadata)
         return metadata
 
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 trace: object) -> None:
+        """Close the bag, also when the block raised, so that what was written stays readable.
+
+        If the block raised, a failure to close is not raised over it: the file is let go.
+        """
+        if self._writer is None and self.broken is None:
+            return  # closed already
+        if error is None:
+            self.close()
+            return
+        try:
+            self.close()
+        except BagError:
+            pass  # the block's own error is the one to report
+
     def abandon(self) -> None:
         """After a write error: let go of the file without writing anything more."""
         if self._stream is not None:
@@ -567,13 +596,9 @@ def _records(file: Path, result: ReadResult) -> Iterator[Any]:
                 elif isinstance(record, Footer):
                     return
                 yield record
-        except (McapError, ValueError, EOFError, OSError, BagError, MemoryError) as err:
+        except DAMAGE + (BagError,) as err:
             offset = stream.tell()
             result.error = BagError(f'{file}: damaged or truncated near byte {offset} '
-                                    f'({type(err).__name__}: {err}); the messages before it '
-                                    f'were read')
-        except Exception as err:  # noqa: BLE001 (zstandard.ZstdError, struct.error: damage)
-            result.error = BagError(f'{file}: damaged near byte {stream.tell()} '
                                     f'({type(err).__name__}: {err}); the messages before it '
                                     f'were read')
         else:
@@ -602,7 +627,7 @@ def bag_topics(path: Path) -> dict[str, BagTopic]:
     try:
         with open(file, 'rb') as stream:
             summary = make_reader(stream).get_summary()
-    except Exception:  # noqa: BLE001 (a damaged file has no usable summary: scan it)
+    except DAMAGE:  # a damaged file has no usable summary: scan it
         summary = None
     if summary is not None:
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
@@ -651,24 +676,23 @@ def recover(source: Path, output: Path | None = None) -> Recovery:
         raise BagError(f'{source}: no such bag')
     stem = source.name[:-5] if source.suffix == '.mcap' else source.name
     output = Path(output) if output is not None else source.with_name(f'{stem}_recovered')
-    writer = BagWriter(output, library='rbla_ros recover (python mcap)')
     indexes: dict[str, int] = {}
     errors: list[str] = []
     count = 0
-    for file in files:
-        result = ReadResult()
-        for message in read_bag(file, result):
-            index = indexes.get(message.topic)
-            if index is None:
-                topic = next(t for t in result.topics.values() if t.name == message.topic)
-                index = writer.add_topic(topic.name, topic.type, topic.definition, topic.qos,
-                                         topic.type_hash)
-                indexes[message.topic] = index
-            writer.write(index, message.data, message.log_time_ns, message.publish_time_ns)
-            count += 1
-        if result.error is not None:
-            errors.append(str(result.error))
-    writer.close()
+    with BagWriter(output, library='rbla_ros recover (python mcap)') as writer:
+        for file in files:
+            result = ReadResult()
+            for message in read_bag(file, result):
+                index = indexes.get(message.topic)
+                if index is None:
+                    topic = next(t for t in result.topics.values() if t.name == message.topic)
+                    index = writer.add_topic(topic.name, topic.type, topic.definition,
+                                             topic.qos, topic.type_hash)
+                    indexes[message.topic] = index
+                writer.write(index, message.data, message.log_time_ns, message.publish_time_ns)
+                count += 1
+            if result.error is not None:
+                errors.append(str(result.error))
     return Recovery(output, count, len(files), errors)
 
 

@@ -8,8 +8,9 @@ and the data ID, the low nibble of byte 1 the sequence counter, and the data ID 
 the frame's DataIDList at that counter, ``(E2EDataIdBase + counter) mod 256`` with
 ``E2EDataIdBase`` a DBC attribute of the frame.
 
-Work in progress for issue 5 (branch wip/issue-5-can): the codec and its checks; the
-``can_bridge`` node is not written yet.
+The four RigState frames (A-D) make one sample and share one counter; GearCommand, GearStatus
+and the two heartbeats are the rest.  :class:`~rbla_ros.can.link.CanLink` supervises a link
+on top of this (timeouts, echo, heartbeats); ``can_bridge`` and the plant's CAN port use it.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
 from cantools.database.can import Message
 from cantools.database.errors import EncodeError, UnsupportedDatabaseFormatError
 
-from rbla_ros.errors import FrameError, RblaError
+from rbla_ros.errors import ConfigError, FrameError
 
 #: The frames that make up one rig-state sample; they carry the same counter.
 STATE_FRAMES = ('RigStateA', 'RigStateB', 'RigStateC', 'RigStateD')
@@ -55,10 +56,11 @@ class CanCodec:
     def __init__(self, dbc_path: str | Path) -> None:
         try:
             db = cantools.database.load_file(str(dbc_path), strict=True)
-        except (OSError, UnsupportedDatabaseFormatError) as err:
-            raise RblaError(f'dbc_file: cannot load {dbc_path}: {err}') from err
+        except (OSError, UnsupportedDatabaseFormatError, ValueError) as err:
+            # ValueError: a file whose extension names no database format cantools reads.
+            raise ConfigError('dbc_file', f'cannot load {dbc_path}: {err}') from err
         if not isinstance(db, cantools.database.can.Database):
-            raise RblaError(f'dbc_file: {dbc_path} is not a CAN database')
+            raise ConfigError('dbc_file', f'{dbc_path} is not a CAN database')
         self.db = db
         self.by_name: dict[str, Message] = {m.name: m for m in self.db.messages}
         self.by_id: dict[int, Message] = {m.frame_id: m for m in self.db.messages}
@@ -68,7 +70,7 @@ class CanCodec:
             if {f'{message.name}_CRC', f'{message.name}_Counter'} <= signals:
                 attribute = message.dbc.attributes.get('E2EDataIdBase') if message.dbc else None
                 if attribute is None:
-                    raise RblaError(f'dbc_file: {message.name} has a CRC but no E2EDataIdBase')
+                    raise ConfigError('dbc_file', f'{message.name} has a CRC but no E2EDataIdBase')
                 base = int(attribute.value)
                 self.data_ids[message.name] = [(base + i) % 256 for i in range(COUNTER_MODULO)]
 
@@ -144,7 +146,8 @@ class CounterCheck:
 
     def __init__(self, max_delta: int = 1) -> None:
         if not 1 <= max_delta < COUNTER_MODULO:
-            raise RblaError(f'counter_tolerance: {max_delta} is not in 1..{COUNTER_MODULO - 1}')
+            raise ConfigError('counter_tolerance',
+                              f'{max_delta} is not in 1..{COUNTER_MODULO - 1}')
         self.max_delta = max_delta
         self._last: dict[str, int] = {}
 

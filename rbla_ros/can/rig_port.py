@@ -10,7 +10,6 @@ A bus that fails is closed and reopened once a second, and the plant keeps runni
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, Protocol
 
 import can
@@ -18,9 +17,9 @@ import can
 from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState
 from rbla_ros.can.link import CanLink
-from rbla_ros.errors import ConfigError, RblaError
+from rbla_ros.errors import ConfigError
 from rbla_ros.params.paths import config_file
-from rbla_ros.params.specs import ParamValue
+from rbla_ros.params.settings import CanPortSettings
 
 #: Most frames taken from the bus per tick.
 POLL_LIMIT = 32
@@ -67,24 +66,19 @@ class RigCanPort:
         self.error = ''
 
     @classmethod
-    def from_values(cls, values: Mapping[str, ParamValue]) -> RigCanPort:
+    def from_settings(cls, s: CanPortSettings) -> RigCanPort:
         """The port the plant's ``can_*`` and ``dbc_file`` parameters describe.
 
         Raises:
             ConfigError: naming ``dbc_file`` for a DBC that cannot be loaded.
 
         """
-        dbc = str(values['dbc_file']) or str(config_file('rbla_rig.dbc'))
-        try:
-            codec = CanCodec(dbc)
-        except RblaError as err:
-            raise ConfigError('dbc_file', str(err).split(': ', 1)[-1]) from err
-        bus_args: dict[str, Any] = {'interface': str(values['can_interface']),
-                                    'channel': str(values['can_channel'])}
-        if int(values['can_bitrate']):  # type: ignore[arg-type]
-            bus_args['bitrate'] = int(values['can_bitrate'])  # type: ignore[arg-type]
-        return cls(codec, bus_args,
-                   rx_timeout_s=float(values['can_rx_timeout_s']))  # type: ignore[arg-type]
+        dbc = s.dbc_file or str(config_file('rbla_rig.dbc'))
+        codec = CanCodec(dbc)  # a ConfigError names dbc_file
+        bus_args: dict[str, Any] = {'interface': s.can_interface, 'channel': s.can_channel}
+        if s.can_bitrate:
+            bus_args['bitrate'] = s.can_bitrate
+        return cls(codec, bus_args, rx_timeout_s=s.can_rx_timeout_s)
 
     # -- the bus ------------------------------------------------------------------------------
 

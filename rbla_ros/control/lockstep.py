@@ -82,3 +82,57 @@ class StampPairer(Generic[S]):
                 del side[s]
             self.unpaired += len(stale)
         return [pair]
+
+
+class StepSender:
+    """The plant's side of the lock-step hand-shake: one state out, one answer back.
+
+    The plant sends a step (state, demand, clock) and waits for the controller's answer
+    stamped like it.  This class decides, from what arrives and from the time, when to send:
+
+    * ``start``: the first step, once the controller has announced itself (READY) and the
+      plant's writers are matched to it (an earlier send could be lost to a reader DDS has
+      not matched yet);
+    * ``resend``: the pending step again, when no answer came within ``timeout_ns``, or when a
+      READY arrives while a step is pending (the controller restarted, or missed it);
+    * an answer whose stamp is not the pending step's is stray: counted, never acted on.
+    """
+
+    def __init__(self, timeout_ns: int) -> None:
+        self.timeout_ns = timeout_ns
+        self.pending_ns: int | None = None
+        self.ready_seen = False
+        self.sent_at_ns = 0
+        self.timeouts = 0
+        self.stray_answers = 0
+        self.ready_resends = 0
+
+    def sent(self, stamp_ns: int, now_ns: int) -> None:
+        """A step stamped ``stamp_ns`` went out at ``now_ns`` (monotonic)."""
+        self.pending_ns = stamp_ns
+        self.sent_at_ns = now_ns
+
+    def on_ready(self, *, matched: bool) -> bool:
+        """The controller announced itself; True if the pending step must be sent again."""
+        self.ready_seen = True
+        if self.pending_ns is not None and matched:
+            self.ready_resends += 1
+            return True
+        return False
+
+    def on_answer(self, stamp_ns: int) -> bool:
+        """An answer stamped ``stamp_ns``; True if it answers the pending step (now done)."""
+        if stamp_ns != self.pending_ns:
+            self.stray_answers += 1
+            return False
+        self.pending_ns = None
+        return True
+
+    def poll(self, now_ns: int, *, matched: bool, finished: bool) -> str | None:
+        """What the watch timer must do now: 'start', 'resend' or nothing (None)."""
+        if self.pending_ns is None:
+            return 'start' if self.ready_seen and matched and not finished else None
+        if now_ns - self.sent_at_ns > self.timeout_ns:
+            self.timeouts += 1
+            return 'resend'
+        return None

@@ -130,3 +130,68 @@ def wait_until(deadline_ns: int, *, spin_margin_ns: int,
     while now < deadline_ns:
         now = now_ns()
     return now
+
+class StampAnchor:
+    """Keeps sample stamps on the wall clock while the steps follow monotonic deadlines.
+
+    Each call reads the offset between the two clocks back to back, so a late wake-up, which
+    shifts neither, is not mistaken for drift; a wall clock stepped or slewed by more than
+    ``slack_ns`` moves the stamps with it (``reanchors`` counts how often).
+    """
+
+    def __init__(self, *, slack_ns: int, wall_ns: Callable[[], int] = time.time_ns,
+                 monotonic_ns: Callable[[], int] = time.monotonic_ns) -> None:
+        self.slack_ns = slack_ns
+        self._wall_ns = wall_ns
+        self._monotonic_ns = monotonic_ns
+        self._offset_ns: int | None = None
+        self.reanchors = 0
+
+    def correction_ns(self) -> int:
+        """How far to move the stamps' origin now [ns] (0 unless the wall clock moved)."""
+        offset = self._wall_ns() - self._monotonic_ns()
+        if self._offset_ns is None:
+            self._offset_ns = offset
+            return 0
+        moved = offset - self._offset_ns
+        if abs(moved) <= self.slack_ns:
+            return 0
+        self._offset_ns = offset
+        self.reanchors += 1
+        return moved
+
+
+class FollowClock:
+    """Steps that follow a clock someone else advances (``timing: follow``, on /clock).
+
+    ``due(now_ns, steps_done)`` says how many steps of ``dt_ns`` fell due since the origin; more
+    than ``max_catchup`` at once are skipped (the origin moves forward by them), so a clock
+    that jumps does not make the plant run minutes of model time in one callback.
+    """
+
+    def __init__(self, dt_ns: int, *, max_catchup: int) -> None:
+        self.dt_ns = dt_ns
+        self.max_catchup = max_catchup
+        self.origin_ns: int | None = None
+        self.overrun_ticks = 0
+        self.skipped_steps = 0
+
+    def hold(self, now_ns: int, steps_done: int) -> None:
+        """Keep the origin at ``now_ns`` for ``steps_done`` (while the plant waits to start)."""
+        self.origin_ns = now_ns - steps_done * self.dt_ns
+
+    def due(self, now_ns: int, steps_done: int) -> int:
+        """Steps to run now (0 if none fell due)."""
+        if self.origin_ns is None:
+            self.hold(now_ns, steps_done)
+        assert self.origin_ns is not None
+        due = (now_ns - self.origin_ns) // self.dt_ns - steps_done
+        if due <= 0:
+            return 0
+        if due > 1:
+            self.overrun_ticks += 1
+        if due > self.max_catchup:
+            self.skipped_steps += due - self.max_catchup
+            self.origin_ns += (due - self.max_catchup) * self.dt_ns
+            due = self.max_catchup
+        return due

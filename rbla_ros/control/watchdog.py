@@ -8,10 +8,15 @@ it) and its reception time (when the transport delivered it to this process).  T
   now had arrived while it was still fresh: the stamps stopped, so the plant or the bus is late.
 * ``OWN_OVERRUN``: a sample waited in this consumer's queue for longer than the timeout before
   it was taken: the data were there, the consumer was late.
+* ``HOST_STALL``: a stale stream that the hypervisor explains.  On a virtual machine the host
+  can deschedule a virtual CPU whatever the guest's priorities; the guest sees that time as
+  *steal*.  If the machine's steal counter rose over the silence by enough to bring the
+  silence within the timeout, neither the plant, the bus nor the consumer was late: the
+  machine was.
 * ``FRESH``: neither.  A wake-up that took more than one queued sample without overrunning is a
   *drained backlog*; it is counted, and the newest sample is the one acted on.
 
-Both faults mean idle.  Each is counted once per episode: the count rises when the verdict
+All three faults mean idle.  Each is counted once per episode: the count rises when the verdict
 enters that fault, not on every evaluation while it lasts.
 """
 
@@ -30,6 +35,7 @@ class Staleness(enum.Enum):
     FRESH = 'fresh'
     STALE_STREAM = 'stale stream (plant or bus late)'
     OWN_OVERRUN = 'own overrun (samples queued, consumer late)'
+    HOST_STALL = 'host stall (stale while the hypervisor took the CPU)'
 
 
 @dataclass(frozen=True)
@@ -58,6 +64,8 @@ class StalenessWatchdog:
         self.verdict = Staleness.FRESH
         self.stale_streams = 0
         self.own_overruns = 0
+        self.host_stalls = 0
+        self._steal_at_newest_ns = 0
         self.backlogs = 0
         self.backlog_samples = 0
         self.worst_queue_wait_ns = 0
@@ -67,19 +75,22 @@ class StalenessWatchdog:
         check_number('stale_timeout_s', timeout_s, minimum=0.0)
         self.timeout_ns = round(timeout_s * 1e9)
 
-    def evaluate(self, now_ns: int, wall_now_ns: int, taken: Sequence[Taken]) -> Staleness:
+    def evaluate(self, now_ns: int, wall_now_ns: int, taken: Sequence[Taken], *,
+                 steal_ns: int = 0) -> Staleness:
         """The verdict after a drain that took ``taken`` (oldest first; may be empty).
 
         Args:
             now_ns: the consumer's clock (the clock the stamps are on) [ns].
             wall_now_ns: the wall clock that reception times are on [ns].
             taken: the samples taken on this wake-up.
+            steal_ns: the machine's steal counter now [ns] (0 where there is none).
 
         """
         overrun = False
         for sample in taken:
             if self.newest_stamp_ns is None or sample.stamp_ns > self.newest_stamp_ns:
                 self.newest_stamp_ns = sample.stamp_ns
+                self._steal_at_newest_ns = steal_ns
             if sample.received_ns:
                 wait = wall_now_ns - sample.received_ns
                 self.worst_queue_wait_ns = max(self.worst_queue_wait_ns, wait)
@@ -88,7 +99,10 @@ class StalenessWatchdog:
             verdict = Staleness.OWN_OVERRUN
         elif (self.newest_stamp_ns is not None
               and now_ns - self.newest_stamp_ns > self.timeout_ns):
-            verdict = Staleness.STALE_STREAM
+            silence = now_ns - self.newest_stamp_ns
+            stolen = steal_ns - self._steal_at_newest_ns
+            verdict = (Staleness.HOST_STALL if stolen > 0 and silence - stolen <= self.timeout_ns
+                       else Staleness.STALE_STREAM)
         else:
             verdict = Staleness.FRESH
             if len(taken) > 1:
@@ -99,6 +113,8 @@ class StalenessWatchdog:
                 self.stale_streams += 1
             elif verdict is Staleness.OWN_OVERRUN:
                 self.own_overruns += 1
+            elif verdict is Staleness.HOST_STALL:
+                self.host_stalls += 1
         self.verdict = verdict
         return verdict
 

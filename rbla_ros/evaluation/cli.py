@@ -31,6 +31,7 @@ from rbla_ros.evaluation.epa import (
 )
 from rbla_ros.model.cycle import load_cycle
 from rbla_ros.model.design import LaunchResponse
+from rbla_ros.model.sedan import SEDAN
 
 
 def _launch(args: argparse.Namespace) -> int:
@@ -195,8 +196,8 @@ def parser() -> argparse.ArgumentParser:
     for name, default, text in (('ra', 1.0, 'R_A'), ('rb', 0.4, 'R_BL'), ('rs', 1.0, 'R_s'),
                                 ('k-nm-per-deg', 4.5, 'spring stiffness [N·m/deg]'),
                                 ('theta0-deg', 240.0, 'initial spring deflection [deg]'),
-                                ('mass-kg', 1150.0, 'vehicle mass [kg]'),
-                                ('wheel-radius-m', 0.31, 'wheel radius [m]'),
+                                ('mass-kg', SEDAN.mass_kg, 'vehicle mass [kg]'),
+                                ('wheel-radius-m', SEDAN.wheel_radius_m, 'wheel radius [m]'),
                                 ('j-kg-m2', 0.0, 'effective inertia J [kg·m^2]')):
         launch.add_argument(f'--{name}', type=float, default=default,
                             help=f'{text} (default: %(default)s, the Fig. 4 case)')

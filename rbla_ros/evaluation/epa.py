@@ -41,6 +41,7 @@ from rbla_ros.model.design import (
     torsion_spring_stiffness,
 )
 from rbla_ros.model.drivetrain import Mode
+from rbla_ros.model.sedan import SEDAN
 
 #: Litres per 100 km times miles per US gallon (100 km / 3.785411784 L per gal / 1.609344 km).
 L100KM_MPG = 235.2145833
@@ -62,14 +63,14 @@ class Variable:
 
 #: The eight variables of §5 with Table 1's bounds and its sedan design, in Table 1 units.
 VARIABLES = (
-    Variable('R_A', '-', 0.3, 5.0, 2.23),
-    Variable('R_BL', '-', 0.4, 3.0, 2.04),
-    Variable('R_BB', '-', 0.2, 7.0, 3.35),
-    Variable('R_s', '-', 0.3, 4.0, 0.34),
-    Variable('theta_smax', 'rad', 15.0, 100.0, 18.8),
-    Variable('N_a', '-', 20.0, 200.0, 53.0),
-    Variable('d_s', 'mm', 2.0, 20.0, 17.4, 1e-3),
-    Variable('D_s', 'mm', 8.0, 202.0, 202.0, 1e-3),
+    Variable('R_A', '-', 0.3, 5.0, SEDAN.ratio_a),
+    Variable('R_BL', '-', 0.4, 3.0, SEDAN.ratio_b_launch),
+    Variable('R_BB', '-', 0.2, 7.0, SEDAN.ratio_b_brake),
+    Variable('R_s', '-', 0.3, 4.0, SEDAN.spring_ratio),
+    Variable('theta_smax', 'rad', 15.0, 100.0, SEDAN.spring_angle_limit_rad),
+    Variable('N_a', '-', 20.0, 200.0, SEDAN.active_coils),
+    Variable('d_s', 'mm', 2.0, 20.0, SEDAN.wire_diameter_m * 1e3, 1e-3),
+    Variable('D_s', 'mm', 8.0, 202.0, SEDAN.coil_diameter_m * 1e3, 1e-3),
 )
 NAMES = tuple(v.name for v in VARIABLES)
 
@@ -114,7 +115,8 @@ class Material:
 
 #: ASTM A228 music wire above 3 mm: E = 28.5 Mpsi (Shigley Table 10-5); 8050 kg/m^3 and the
 #: 1030 MPa endurance limit of §5.
-A228 = Material('ASTM A228 steel', 196.5e9, 8050.0, 1030e6)
+A228 = Material('ASTM A228 steel', SEDAN.modulus_pa, SEDAN.steel_density_kg_m3,
+                SEDAN.stress_limit_pa)
 #: The carbon-nanotube spring of §5 (Hill et al.): E = 1100 GPa, 1.4 g/cm^3, sigma_max 32 GPa.
 CNT = Material('carbon nanotube', 1100e9, 1400.0, 32e9)
 MATERIALS = {'A228': A228, 'CNT': CNT}
@@ -124,11 +126,14 @@ MATERIALS = {'A228': A228, 'CNT': CNT}
 class Vehicle:
     """The sedan of §5 and the component sizes Table 1 does not give (config/sedan.yaml)."""
 
-    mass_kg: float = 1150.0
-    wheel_radius_m: float = 0.31
-    eta0_mpg: float = 27.4
+    mass_kg: float = SEDAN.mass_kg
+    wheel_radius_m: float = SEDAN.wheel_radius_m
+    eta0_mpg: float = SEDAN.eta0_mpg
     inertia: InertiaInputs = field(default_factory=lambda: InertiaInputs(
-        j_w=3.6, j_d=0.05, d_a1=0.1, d_b1=0.1, d_s1=0.1, width=0.025, density=8050.0))
+        j_w=SEDAN.wheel_inertia_kg_m2, j_d=SEDAN.carrier_inertia_kg_m2,
+        d_a1=SEDAN.gear_a1_diameter_m, d_b1=SEDAN.gear_b1_diameter_m,
+        d_s1=SEDAN.gear_s1_diameter_m, width=SEDAN.gear_width_m,
+        density=SEDAN.steel_density_kg_m3))
     #: fuel-economy penalty per kg of RBLA [mpg/kg]; None: Reynolds and Kandlikar at eta0.
     epsilon_mpg_per_kg: float | None = None
 
@@ -410,6 +415,7 @@ def load_design(path: str) -> tuple[Design, Material, Vehicle]:
         raise ConfigError('vehicle', f'takes only {", ".join(sorted(allowed))}')
     numbers = {k: float(x) for k, x in car.items()}
     return design, material, Vehicle(
-        mass_kg=numbers.get('mass_kg', 1150.0), wheel_radius_m=numbers.get('wheel_radius_m', 0.31),
-        eta0_mpg=numbers.get('eta0_mpg', 27.4),
+        mass_kg=numbers.get('mass_kg', SEDAN.mass_kg),
+        wheel_radius_m=numbers.get('wheel_radius_m', SEDAN.wheel_radius_m),
+        eta0_mpg=numbers.get('eta0_mpg', SEDAN.eta0_mpg),
         epsilon_mpg_per_kg=numbers.get('epsilon_mpg_per_kg'))

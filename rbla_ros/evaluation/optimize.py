@@ -2,8 +2,8 @@
 
 Pure core (numpy, scipy).  The objective is Eq. (31), eta_obj = -(eta0 (1 + E_L/E) - eps m_d),
 from :func:`~.epa.evaluate`.  It is piecewise in the design (the policy's mode changes
-step by step), so the search is global: scipy's differential evolution, seeded with Table 1's
-design so that it can only improve on it.  A broken constraint (R_BL < R_A < R_BB,
+step by step), so the search is global: scipy's differential evolution, by default seeded
+with Table 1's design so that it can only improve on it.  A broken constraint (R_BL < R_A < R_BB,
 sigma <= limit, 4 <= C <= 12) is a penalty above every feasible value, graded by how far it is
 broken, so the search is led back into the feasible set.
 """
@@ -44,28 +44,45 @@ class Problem:
     """The optimization for one vehicle, cycle and material.
 
     ``measure`` is the E_L of (30)-(31): 'paper', Eq. (29); 'released', the spring energy
-    actually released.
+    actually released.  ``fixed`` holds some variables at given values (Table 1 names and
+    units), so that the search runs over the others only: a reduced problem.
     """
 
     cycle: DriveCycle
     vehicle: Vehicle = field(default_factory=Vehicle)
     material: Material = A228
     measure: str = 'paper'
+    fixed: dict[str, float] = field(default_factory=dict)
     evaluations: int = 0
 
     def __post_init__(self) -> None:
-        """Raises: ConfigError naming ``measure`` if it is unknown."""
+        """Raises: ConfigError naming ``measure`` or a ``fixed`` name that is unknown."""
         if self.measure not in MEASURES:
             raise ConfigError('measure', f'{self.measure!r} is not one of {", ".join(MEASURES)}')
+        unknown = sorted(set(self.fixed) - set(NAMES))
+        if unknown:
+            raise ConfigError('fixed', f'{unknown[0]} is not a design variable '
+                              f'({", ".join(NAMES)})')
+
+    @property
+    def free(self) -> tuple[str, ...]:
+        """The variables the search varies, in Table 1's order."""
+        return tuple(n for n in NAMES if n not in self.fixed)
 
     @property
     def bounds(self) -> list[tuple[float, float]]:
-        """Table 1's bounds, in Table 1 units."""
-        return [(v.low, v.high) for v in VARIABLES]
+        """Table 1's bounds of the free variables, in Table 1 units."""
+        return [(v.low, v.high) for v in VARIABLES if v.name not in self.fixed]
 
     def design(self, x: np.ndarray) -> Design:
-        """The design of a point in Table 1 units."""
-        return Design.from_table_units(dict(zip(NAMES, (float(a) for a in x), strict=True)))
+        """The design of a point (the free variables, in Table 1 units)."""
+        values = dict(self.fixed) | dict(zip(self.free, (float(a) for a in x), strict=True))
+        return Design.from_table_units(values)
+
+    def start(self, design: Design) -> np.ndarray:
+        """The point of ``design``'s free variables."""
+        units = design.table_units()
+        return np.array([units[n] for n in self.free])
 
     def eta_obj(self, design: Design) -> tuple[float, float]:
         """(eta_obj by (29), eta_obj by the spring energy released) [mpg]."""
@@ -111,10 +128,12 @@ class Outcome:
 
 
 def optimize(problem: Problem, *, maxiter: int = 200, popsize: int = 15, seed: int = 1,
+             from_table1: bool = True,
              progress: Callable[[int, float, int], None] | None = None) -> Outcome:
     """Differential evolution over Table 1's bounds.
 
-    Table 1's design is in the first population.  ``progress(generation, best objective,
+    With ``from_table1``, Table 1's design is in the first population (the search can then only
+    improve on it); without, the population is random.  ``progress(generation, best objective,
     evaluations)`` is called after each generation.
     """
     history: list[float] = []
@@ -127,7 +146,7 @@ def optimize(problem: Problem, *, maxiter: int = 200, popsize: int = 15, seed: i
         if progress is not None:
             progress(len(history), best, problem.evaluations)
 
-    x0 = np.array([TABLE1.table_units()[n] for n in NAMES])
+    x0 = problem.start(TABLE1) if from_table1 else None
     result = differential_evolution(problem, problem.bounds, maxiter=maxiter, popsize=popsize,
                                     seed=seed, x0=x0, polish=False, tol=0.0, atol=0.0,
                                     callback=callback, updating='deferred')
@@ -143,8 +162,7 @@ def local_baseline(problem: Problem, *, maxiter: int = 2000) -> Outcome:
     history: list[float] = []
     start = time.perf_counter()
     problem.evaluations = 0
-    x0 = np.array([TABLE1.table_units()[n] for n in NAMES])
-    result = minimize(problem, x0, method='Nelder-Mead', bounds=problem.bounds,
+    result = minimize(problem, problem.start(TABLE1), method='Nelder-Mead', bounds=problem.bounds,
                       options={'maxiter': maxiter, 'xatol': 1e-6, 'fatol': 1e-9},
                       callback=lambda xk: history.append(float(problem(xk))))
     return Outcome(problem.design(result.x), float(result.fun), problem.evaluations,

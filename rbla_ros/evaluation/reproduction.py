@@ -23,6 +23,7 @@ from rbla_ros.evaluation.epa import (
 )
 from rbla_ros.model.cycle import DriveCycle
 from rbla_ros.model.design import LaunchResponse
+from rbla_ros.model.sedan import SEDAN
 
 #: §5: "average annual driving miles in the US (418 km, 260 mi)", $3.36 a gallon, $325 cost.
 PAPER_MILES = 260.0
@@ -157,7 +158,8 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
             'for a tube, so the +18% optimum cannot be re-run; the row is indicative'),
     ]
     fig4 = LaunchResponse(ra=1.0, rb=0.4, rs=1.0, k_theta=4.5 * 180 / math.pi,
-                          theta_s0=math.radians(240.0), m_c=1150.0, r_w=0.31)
+                          theta_s0=math.radians(240.0), m_c=SEDAN.mass_kg,
+                          r_w=SEDAN.wheel_radius_m)
     out.append(Row('Fig. 4 launch (R_A 1, R_BL 0.4, R_s 1, 4.5 N·m/deg, 240 deg)',
                    'curves only; "within 2%" of the multibody model',
                    f'omega {fig4.omega:.4f} rad/s, spring empty at {fig4.time_to_top_speed:.3f} '

@@ -17,7 +17,7 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Metres per second in one mile per hour (exact: 1609.344 m / 3600 s).
 MPH = 0.44704
-#: The packaged UDDS trace (provenance in the file's header and the README).
+#: The packaged UDDS trace (provenance in the file's header and docs/paper-notes.md).
 UDDS_PATH = Path(__file__).resolve().parents[1] / 'data' / 'udds.csv'
 
 

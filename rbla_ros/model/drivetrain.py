@@ -139,3 +139,66 @@ class Transmission:
             return Mode.LAUNCH
         return Mode.IDLE
 
+
+def check_gear(gear: int, count: int) -> None:
+    """Refuse a gear index outside 0..count-1.
+
+    Raises:
+        ConfigError: naming ``gear``.
+
+    """
+    if not 0 <= gear < count:
+        raise ConfigError('gear', f'{gear} is not a gear index (0..{count - 1})')
+
+
+class Derailleur:
+    """The shift state machine of a chain drive (the rig's derailleur, the sedan's R_B).
+
+    A requested gear engages once the chain has run ``travel_rad`` of axle rotation *and*
+    ``time_s`` has passed since the request; until then the old gear carries the chain.  A new
+    request during a shift restarts it.
+    """
+
+    __slots__ = ('engaged', 'target', 'gear_count', '_travel_needed', '_time_needed', '_travel',
+                 '_elapsed')
+
+    def __init__(self, engaged: int, *, gear_count: int, travel_rad: float,
+                 time_s: float) -> None:
+        check_gear(engaged, gear_count)
+        self.gear_count = gear_count
+        self.engaged = engaged
+        self.target = engaged
+        self._travel_needed = travel_rad
+        self._time_needed = time_s
+        self._travel = 0.0
+        self._elapsed = 0.0
+
+    @property
+    def shifting(self) -> bool:
+        """True while a requested gear has not engaged yet."""
+        return self.target != self.engaged
+
+    def request(self, gear: int) -> None:
+        """Ask for ``gear``; a repeated request for the current target changes nothing.
+
+        Raises:
+            ConfigError: ``gear`` is not an index into the gears.
+
+        """
+        check_gear(gear, self.gear_count)
+        if gear == self.target:
+            return
+        self.target = gear
+        self._travel = 0.0
+        self._elapsed = 0.0
+
+    def advance(self, dt: float, axle_delta_rad: float) -> bool:
+        """Let ``dt`` pass with the axle turning ``axle_delta_rad``; True if a gear engaged."""
+        if self.target == self.engaged:
+            return False
+        self._travel += abs(axle_delta_rad)
+        self._elapsed += dt
+        if self._travel >= self._travel_needed and self._elapsed >= self._time_needed:
+            self.engaged = self.target
+            return True
+        return False

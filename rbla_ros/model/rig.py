@@ -1,6 +1,6 @@
 """The §6 benchtop prototype as a model: handle axle, derailleur, differential, strap and spring.
 
-Model (every assumption here is also in the README's "Rig model" section)
+Model (every assumption here is also in docs/paper-notes.md, "Rig model")
 ------------------------------------------------------------------------
 * One degree of freedom: the axle angle theta_w.  The spring coordinate (the spool angle that
   winds the strap) follows it through the engaged gear,
@@ -14,7 +14,7 @@ Model (every assumption here is also in the README's "Rig model" section)
   in every gear; at rest it holds up to that torque (static friction).
 * Spring: :class:`~.springs.StrapSpring` (slack below zero, rigid stop when the strap is
   fully wound).  At the stop the axle locks: its speed drops to zero and the kinetic energy that
-  had is counted as lost (``impact_loss_j``); each such event increments ``jam_count``.
+  had is counted as lost (``impact_loss_j``); each such event increments ``limit_events``.
 * Shifts: a derailleur moves the chain only while the chain runs.  A requested gear engages once
   the axle has turned through ``shift_travel_rad`` *and* ``shift_time_s`` has passed since the
   request (the actuator's own travel).  Until then the old sprocket carries the chain and its
@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import enum
 import math
 
-from rbla_ros.errors import check_number, ConfigError, ProfileError
-from rbla_ros.model.drivetrain import Transmission
+from rbla_ros.errors import check_number, ProfileError
+from rbla_ros.model.drivetrain import Derailleur, Transmission
 from rbla_ros.model.springs import StrapSpring
 
 #: Axle speeds below this are "at rest" for static friction [rad/s].
@@ -86,65 +86,6 @@ class RigConfig:
         check_number('operator_max_accel_rad_s2', self.operator_max_accel_rad_s2, minimum=0.0)
 
 
-def check_gear(gear: int, count: int) -> None:
-    """Refuse a gear index outside 0..count-1.
-
-    Raises:
-        ConfigError: naming ``gear``.
-
-    """
-    if not 0 <= gear < count:
-        raise ConfigError('gear', f'{gear} is not a gear index (0..{count - 1})')
-
-
-class Derailleur:
-    """The shift state machine described in the module docstring."""
-
-    __slots__ = ('engaged', 'target', 'gear_count', '_travel_needed', '_time_needed', '_travel',
-                 '_elapsed')
-
-    def __init__(self, engaged: int, *, gear_count: int, travel_rad: float,
-                 time_s: float) -> None:
-        check_gear(engaged, gear_count)
-        self.gear_count = gear_count
-        self.engaged = engaged
-        self.target = engaged
-        self._travel_needed = travel_rad
-        self._time_needed = time_s
-        self._travel = 0.0
-        self._elapsed = 0.0
-
-    @property
-    def shifting(self) -> bool:
-        """True while a requested gear has not engaged yet."""
-        return self.target != self.engaged
-
-    def request(self, gear: int) -> None:
-        """Ask for ``gear``; a repeated request for the current target changes nothing.
-
-        Raises:
-            ConfigError: ``gear`` is not an index into the gears.
-
-        """
-        check_gear(gear, self.gear_count)
-        if gear == self.target:
-            return
-        self.target = gear
-        self._travel = 0.0
-        self._elapsed = 0.0
-
-    def advance(self, dt: float, axle_delta_rad: float) -> bool:
-        """Let ``dt`` pass with the axle turning ``axle_delta_rad``; True if a gear engaged."""
-        if self.target == self.engaged:
-            return False
-        self._travel += abs(axle_delta_rad)
-        self._elapsed += dt
-        if self._travel >= self._travel_needed and self._elapsed >= self._time_needed:
-            self.engaged = self.target
-            return True
-        return False
-
-
 class RigModel:
     """State and stepping of the benchtop rig.  See the module docstring for the physics."""
 
@@ -162,9 +103,9 @@ class RigModel:
         self.axle_angle_rad = 0.0
         self.axle_speed_rad_s = 0.0
         self.spring_angle_rad = 0.0
-        self.operator_torque_nm = 0.0
+        self.handle_torque_nm = 0.0
         self.drag_torque_applied_nm = 0.0
-        self.jam_count = 0
+        self.limit_events = 0
         self.drag_work_j = 0.0
         self.impact_loss_j = 0.0
 
@@ -218,7 +159,7 @@ class RigModel:
 
     # -- stepping -------------------------------------------------------------------------
 
-    def step(self, dt: float, drive: Drive, value: float) -> None:
+    def advance(self, dt: float, drive: Drive, value: float) -> None:
         """Advance ``dt`` seconds with the operator applying ``value`` as ``drive``.
 
         ``value`` is the target handle speed [rad/s] for SPEED and the handle torque [N·m] for
@@ -241,7 +182,7 @@ class RigModel:
             theta_s1 = self._limit
             self.impact_loss_j += 0.5 * self.config.inertia_kg_m2 * omega1 * omega1
             omega1 = 0.0
-            self.jam_count += 1
+            self.limit_events += 1
         spring_axle = -g * self._spring_torque(theta_s1)
         if abs(omega1) > REST_SPEED_RAD_S:
             drag = -math.copysign(self.config.drag_torque_nm, omega1)
@@ -251,9 +192,9 @@ class RigModel:
             drag = -min(max(other, -self.config.drag_torque_nm), self.config.drag_torque_nm)
         if drive is Drive.SPEED:
             alpha = (omega1 - omega0) / dt
-            self.operator_torque_nm = self.config.inertia_kg_m2 * alpha - spring_axle - drag
+            self.handle_torque_nm = self.config.inertia_kg_m2 * alpha - spring_axle - drag
         else:
-            self.operator_torque_nm = value
+            self.handle_torque_nm = value
         if abs(omega0) > REST_SPEED_RAD_S or abs(omega1) > REST_SPEED_RAD_S:
             self.drag_work_j += self.config.drag_torque_nm * abs(d_theta)
         self.drag_torque_applied_nm = drag
@@ -385,96 +326,29 @@ class OperatorProfile:
 
 
 
-class RigPlant:
-    """The rig driven by its scripted operator: the plant interface the emulator node steps.
+class OperatedRig(RigModel):
+    """The rig driven by its scripted operator: a :class:`~rbla_ros.model.plant.Plant`.
 
-    The same interface as :class:`rbla_ros.model.vehicle.VehicleModel`: ``step(dt)``,
-    ``request_gear``, the joint quantities, ``demand``, ``phase`` and ``finished``.
+    It is the rig model itself, plus the operator: each :meth:`step` reads the profile's phase
+    at the model time and drives the axle as that phase says.
     """
 
-    def __init__(self, model: RigModel, profile: OperatorProfile) -> None:
-        self.model = model
+    #: A rig session never finishes by itself; past the profile the operator lets go.
+    finished = False
+
+    def __init__(self, config: RigConfig, profile: OperatorProfile) -> None:
+        super().__init__(config)
         self.profile = profile
         self.demand = 0.0
         self.phase = profile.phases[0].name
 
-    @property
-    def config(self) -> RigConfig:
-        """The rig's configuration."""
-        return self.model.config
-
-    @property
-    def derailleur(self) -> Derailleur:
-        """The shift state machine."""
-        return self.model.derailleur
-
-    @property
-    def engaged_gear(self) -> int:
-        """The gear the chain is on."""
-        return self.model.engaged_gear
-
-    @property
-    def time_s(self) -> float:
-        """Model time [s]."""
-        return self.model.time_s
-
-    @property
-    def axle_angle_rad(self) -> float:
-        """[rad]."""
-        return self.model.axle_angle_rad
-
-    @property
-    def axle_speed_rad_s(self) -> float:
-        """[rad/s]."""
-        return self.model.axle_speed_rad_s
-
-    @property
-    def spring_angle_rad(self) -> float:
-        """[rad]."""
-        return self.model.spring_angle_rad
-
-    @property
-    def spring_speed_rad_s(self) -> float:
-        """[rad/s]."""
-        return self.model.spring_speed_rad_s
-
-    @property
-    def spring_torque_nm(self) -> float:
-        """[N·m]."""
-        return self.model.spring_torque_nm
-
-    @property
-    def axle_torque_nm(self) -> float:
-        """[N·m]."""
-        return self.model.axle_torque_nm
-
-    @property
-    def spring_energy_j(self) -> float:
-        """[J]."""
-        return self.model.spring_energy_j
-
-    @property
-    def jam_count(self) -> int:
-        """Strap-limit stops so far."""
-        return self.model.jam_count
-
-    @property
-    def finished(self) -> bool:
-        """A rig session never finishes by itself; past the profile the operator lets go."""
-        return False
-
-    @property
-    def handle_torque_nm(self) -> float:
-        """Operator torque on the handle [N·m]."""
-        return self.model.operator_torque_nm
-
-    def request_gear(self, gear: int) -> None:
-        """Command the derailleur (see :meth:`RigModel.request_gear`)."""
-        self.model.request_gear(gear)
+    def energy_accounts(self) -> None:
+        """The rig has no energy topic: its accounts come from joint_states offline."""
+        return None
 
     def step(self, dt: float) -> None:
         """Advance the operator profile and the rig by ``dt``."""
-        _, phase = self.profile.phase_at(self.model.time_s)
+        _, phase = self.profile.phase_at(self.time_s)
         self.phase = phase.name
         self.demand = phase.demand
-        self.model.step(dt, phase.drive, phase.value)
+        self.advance(dt, phase.drive, phase.value)

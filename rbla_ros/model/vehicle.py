@@ -1,6 +1,6 @@
 """The sedan fitted with the RBLA, following a drive cycle (the paper's §5 case, stepped finely).
 
-Model (also in the README's "Vehicle model" section)
+Model (also in docs/paper-notes.md, "Vehicle model")
 ----------------------------------------------------
 * Driver: the vehicle follows the cycle's speed exactly, as the paper assumes; between the 1 Hz
   samples the speed is linear, so each step's distance and mean acceleration are exact.
@@ -26,8 +26,7 @@ import math
 from rbla_ros.errors import check_number, ConfigError
 from rbla_ros.model.cycle import DriveCycle
 from rbla_ros.model.design import GRAVITY
-from rbla_ros.model.drivetrain import Transmission
-from rbla_ros.model.rig import Derailleur
+from rbla_ros.model.drivetrain import Derailleur, Transmission
 from rbla_ros.model.springs import TorsionSpring
 
 
@@ -175,9 +174,9 @@ class VehicleModel:
         return -self._rates[self.derailleur.engaged] * self.spring_torque_nm
 
     @property
-    def handle_torque_nm(self) -> float | None:
-        """The vehicle has no handle."""
-        return None
+    def handle_torque_nm(self) -> float:
+        """The vehicle has no handle: 0."""
+        return 0.0
 
     @property
     def spring_energy_j(self) -> float:
@@ -242,12 +241,12 @@ class VehicleModel:
         self.spring_angle_rad = theta1
         self.derailleur.advance(dt, dx / r)
 
-    def account(self) -> tuple[float, float, float, float, float, float]:
+    def energy_accounts(self) -> tuple[float, float, float, float, float, float]:
         """(spring absorbed, spring delivered, engine, brake, Eq. 19 so far, stored) [J]."""
         return (self.spring_absorbed_j, self.spring_delivered_j, self.engine_j, self.brake_j,
                 self.cycle_positive_ke_j, self.spring_energy_j)
 
 
-#: Labels of :meth:`VehicleModel.account`, in order (also the energy topic's layout).
+#: Labels of :meth:`VehicleModel.energy_accounts`, in order (also the energy topic's layout).
 ACCOUNT_LABELS = ('spring_absorbed_j', 'spring_delivered_j', 'engine_j', 'brake_j',
                   'cycle_positive_ke_j', 'spring_stored_j')

@@ -8,13 +8,16 @@ controller answered (regression).
 from __future__ import annotations
 
 import csv
+from functools import partial
+from pathlib import Path
 import sys
 import threading
 import time
 from typing import Any
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -43,9 +46,10 @@ from rbla_ros.nodes.common import (
     STATE_QOS,
     step_demand,
 )
+from rbla_ros.params import settings
+from rbla_ros.params.settings import ReplaySettings
 from rbla_ros.params.specs import REPLAY_PARAMS
 
-MODES = ('play', 'regression')
 #: The plant topics a regression replays; everything else in the bag is the old graph's output.
 PLANT_TOPICS = ('/' + graph.JOINT_STATES, '/' + graph.DEMAND)
 SPIN_S = 200e-6  # the last 200 us before a message are spun, not slept: sleeps wake late
@@ -74,32 +78,29 @@ class BagReplay(Node):
 
     def __init__(self) -> None:
         super().__init__('bag_replay')
-        values = declare_all(self, REPLAY_PARAMS)
-        self.path = str(values['bag'])
-        if not self.path:
+        s = settings.build(ReplaySettings, declare_all(self, REPLAY_PARAMS))
+        if not s.bag:
             raise ConfigError('bag', 'is required: a rosbag2 directory or an .mcap file')
-        self.mode = str(values['mode'])
-        if self.mode not in MODES:
-            raise ConfigError('mode', f'{self.mode!r} is not one of {", ".join(MODES)}')
+        self.path = Path(s.bag)
+        self.mode = s.mode
         try:
-            self.topics: dict[str, BagTopic] = bag_topics(self.path)  # type: ignore[arg-type]
+            self.topics: dict[str, BagTopic] = bag_topics(self.path)
         except BagError as err:
             raise ConfigError('bag', str(err)) from err
-        wanted = {str(t) if str(t).startswith('/') else f'/{t}'
-                  for t in values['topics']}  # type: ignore[union-attr]
+        wanted = {t if t.startswith('/') else f'/{t}' for t in s.topics}
         unknown = wanted - set(self.topics)
         if unknown:
             raise ConfigError('topics', f'not in the bag: {", ".join(sorted(unknown))}')
         self.selected = wanted or set(self.topics)
-        self.rate = float(values['rate'])  # type: ignore[arg-type]
-        self.offset_ns = int(float(values['start_offset_s']) * 1e9)  # type: ignore[arg-type]
-        self.loop = bool(values['loop'])
-        self.clock = bool(values['clock']) or self.mode == 'regression'
-        self.clock_period_s = 1.0 / float(values['clock_rate_hz'])  # type: ignore[arg-type]
-        self.start_delay_s = float(values['start_delay_s'])  # type: ignore[arg-type]
-        self.tolerance_ns = int(float(values['regression_tolerance_s']) * 1e9)  # type: ignore
-        self.answer_timeout_s = float(values['answer_timeout_s'])  # type: ignore[arg-type]
-        self.report_file = str(values['report_file'])
+        self.rate = s.rate
+        self.offset_ns = int(s.start_offset_s * 1e9)
+        self.loop = s.loop
+        self.clock = s.clock or self.mode == 'regression'
+        self.clock_period_s = 1.0 / s.clock_rate_hz
+        self.start_delay_s = s.start_delay_s
+        self.tolerance_ns = int(s.regression_tolerance_s * 1e9)
+        self.answer_timeout_s = s.answer_timeout_s
+        self.report_file = s.report_file
         self.decisions: list[tuple[str, int, int]] = []
         self.bag_error: BagError | None = None
         self._clock_pub = self.create_publisher(Clock, graph.CLOCK, QoSProfile(depth=10))
@@ -154,7 +155,7 @@ class BagReplay(Node):
 
     def _messages(self) -> tuple[list[BagMessage], ReadResult]:
         result = ReadResult()
-        messages = [m for m in read_bag(self.path, result)  # type: ignore[arg-type]
+        messages = [m for m in read_bag(self.path, result)
                     if m.topic in self.selected]
         if result.error is not None:
             self.bag_error = result.error
@@ -281,7 +282,7 @@ class BagReplay(Node):
                                             deserialize_message(step.demand, Float64).data))
             js_pub.publish(step.state)
             with got:
-                if not got.wait_for(lambda s=step.stamp_ns: s in answers,  # type: ignore
+                if not got.wait_for(partial(answers.__contains__, step.stamp_ns),
                                     self.answer_timeout_s):
                     print(f'bag_replay: no answer for the state at {step.stamp_ns * 1e-9:.4f} s '
                           f'within {self.answer_timeout_s:g} s', file=sys.stderr)
@@ -370,8 +371,8 @@ def main(args: list[str] | None = None) -> int:
 def _spin(executor: SingleThreadedExecutor) -> None:
     try:
         executor.spin()
-    except Exception:  # noqa: BLE001 (shutdown from the main thread ends the spin any way)
-        pass
+    except (ExternalShutdownException, RCLError):
+        pass  # the main thread shut the context down: that ends the spin
 
 
 if __name__ == '__main__':

@@ -32,7 +32,6 @@ from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState, STATE_FRAMES
 from rbla_ros.can.link import CanLink, DROP_KINDS
 from rbla_ros.control import realtime
-from rbla_ros.errors import ConfigError, RblaError
 from rbla_ros.nodes.common import (
     check_injected,
     declare_all,
@@ -49,7 +48,9 @@ from rbla_ros.nodes.common import (
     take_queued,
     ThreadFailure,
 )
+from rbla_ros.params import settings
 from rbla_ros.params.paths import config_file
+from rbla_ros.params.settings import BridgeSettings, RealtimeSettings
 from rbla_ros.params.specs import CAN_BRIDGE_PARAMS
 
 if TYPE_CHECKING:
@@ -71,24 +72,20 @@ class CanBridge(Node):
                  parameter_overrides: list[Parameter] | None = None) -> None:
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         v = declare_all(self, CAN_BRIDGE_PARAMS)
-        self._side = str(v['side'])
-        dbc = str(v['dbc_file']) or str(config_file('rbla_rig.dbc'))
-        try:
-            codec = CanCodec(dbc)
-        except RblaError as err:
-            raise ConfigError('dbc_file', str(err).split(': ', 1)[-1]) from err
-        self._rx_timeout = float(v['rx_timeout_s'])  # type: ignore[arg-type]
+        s = settings.build(BridgeSettings, v)
+        self._side = s.side
+        dbc = s.dbc_file or str(config_file('rbla_rig.dbc'))
+        codec = CanCodec(dbc)  # a ConfigError names dbc_file
+        self._rx_timeout = s.rx_timeout_s
         self._link = CanLink(codec, self._side, rx_timeout_s=self._rx_timeout,
-                             counter_tolerance=int(v['counter_tolerance']))  # type: ignore
-        self._bus_args: dict[str, Any] = {'interface': str(v['interface']),
-                                          'channel': str(v['channel'])}
-        if int(v['bitrate']):  # type: ignore[arg-type]
-            self._bus_args['bitrate'] = int(v['bitrate'])  # type: ignore[arg-type]
-        self._tx_period = float(v['tx_period_s'])  # type: ignore[arg-type]
-        self._backoff = (float(v['reconnect_min_s']),  # type: ignore[arg-type]
-                         float(v['reconnect_max_s']))  # type: ignore[arg-type]
-        self._raw_log_path = str(v['raw_log'])
-        self._kernel_filters = bool(v['kernel_filters'])
+                             counter_tolerance=s.counter_tolerance)
+        self._bus_args: dict[str, Any] = {'interface': s.interface, 'channel': s.channel}
+        if s.bitrate:
+            self._bus_args['bitrate'] = s.bitrate
+        self._tx_period = s.tx_period_s
+        self._backoff = (s.reconnect_min_s, s.reconnect_max_s)
+        self._raw_log_path = s.raw_log
+        self._kernel_filters = s.kernel_filters
         self._peer_fault = 0
         self._reported: dict[str, int] = {}
         self._last_sample_ns = 0  # monotonic time of the last sample bridged, either way
@@ -108,8 +105,8 @@ class CanBridge(Node):
         self._shifting = 0
         self._demand = 0.0
         self._last_demand: float | None = None
-        self._grant = request_realtime(self, v)
-        self._min_readers = int(v['start_subscribers'])  # type: ignore[arg-type]
+        self._grant = request_realtime(self, settings.build(RealtimeSettings, v))
+        self._min_readers = s.start_subscribers
         self._released = self._side == 'rig'
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
@@ -127,9 +124,8 @@ class CanBridge(Node):
                                                        self._on_state, STATE_QOS)
             self.create_subscription(UInt8, graph.ENGAGED, self._on_engaged, LATCHED_QOS)
             self.create_subscription(Float64, graph.DEMAND, self._on_demand, STATE_QOS)
-        self.create_timer(float(v['diagnostics_period_s']), self._publish_diagnostics,  # type: ignore
-                          clock=steady)
-        self._heartbeat_period = float(v['heartbeat_period_s'])  # type: ignore[arg-type]
+        self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        self._heartbeat_period = s.heartbeat_period_s
         # The receive thread and the executor share the GIL: at CPython's default 5 ms switch
         # interval a frame can wait that long behind a callback.
         sys.setswitchinterval(SWITCH_INTERVAL_S)

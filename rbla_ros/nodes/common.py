@@ -27,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rbla_ros import graph
 from rbla_ros.control import realtime
 from rbla_ros.errors import ConfigError, InjectedFaultError
+from rbla_ros.params.settings import RealtimeSettings
 from rbla_ros.params.specs import ParamSpec, ParamValue
 
 #: High-rate plant state (joint_states, demand).  Reliable: the logger, the energy accounting and
@@ -314,7 +315,7 @@ def guarded_thread(node: Node, target: Callable[[], None], name: str,
     return thread
 
 
-def request_realtime(node: Node, values: dict[str, ParamValue], *,
+def request_realtime(node: Node, wanted: RealtimeSettings, *,
                      whole_process: bool | None = None) -> realtime.RealtimeGrant:
     """Apply the node's ``realtime_priority``, ``cpu_affinity`` and ``lock_memory``; log the grant.
 
@@ -323,15 +324,8 @@ def request_realtime(node: Node, values: dict[str, ParamValue], *,
     """
     if whole_process is None:
         whole_process = node.context is rclpy.utilities.get_default_context()
-    text = str(values.get('cpu_affinity', ''))
-    try:
-        cpus = [int(c) for c in text.split(',') if c.strip()]
-    except ValueError as err:
-        raise ConfigError('cpu_affinity', f'{text!r} is not a comma-separated list of CPU '
-                          'numbers') from err
-    grant = realtime.request(int(values.get('realtime_priority', 0)),  # type: ignore[arg-type]
-                             cpus=cpus, lock_memory=bool(values.get('lock_memory', False)),
-                             whole_process=whole_process)
+    grant = realtime.request(wanted.realtime_priority, cpus=wanted.cpus(),
+                             lock_memory=wanted.lock_memory, whole_process=whole_process)
     log = node.get_logger().warning if grant.refused else node.get_logger().info
     log(f'scheduling: {grant.describe()}')
     return grant

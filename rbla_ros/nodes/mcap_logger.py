@@ -8,12 +8,12 @@ import itertools
 from pathlib import Path
 import re
 import sys
-from typing import Any
+from typing import Any, cast
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, ROSClock
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import (
@@ -34,6 +34,8 @@ from rbla_ros.nodes.common import (
     run,
     take_queued,
 )
+from rbla_ros.params import settings
+from rbla_ros.params.settings import LoggerSettings, RealtimeSettings
 from rbla_ros.params.specs import LOGGER_PARAMS
 
 #: At most this many queued messages are taken per callback (see ``_writer_for``).
@@ -97,17 +99,17 @@ class McapLogger(Node):
     def __init__(self) -> None:
         super().__init__('mcap_logger')
         values = declare_all(self, LOGGER_PARAMS)
-        self._topics = {self._absolute(str(t)) for t in values['topics']}  # type: ignore
-        self._regex = self._compile('regex', str(values['regex']))
-        self._exclude = self._compile('exclude_regex', str(values['exclude_regex']))
-        self._hidden = bool(values['include_hidden_topics'])
-        self._depth = int(values['queue_depth'])  # type: ignore[arg-type]
-        output = str(values['output']) or default_bag_name()
+        s = settings.build(LoggerSettings, values)
+        self._topics = {self._absolute(t) for t in s.topics}
+        self._regex = self._compile('regex', s.regex)
+        self._exclude = self._compile('exclude_regex', s.exclude_regex)
+        self._hidden = s.include_hidden_topics
+        self._depth = s.queue_depth
+        output = s.output or default_bag_name()
         try:
             self._bag: BagWriter | None = BagWriter(
-                Path(output), chunk_size=int(values['chunk_size_bytes']),  # type: ignore
-                max_file_bytes=int(values['max_bag_size_bytes']),  # type: ignore[arg-type]
-                max_file_duration_ns=int(float(values['max_bag_duration_s']) * 1e9))  # type: ignore
+                Path(output), chunk_size=s.chunk_size_bytes, max_file_bytes=s.max_bag_size_bytes,
+                max_file_duration_ns=int(s.max_bag_duration_s * 1e9))
         except BagError as err:
             raise ConfigError('output', str(err)) from err
         self.bag_path = Path(output)
@@ -118,18 +120,15 @@ class McapLogger(Node):
         self._recorders: list[Any] = []
         self.error: BagError | None = None
         self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._grant = request_realtime(self, values)
-        drain = float(values['drain_period_s'])  # type: ignore[arg-type]
+        self._grant = request_realtime(self, settings.build(RealtimeSettings, values))
+        drain = s.drain_period_s
         self._polled: CallbackGroup | None = PolledGroup() if drain > 0 else None
         # Wall-clock timers: under use_sim_time nothing may publish /clock until the logger
         # has found the topics (a lock-step plant waits for its subscribers).
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(float(values['discovery_period_s']), self._discover,  # type: ignore
-                          clock=steady)
-        self.create_timer(float(values['flush_period_s']), self._flush,  # type: ignore
-                          clock=steady)
-        self.create_timer(float(values['diagnostics_period_s']),  # type: ignore[arg-type]
-                          self._publish_diagnostics, clock=steady)
+        self.create_timer(s.discovery_period_s, self._discover, clock=steady)
+        self.create_timer(s.flush_period_s, self._flush, clock=steady)
+        self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         if drain > 0:
             self.create_timer(drain, self._drain_all, clock=steady)
         self.get_logger().info(f'recording to {self.bag_path}/ '
@@ -218,7 +217,7 @@ class McapLogger(Node):
                   SubscriptionEventCallbacks(use_default_callbacks=False))
         holder: list[Any] = []
         sub = self.create_subscription(
-            cls, topic, self._writer_for(topic, index, holder), qos,  # type: ignore[arg-type]
+            cls, topic, cast(Any, self._writer_for(topic, index, holder)), qos,  # raw: bytes
             raw=True, event_callbacks=events, callback_group=self._polled)
         holder.append(sub)
         self._recorders.append(sub)
@@ -253,7 +252,7 @@ class McapLogger(Node):
             if bag is None or not holder:
                 return
             write = bag.write
-            sim = clock.ros_time_is_active  # type: ignore[attr-defined]
+            sim = isinstance(clock, ROSClock) and clock.ros_time_is_active
             n = 0
             for payload, meta in itertools.chain(((data, info),),
                                                  take_queued(holder[0], DRAIN - 1)):

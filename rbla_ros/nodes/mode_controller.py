@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from typing import Any
+from typing import Any, cast
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
@@ -37,6 +38,8 @@ from rbla_ros.nodes.common import (
     take_queued,
     Unconvertible,
 )
+from rbla_ros.params import settings
+from rbla_ros.params.settings import ControllerSettings, RealtimeSettings
 from rbla_ros.params.specs import (
     build_policy,
     build_transmission,
@@ -101,13 +104,16 @@ class ModeController(Node):
         model = declare_model(self)
         self._values: dict[str, ParamValue] = declare_all(self, controller_specs(model)[1:])
         self._values['model'] = model
+        self._settings = settings.build(ControllerSettings, self._values)
         self._transmission = build_transmission(self._values)
         self._policy = ModePolicy(build_policy(self._values))
         self._vehicle: VehicleConfig | None = (
             build_vehicle(self._values, with_cycle=False) if model == 'sedan' else None)
-        self._lockstep = bool(self._values['lockstep'])
-        self._grant = request_realtime(self, self._values | (
-            {'realtime_priority': 0, 'lock_memory': False} if self._lockstep else {}))
+        self._lockstep = self._settings.lockstep
+        wanted = settings.build(RealtimeSettings, self._values)
+        if self._lockstep:  # lock-step needs no real-time guarantee: a late answer only waits
+            wanted = dataclasses.replace(wanted, realtime_priority=0, lock_memory=False)
+        self._grant = request_realtime(self, wanted)
         self._staleness = StalenessWatchdog(self._policy.config.stale_timeout_s)
         self._overrun = False
         self._pairer: StampPairer[tuple[float, float, bool]] = StampPairer(PAIRING_CAPACITY)
@@ -139,8 +145,7 @@ class ModeController(Node):
         self._ready = Header(frame_id=graph.encode_ack(None))
         # Two arguments: rclpy hands the message info (reception time) to the callback too.
         self._js_sub = self.create_subscription(JointState, graph.JOINT_STATES,
-                                                self._on_joint_states,  # type: ignore[arg-type]
-                                                STATE_QOS)
+                                                cast(Any, self._on_joint_states), STATE_QOS)
         self._demand_sub = (
             self.create_subscription(JointState, graph.STEP_DEMAND, self._on_step_demand,
                                      STATE_QOS)
@@ -152,8 +157,7 @@ class ModeController(Node):
         if self._lockstep:
             self.create_timer(READY_PERIOD_S, self._announce,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.create_timer(float(self._values['diagnostics_period_s']),  # type: ignore[arg-type]
-                          self._publish_diagnostics)
+        self.create_timer(self._settings.diagnostics_period_s, self._publish_diagnostics)
         self._publish_mode(Mode.IDLE)
         cfg = self._policy.config
         self.get_logger().info(f'mode controller: charge stops at {cfg.full_threshold_rad:.4g} '
@@ -168,6 +172,7 @@ class ModeController(Node):
             candidate[param.name] = plain(param.value)
         try:
             policy = build_policy(candidate)
+            self._settings = settings.build(ControllerSettings, candidate)
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._values = candidate
@@ -252,7 +257,8 @@ class ModeController(Node):
 
     def _judge(self, taken: list[Taken]) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        verdict = self._staleness.evaluate(now_ns, time.time_ns(), taken)
+        verdict = self._staleness.evaluate(now_ns, time.time_ns(), taken,
+                                           steal_ns=realtime.host_steal_ns())
         self._overrun = verdict is Staleness.OWN_OVERRUN
         self._decide(now_ns)
 
@@ -335,7 +341,7 @@ class ModeController(Node):
 
     def _reach(self, mode: Mode) -> float | None:
         """What the spring alone would do in ``mode``'s gear now (limit_to_demand)."""
-        if self._vehicle is None or not self._values['limit_to_demand'] or not self._valid:
+        if self._vehicle is None or not self._settings.limit_to_demand or not self._valid:
             return None
         if not math.isfinite(self._spring):
             return None
@@ -383,6 +389,7 @@ class ModeController(Node):
             'full_threshold_rad': f'{self._policy.config.full_threshold_rad:.5f}',
             'stale_streams': self._staleness.stale_streams,
             'own_overruns': self._staleness.own_overruns,
+            'host_stalls': self._staleness.host_stalls,
             'drained_backlogs': self._staleness.backlogs,
             'backlog_samples': self._staleness.backlog_samples,
             'worst_queue_wait_ms': f'{self._staleness.worst_queue_wait_ns * 1e-6:.2f}',
@@ -399,6 +406,7 @@ class ModeController(Node):
         log_summary(self, {
             'stale_streams': self._staleness.stale_streams,
             'own_overruns': self._staleness.own_overruns,
+            'host_stalls': self._staleness.host_stalls,
             'drained_backlogs': self._staleness.backlogs,
             'mode_changes': self._counts['mode_changes'],
             'gc_pauses': realtime.GC.describe(),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import array
 import ctypes
+import dataclasses
 import sys
 import threading
 import time
@@ -21,9 +22,18 @@ from rbla_ros import graph
 from rbla_ros.can.codec import RigState
 from rbla_ros.can.rig_port import RigCanPort
 from rbla_ros.control import realtime
-from rbla_ros.control.timing import DeadlineSchedule, PeriodHistogram, wait_until
+from rbla_ros.control.lockstep import StepSender
+from rbla_ros.control.timing import (
+    DeadlineSchedule,
+    FollowClock,
+    PeriodHistogram,
+    StampAnchor,
+    wait_until,
+)
 from rbla_ros.errors import ConfigError, FrameError
-from rbla_ros.model.rig import check_gear, RigModel, RigPlant
+from rbla_ros.model.drivetrain import check_gear
+from rbla_ros.model.plant import Plant
+from rbla_ros.model.rig import OperatedRig
 from rbla_ros.model.vehicle import ACCOUNT_LABELS, VehicleModel
 from rbla_ros.nodes.common import (
     check_injected,
@@ -43,11 +53,12 @@ from rbla_ros.nodes.common import (
     SWITCH_INTERVAL_S,
     ThreadFailure,
 )
+from rbla_ros.params import settings
+from rbla_ros.params.settings import CanPortSettings, PlantSettings, RealtimeSettings
 from rbla_ros.params.specs import (
     build_profile,
     build_rig,
     build_vehicle,
-    check_plant_rates,
     plant_specs,
 )
 
@@ -55,7 +66,6 @@ if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-TIMINGS = ('wall', 'lockstep', 'follow')
 #: prctl option that sets this thread's timer slack [ns] (linux/prctl.h).
 PR_SET_TIMERSLACK = 29
 #: Name of the wall timing thread (also what RBLA_FAIL_THREAD names to inject a fault).
@@ -106,56 +116,44 @@ class PlantEmulator(Node):
         model = declare_model(self)
         values = declare_all(self, plant_specs(model)[1:])
         values['model'] = model
-        self._timing = str(values['timing'])
-        if self._timing not in TIMINGS:
-            raise ConfigError('timing', f'{self._timing!r} is not one of {", ".join(TIMINGS)}')
+        s = settings.build(PlantSettings, values)
+        self._timing = s.timing
         self.events_executor = self._timing == 'lockstep'
-        self._publish_divider = check_plant_rates(values)
-        rate = float(values['rate_hz'])  # type: ignore[arg-type]
-        self._demand_divider = int(round(rate / float(values['demand_rate_hz'])))  # type: ignore
-        self._dt_ns = int(round(1e9 / rate))
+        self._publish_divider = s.publish_divider
+        self._demand_divider = s.demand_divider
+        self._dt_ns = s.dt_ns
         self._dt_s = self._dt_ns * 1e-9
-        period = float(values['control_period_s']) * rate  # type: ignore[arg-type]
-        if abs(period - round(period)) > 1e-6 or round(period) < 1:
-            raise ConfigError('control_period_s', f'{values["control_period_s"]} s is not a '
-                              f'whole number of 1/rate_hz = {self._dt_s:g} s steps')
-        self._steps_per_control = int(round(period))
-        self._max_catchup = int(values['max_catchup_steps'])  # type: ignore[arg-type]
-        self._priority = int(values['realtime_priority'])  # type: ignore[arg-type]
-        self._port = None if not values['can_interface'] else RigCanPort.from_values(values)
-        if self._port is not None and self._timing != 'wall':
-            raise ConfigError('can_interface', f'needs timing: wall (the timing is '
-                              f'{self._timing})')
+        self._steps_per_control = s.steps_in(s.control_period_s, 'control_period_s')
+        self._max_catchup = s.max_catchup_steps
+        self._port = (RigCanPort.from_settings(settings.build(CanPortSettings, values))
+                      if s.can_interface else None)
         # The wall loop wakes once per sensor period and integrates that period's steps.
-        tick_s = (self._port.state_cycle_s if self._port is not None
-                  else 1.0 / float(values['publish_rate_hz']))  # type: ignore[arg-type]
-        tick = tick_s * rate
-        if abs(tick - round(tick)) > 1e-6 or round(tick) < 1:
-            raise ConfigError('can_interface' if self._port else 'publish_rate_hz',
-                              f'a sensor period of {tick_s:g} s is not a whole number of '
-                              f'1/rate_hz = {self._dt_s:g} s steps')
-        self._steps_per_tick = int(round(tick))
+        if self._port is not None:
+            self._steps_per_tick = s.steps_in(self._port.state_cycle_s, 'can_interface')
+        else:
+            self._steps_per_tick = s.steps_in(1.0 / s.publish_rate_hz, 'publish_rate_hz')
         # Real-time scheduling only where time matters: lock-step and follow run unprivileged.
+        # The timing thread takes realtime_priority, the rest of the process one below it.
+        wanted = settings.build(RealtimeSettings, values)
+        self._priority = wanted.realtime_priority
         wall = self._timing == 'wall'
-        self._grant = request_realtime(self, values | {
-            'realtime_priority': max(self._priority - 1, 0) if wall else 0,
-            'lock_memory': bool(values['lock_memory']) and wall})
+        self._grant = request_realtime(self, dataclasses.replace(
+            wanted, realtime_priority=max(self._priority - 1, 0) if wall else 0,
+            lock_memory=wanted.lock_memory and wall))
         self._thread_grant: realtime.RealtimeGrant | None = None
         self._failure: ThreadFailure | None = None
         self._fail_after_s = injected_fault(WALL_THREAD)
         self._wall_stamps = not self.get_parameter('use_sim_time').value
-        self._clock_offset_ns: int | None = None
-        self._reanchors = 0
+        self._anchor = StampAnchor(slack_ns=STAMP_SLACK_NS)
         self._steal0_ns: int | None = None
-        self._spin_margin_ns = int(float(values['spin_margin_us']) * 1000)  # type: ignore
-        self._timeout_ns = int(float(values['lockstep_timeout_s']) * 1e9)  # type: ignore
-        self._waiting = bool(values['wait_for_controller'])
+        self._spin_margin_ns = int(s.spin_margin_us * 1000)
+        self._sender = StepSender(int(s.lockstep_timeout_s * 1e9))
+        self._waiting = s.wait_for_controller
         # Over CAN the plant has no ROS readers to wait for; the first gear command starts it.
         self._hold_for_readers = self._waiting and self._port is None
-        self._min_subscribers = int(values['start_subscribers'])  # type: ignore[arg-type]
+        self._min_subscribers = s.start_subscribers
         if model == 'rig':
-            self._plant: RigPlant | VehicleModel = RigPlant(RigModel(build_rig(values)),
-                                                            build_profile(values))
+            self._plant: Plant = OperatedRig(build_rig(values), build_profile(values))
             names = [graph.AXLE, graph.SPRING, graph.HANDLE]
         else:
             self._plant = VehicleModel(build_vehicle(values))
@@ -171,7 +169,6 @@ class PlantEmulator(Node):
         self._hist = PeriodHistogram()
         self._schedule: DeadlineSchedule | None = None
         self._controller_seen = False
-        self._ready_seen = False
         self._last_engaged = -1
         self._done_reported = False
 
@@ -191,17 +188,15 @@ class PlantEmulator(Node):
         self._engaged_pub = self.create_publisher(UInt8, graph.ENGAGED, LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
-        self.create_timer(float(values['diagnostics_period_s']),  # type: ignore[arg-type]
-                          self._publish_diagnostics)
+        self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
         self._publish_engaged()
 
         self._running = True
         self._thread: threading.Thread | None = None
-        self._pending_stamp: int | None = None
-        self._sent_wall_ns = 0
         if self._timing == 'wall':
             self._thread = guarded_thread(self, self._wall_loop, WALL_THREAD, self._on_failure)
         elif self._timing == 'follow':
+            self._follow = FollowClock(self._dt_ns, max_catchup=self._max_catchup)
             self.create_timer(self._dt_s, self._follow_tick)
         else:
             self._clock_pub = self.create_publisher(Clock, graph.CLOCK, QoSProfile(depth=10))
@@ -210,7 +205,7 @@ class PlantEmulator(Node):
                                                      STATE_QOS)
             self._step_demand_pub = self.create_publisher(JointState, graph.STEP_DEMAND, STATE_QOS)
             self.create_timer(0.02, self._lockstep_watch)
-        self.get_logger().info(f'{model} plant, {rate:g} Hz, timing {self._timing}'
+        self.get_logger().info(f'{model} plant, {s.rate_hz:g} Hz, timing {self._timing}'
                                + (' (waiting for the controller)' if self._waiting else ''))
 
     # -- inputs ---------------------------------------------------------------------------
@@ -247,11 +242,11 @@ class PlantEmulator(Node):
         """The sample the CAN port sends now, stamped like joint_states, and the engaged gear."""
         plant = self._plant
         stamp = (self._t0_ns or 0) + self._steps * self._dt_ns
-        handle = plant.handle_torque_nm if isinstance(plant, RigPlant) else 0.0
         return (RigState(axle_speed=plant.axle_speed_rad_s, spring_angle=plant.spring_angle_rad,
                          axle_torque=plant.axle_torque_nm, axle_angle=plant.axle_angle_rad,
                          spring_torque=plant.spring_torque_nm,
-                         spring_speed=plant.spring_speed_rad_s, handle_torque=handle or 0.0,
+                         spring_speed=plant.spring_speed_rad_s,
+                         handle_torque=plant.handle_torque_nm,
                          demand=float(plant.demand), sample_time_us=stamp // 1000),
                 plant.engaged_gear)
 
@@ -349,21 +344,9 @@ class PlantEmulator(Node):
             port.close()
 
     def _keep_stamps_on_wall_clock(self) -> None:
-        """Re-anchor the stamps if the wall clock moves against the monotonic deadlines.
-
-        The offset between the two clocks is read back to back, so a late wake-up, which
-        shifts neither, is not mistaken for drift; a clock that was stepped or slewed by more
-        than STAMP_SLACK_NS moves the stamps with it.
-        """
-        if not self._wall_stamps or self._t0_ns is None:
-            return
-        offset = time.time_ns() - time.monotonic_ns()
-        if self._clock_offset_ns is None:
-            self._clock_offset_ns = offset
-        elif abs(offset - self._clock_offset_ns) > STAMP_SLACK_NS:
-            self._t0_ns += offset - self._clock_offset_ns
-            self._clock_offset_ns = offset
-            self._reanchors += 1
+        """Move the stamps' origin with the wall clock if it was stepped (see StampAnchor)."""
+        if self._wall_stamps and self._t0_ns is not None:
+            self._t0_ns += self._anchor.correction_ns()
 
     def _host_steal_ms(self) -> int:
         """CPU time the hypervisor took from the machine since the wall loop started [ms]."""
@@ -381,37 +364,32 @@ class PlantEmulator(Node):
 
     def _follow_tick(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        if self._t0_ns is None or self._held():
-            self._t0_ns = now_ns - self._steps * self._dt_ns
-            if self._held():
-                return
-        due = (now_ns - self._t0_ns) // self._dt_ns - self._steps
-        if due <= 0:
-            return
-        if due > 1:
-            self._counts['overrun_ticks'] += 1
-        if due > self._max_catchup:
-            self._counts['skipped_steps'] += due - self._max_catchup
-            self._t0_ns += (due - self._max_catchup) * self._dt_ns
-            due = self._max_catchup
-        self._advance(due)
+        follow = self._follow
+        if self._held():
+            follow.hold(now_ns, self._steps)
+        else:
+            due = follow.due(now_ns, self._steps)
+            self._counts['overrun_ticks'] = follow.overrun_ticks
+            self._counts['skipped_steps'] = follow.skipped_steps
+            if due:
+                self._t0_ns = follow.origin_ns
+                self._advance(due)
+        self._t0_ns = follow.origin_ns
 
     # -- lockstep -------------------------------------------------------------------------
 
     def _lockstep_watch(self) -> None:
         """Start once the controller listens; re-send a state that got no answer."""
-        if self._pending_stamp is None:
-            if self._plant.finished:
-                return
-            # Matched endpoints, not the graph cache: count_subscribers() can report a reader
-            # before DDS has matched it to our writer, and what is sent then is lost to it.
-            if self._ready_seen and self._writers_matched():
-                self._t0_ns = 0
-                self._lockstep_send()
-            return
-        if time.monotonic_ns() - self._sent_wall_ns > self._timeout_ns:
-            self._counts['lockstep_timeouts'] += 1
+        # Matched endpoints, not the graph cache: count_subscribers() can report a reader
+        # before DDS has matched it to our writer, and what is sent then is lost to it.
+        action = self._sender.poll(time.monotonic_ns(), matched=self._writers_matched(),
+                                   finished=self._plant.finished)
+        self._counts['lockstep_timeouts'] = self._sender.timeouts
+        if action == 'start':
+            self._t0_ns = 0
+        elif action == 'resend':
             self.get_logger().warning('no rbla/step_ack for the last state; sending it again')
+        if action is not None:
             self._lockstep_send()
 
     def _writers_matched(self) -> bool:
@@ -425,8 +403,7 @@ class PlantEmulator(Node):
         self._publish_demand()
         self._step_demand_pub.publish(step_demand(stamp, float(self._plant.demand)))
         self._publish_state()
-        self._pending_stamp = stamp
-        self._sent_wall_ns = time.monotonic_ns()
+        self._sender.sent(stamp, time.monotonic_ns())
 
     def _on_ack(self, msg: Header) -> None:
         try:
@@ -435,15 +412,14 @@ class PlantEmulator(Node):
             self._counts['rejected_gear_commands'] += 1
             self.get_logger().warning(str(err))
             return
+        sender = self._sender
         if gear is None:
-            self._ready_seen = True
-            if self._pending_stamp is not None and self._writers_matched():
-                self._counts['ready_resends'] += 1
+            if sender.on_ready(matched=self._writers_matched()):
                 self._lockstep_send()
+            self._counts['ready_resends'] = sender.ready_resends
             return
-        stamp = stamp_ns(msg)
-        if stamp != self._pending_stamp:
-            self._counts['stray_acks'] += 1
+        if not sender.on_answer(stamp_ns(msg)):
+            self._counts['stray_acks'] = sender.stray_answers
             return
         self._controller_seen = True
         try:
@@ -451,7 +427,6 @@ class PlantEmulator(Node):
         except ConfigError as err:
             self._counts['rejected_gear_commands'] += 1
             self.get_logger().warning(f'rejected gear in rbla/step_ack: {err}')
-        self._pending_stamp = None
         if self._plant.finished:
             return
         self._advance(self._steps_per_control)
@@ -479,11 +454,12 @@ class PlantEmulator(Node):
         if self._model == 'rig':
             pos[2] = pos[0]
             vel[2] = vel[0]
-            eff[2] = self._plant.handle_torque_nm or 0.0
+            eff[2] = plant.handle_torque_nm
         self._js_pub.publish(self._js)
         self._counts['published_states'] += 1
-        if self._energy_pub is not None and isinstance(plant, VehicleModel):
-            self._energy.data = array.array('d', plant.account())
+        accounts = plant.energy_accounts() if self._energy_pub is not None else None
+        if accounts is not None and self._energy_pub is not None:
+            self._energy.data = array.array('d', accounts)
             self._energy_pub.publish(self._energy)
 
     def _publish_demand(self) -> None:
@@ -509,7 +485,7 @@ class PlantEmulator(Node):
             self._counts['overrun_ticks'] = schedule.overrun_ticks
             self._counts['missed_deadlines'] = schedule.missed_deadlines
         trouble = (self._counts['skipped_steps'] or self._counts['rejected_gear_commands']
-                   or getattr(plant, 'jam_count', 0) or getattr(plant, 'limit_events', 0) or lost
+                   or plant.limit_events or lost
                    or self._counts['lockstep_timeouts'])
         level = DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK
         if self._failure is not None:
@@ -535,11 +511,10 @@ class PlantEmulator(Node):
             'controller_publishers': controllers,
             'period_error_p50_us': f'{p50:.1f}', 'period_error_p99_us': f'{p99:.1f}',
             'period_error_max_us': f'{worst:.1f}', 'period_samples': samples,
-            'strap_jams': getattr(plant, 'jam_count', 0),
-            'limit_events': getattr(plant, 'limit_events', 0),
+            'limit_events': plant.limit_events,
             'tick_period_ms': f'{self._dt_s * self._steps_per_tick * 1e3:g}',
             'host_steal_ms': self._host_steal_ms(),
-            'stamp_reanchors': self._reanchors,
+            'stamp_reanchors': self._anchor.reanchors,
             'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
             'timing_thread': ('not started' if self._thread_grant is None

@@ -23,7 +23,7 @@ def config_file(name: str) -> Path:
         from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
         try:
             candidates.append(Path(get_package_share_directory('rbla_ros')) / 'config' / name)
-        except PackageNotFoundError:
+        except (PackageNotFoundError, OSError):  # not installed, or no AMENT_PREFIX_PATH
             pass
     except ImportError:
         pass

@@ -1,7 +1,7 @@
 """Every node parameter in one table, and the builders from flat values to core objects.
 
 The table is pure data: the nodes turn each :class:`ParamSpec` into an rclpy
-``ParameterDescriptor`` with its range, the README's parameter table is checked against it, and
+``ParameterDescriptor`` with its range, docs/parameters.md's table is checked against it, and
 ``config/rig.yaml`` is checked to hold the same defaults.  Ranges here are the per-parameter
 bounds rclpy enforces by itself; the builders add the checks that involve several parameters.
 """
@@ -19,6 +19,7 @@ from rbla_ros.model import design
 from rbla_ros.model.cycle import DriveCycle, load_cycle
 from rbla_ros.model.drivetrain import Transmission
 from rbla_ros.model.rig import OperatorProfile, RigConfig
+from rbla_ros.model.sedan import SEDAN
 from rbla_ros.model.springs import StrapSpring, TorsionSpring
 from rbla_ros.model.vehicle import VehicleConfig
 
@@ -90,31 +91,37 @@ RIG_STORE = (
     _spec('strap_length_m', 0.9, 'm', 'strap length that can be wound', 1e-4, 100.0),
 )
 
-#: The sedan's spring and running gear, for both nodes (Table 1 values as defaults).
+#: The sedan's spring and running gear, for both nodes (defaults: model/sedan.py's SEDAN).
 SEDAN_HARDWARE = (
-    _spec('spring_wire_diameter_m', 0.0174, 'm', 'd_s, spring wire diameter', 1e-4, 1.0),
-    _spec('spring_coil_diameter_m', 0.202, 'm', 'D_s, mean coil diameter', 1e-3, 10.0),
-    _spec('spring_active_coils', 53.0, '-', 'N_a, active coils', 1.0, 10000.0),
-    _spec('spring_modulus_pa', 196.5e9, 'Pa',
+    _spec('spring_wire_diameter_m', SEDAN.wire_diameter_m, 'm', 'd_s, spring wire diameter',
+          1e-4, 1.0),
+    _spec('spring_coil_diameter_m', SEDAN.coil_diameter_m, 'm', 'D_s, mean coil diameter',
+          1e-3, 10.0),
+    _spec('spring_active_coils', SEDAN.active_coils, '-', 'N_a, active coils', 1.0, 10000.0),
+    _spec('spring_modulus_pa', SEDAN.modulus_pa, 'Pa',
           "E of the wire (ASTM A228 music wire, d > 3 mm: 28.5 Mpsi, Shigley's Table 10-5)",
           1e6, 1e13),
-    _spec('spring_angle_limit_rad', 18.8, 'rad', "theta_smax, the spring's hard limit",
-          1e-3, 1e4),
-    _spec('spring_stress_limit_pa', 1030e6, 'Pa',
+    _spec('spring_angle_limit_rad', SEDAN.spring_angle_limit_rad, 'rad',
+          "theta_smax, the spring's hard limit", 1e-3, 1e4),
+    _spec('spring_stress_limit_pa', SEDAN.stress_limit_pa, 'Pa',
           'endurance limit sigma at theta_smax (§5: 1030 MPa for A228)', 1e6, 1e12),
-    _spec('vehicle_mass_kg', 1150.0, 'kg', 'm_c', 1.0, 1e6),
-    _spec('wheel_radius_m', 0.31, 'm', 'r_w (a 62 cm wheel diameter, §4)', 0.01, 10.0),
-    _spec('wheel_inertia_kg_m2', 3.6, 'kg·m^2', 'J_w, all four wheels (estimate: 4 x 0.9)',
-          0.0, 1e4),
-    _spec('carrier_inertia_kg_m2', 0.05, 'kg·m^2', 'J_D, differential carrier (estimate)',
-          0.0, 1e4),
-    _spec('gear_a1_diameter_m', 0.1, 'm', 'd_A1, fixed-ratio input gear (estimate)',
-          1e-3, 10.0),
-    _spec('gear_b1_diameter_m', 0.1, 'm', 'd_B1, variable-ratio input sheave (estimate)',
-          1e-3, 10.0),
-    _spec('gear_s1_diameter_m', 0.1, 'm', 'd_s1, carrier storage gear (estimate)', 1e-3, 10.0),
-    _spec('gear_width_m', 0.025, 'm', 'w_g, gear and sheave width (§5)', 1e-3, 1.0),
-    _spec('steel_density_kg_m3', 8050.0, 'kg/m^3', 'rho of the gears (§5)', 1.0, 1e5),
+    _spec('vehicle_mass_kg', SEDAN.mass_kg, 'kg', 'm_c', 1.0, 1e6),
+    _spec('wheel_radius_m', SEDAN.wheel_radius_m, 'm', 'r_w (a 62 cm wheel diameter, §4)',
+          0.01, 10.0),
+    _spec('wheel_inertia_kg_m2', SEDAN.wheel_inertia_kg_m2, 'kg·m^2',
+          'J_w, all four wheels (estimate: 4 x 0.9)', 0.0, 1e4),
+    _spec('carrier_inertia_kg_m2', SEDAN.carrier_inertia_kg_m2, 'kg·m^2',
+          'J_D, differential carrier (estimate)', 0.0, 1e4),
+    _spec('gear_a1_diameter_m', SEDAN.gear_a1_diameter_m, 'm',
+          'd_A1, fixed-ratio input gear (estimate)', 1e-3, 10.0),
+    _spec('gear_b1_diameter_m', SEDAN.gear_b1_diameter_m, 'm',
+          'd_B1, variable-ratio input sheave (estimate)', 1e-3, 10.0),
+    _spec('gear_s1_diameter_m', SEDAN.gear_s1_diameter_m, 'm',
+          'd_s1, carrier storage gear (estimate)', 1e-3, 10.0),
+    _spec('gear_width_m', SEDAN.gear_width_m, 'm', 'w_g, gear and sheave width (§5)',
+          1e-3, 1.0),
+    _spec('steel_density_kg_m3', SEDAN.steel_density_kg_m3, 'kg/m^3', 'rho of the gears (§5)',
+          1.0, 1e5),
 )
 
 #: Vehicle road load and the cycle, plant only.
@@ -472,25 +479,6 @@ def build_profile(v: Mapping[str, ParamValue]) -> OperatorProfile:
         demands=[float(x) for x in _list(v, 'profile.demand')],
         durations=[float(x) for x in _list(v, 'profile.duration_s')],
         loop=bool(v['profile.loop']))
-
-
-def check_plant_rates(v: Mapping[str, ParamValue]) -> int:
-    """Check the plant's rates against each other; return the publish divider.
-
-    Raises:
-        ConfigError: if a publish rate does not divide the step rate.
-
-    """
-    rate = _float(v, 'rate_hz')
-    divider = 1
-    for name in ('publish_rate_hz', 'demand_rate_hz'):
-        sub = _float(v, name)
-        ratio = rate / sub
-        if sub > rate or abs(ratio - round(ratio)) > 1e-9:
-            raise ConfigError(name, f'{sub} Hz does not divide rate_hz = {rate} Hz')
-        if name == 'publish_rate_hz':
-            divider = int(round(ratio))
-    return divider
 
 
 def build_policy(v: Mapping[str, ParamValue]) -> PolicyConfig:

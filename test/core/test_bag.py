@@ -151,6 +151,21 @@ def test_closed_bag_reads_with_rosbags_and_its_metadata_reader(tmp_path: Path) -
     assert rosbags_values(tmp_path / 'b') == values
 
 
+def test_the_writer_is_a_context_manager_that_keeps_what_was_written(tmp_path: Path) -> None:
+    """Leaving the block closes the bag; leaving it by an exception closes it too, and the
+    exception is the one raised (the 200 messages written before it stay readable)."""
+    with write_float_bag(tmp_path / 'ok', [1.0, 2.0]) as writer:
+        pass
+    assert writer.metadata()['message_count'] == 2
+    assert rosbags_values(tmp_path / 'ok') == [1.0, 2.0]
+    values = [float(i) for i in range(200)]
+    with pytest.raises(KeyError, match='the block failed'), \
+            write_float_bag(tmp_path / 'crash', values):
+        raise KeyError('the block failed')
+    assert (tmp_path / 'crash' / 'metadata.yaml').exists()
+    assert rosbags_values(tmp_path / 'crash') == values
+
+
 def test_split_by_size_gives_numbered_files_in_metadata(tmp_path: Path) -> None:
     values = [float(i) for i in range(3000)]
     writer = write_float_bag(tmp_path / 's', values, chunk_size=4096, max_file_bytes=20_000)

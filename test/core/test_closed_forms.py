@@ -138,19 +138,27 @@ def test_spring_sizing_16_to_18() -> None:
 
 
 def test_effective_inertia_32() -> None:
-    """Eq. (32) as printed, and the kinetic-energy reflection, for one set of sizes by hand."""
-    inp = design.InertiaInputs(j_w=1.0, j_d=0.02, d_a1=0.1, d_b1=0.08, d_s1=0.12)
-    ra, rb, rs = 2.23, 2.04, 0.34
-    disc = math.pi / 32 * 8050 * 0.025
-    printed = (1.0 + 2 * 0.02 / (ra - rb) ** 2 + disc * (
-        0.1 ** 4 + 0.08 ** 4 + (0.1 / ra) ** 4 / ra ** 2 + (0.08 * rb) ** 4 / rb ** 2
-        + 2 * (0.12 / rs) ** 4 / (rs ** 2 * (ra - rb) ** 2)))
-    assert design.effective_inertia_paper(inp, ra, rb, rs) == pytest.approx(printed, rel=1e-12)
-    n = (ra - rb) / 2
-    kinetic = (1.0 + 0.02 * n ** 2 + disc * (
-        0.1 ** 4 + 0.08 ** 4 + (0.1 / ra) ** 4 * ra ** 2 + (0.08 * rb) ** 4 * rb ** 2
-        + 0.12 ** 4 * n ** 2 + (0.12 / rs) ** 4 * (rs * n) ** 2))
-    assert design.effective_inertia_kinetic(inp, ra, rb, rs) == pytest.approx(kinetic, rel=1e-12)
+    """Eq. (32) as printed, and reflected by kinetic energy, worked by hand for round numbers.
+
+    R_A = 2, R_B = 1, R_s = 0.5; J_w = 1, J_D = 0.02 kg·m^2; d_A1 = 0.2, d_B1 = 0.1,
+    d_s1 = 0.1 m, so d_A2 = d_A1/R_A = 0.1, d_B2 = d_B1 R_B = 0.1, d_s2 = d_s1/R_s = 0.2 m;
+    rho w_g = 32/pi, so that pi/32 rho w_g = 1.
+
+    Printed: 2 J_D/(R_A - R_B)^2 = 0.04; the bracket is
+    0.2^4 + 0.1^4 + 0.1^4/2^2 + 0.1^4/1^2 + 2 * 0.2^4/(0.5^2 * 1^2)
+    = 0.0016 + 0.0001 + 0.000025 + 0.0001 + 0.0128 = 0.014625, so J = 1.054625.
+
+    Kinetic (each part at its speed n relative to the axle, J n^2): A1, B1 at 1, A2 at R_A = 2,
+    B2 at R_B = 1, the carrier and s1 at (R_A - R_B)/2 = 0.5, s2 at R_s * 0.5 = 0.25:
+    J_D n^2 = 0.005; discs 0.0016 + 0.0001 + 0.0001 * 4 + 0.0001 * 1 + 0.0001 * 0.25
+    + 0.0016 * 0.0625 = 0.002325, so J = 1.007325.
+    """
+    inp = design.InertiaInputs(j_w=1.0, j_d=0.02, d_a1=0.2, d_b1=0.1, d_s1=0.1, width=0.025,
+                               density=32.0 / (math.pi * 0.025))
+    ra, rb, rs = 2.0, 1.0, 0.5
+    assert design.effective_inertia_paper(inp, ra, rb, rs) == pytest.approx(1.054625, rel=1e-12)
+    assert design.effective_inertia_kinetic(inp, ra, rb, rs) == pytest.approx(1.007325,
+                                                                              rel=1e-12)
     with pytest.raises(ConfigError, match='rb'):
         design.effective_inertia_paper(inp, ra, ra, rs)
 

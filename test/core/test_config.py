@@ -126,3 +126,50 @@ def test_docs_document_every_parameter_and_topic() -> None:
     for topic in (graph.JOINT_STATES, graph.DEMAND, graph.ENERGY, graph.GEAR, graph.ENGAGED,
                   graph.MODE, graph.STEP_ACK, graph.STEP_DEMAND, graph.CLOCK, graph.DIAGNOSTICS):
         assert f'| `{topic}` |' in topics, f'docs/topics.md lacks topic {topic}'
+
+
+def test_the_sedan_files_are_the_one_sedan_definition() -> None:
+    """config/sedan.yaml and config/table1.yaml hold model/sedan.py's SEDAN, number for number
+    (Table 1 "Sedan" and §5: 1150 kg, r_w 0.31 m, eta0 27.4 mpg, A228 steel)."""
+    import yaml
+
+    from rbla_ros.model.sedan import SEDAN
+
+    # Table 1 as printed, in its own units (d_s and D_s in mm).
+    assert (SEDAN.ratio_a, SEDAN.ratio_b_launch, SEDAN.ratio_b_brake, SEDAN.spring_ratio,
+            SEDAN.spring_angle_limit_rad, SEDAN.active_coils) == (2.23, 2.04, 3.35, 0.34,
+                                                                 18.8, 53.0)
+    assert (SEDAN.wire_diameter_m * 1e3, SEDAN.coil_diameter_m * 1e3) == pytest.approx(
+        (17.4, 202.0), rel=1e-12)
+    shared = yaml.safe_load((ROOT / 'config' / 'sedan.yaml').read_text(encoding='utf-8'))
+    both = shared['/**']['ros__parameters']
+    assert both['ratio_a'] == SEDAN.ratio_a
+    assert both['sprocket_ratios'] == SEDAN.sprocket_ratios
+    assert both['spring_ratio'] == SEDAN.spring_ratio
+    expected = {'spring_wire_diameter_m': SEDAN.wire_diameter_m,
+                'spring_coil_diameter_m': SEDAN.coil_diameter_m,
+                'spring_active_coils': SEDAN.active_coils,
+                'spring_modulus_pa': SEDAN.modulus_pa,
+                'spring_angle_limit_rad': SEDAN.spring_angle_limit_rad,
+                'spring_stress_limit_pa': SEDAN.stress_limit_pa,
+                'vehicle_mass_kg': SEDAN.mass_kg, 'wheel_radius_m': SEDAN.wheel_radius_m,
+                'wheel_inertia_kg_m2': SEDAN.wheel_inertia_kg_m2,
+                'carrier_inertia_kg_m2': SEDAN.carrier_inertia_kg_m2,
+                'gear_a1_diameter_m': SEDAN.gear_a1_diameter_m,
+                'gear_b1_diameter_m': SEDAN.gear_b1_diameter_m,
+                'gear_s1_diameter_m': SEDAN.gear_s1_diameter_m,
+                'gear_width_m': SEDAN.gear_width_m,
+                'steel_density_kg_m3': SEDAN.steel_density_kg_m3}
+    assert {k: both[k] for k in expected} == expected
+    assert shared['mode_controller']['ros__parameters']['spring_angle_max_rad'] == \
+        SEDAN.spring_angle_limit_rad
+    table1 = yaml.safe_load((ROOT / 'config' / 'table1.yaml').read_text(encoding='utf-8'))
+    assert table1['design'] == {'R_A': SEDAN.ratio_a, 'R_BL': SEDAN.ratio_b_launch,
+                                'R_BB': SEDAN.ratio_b_brake, 'R_s': SEDAN.spring_ratio,
+                                'theta_smax': SEDAN.spring_angle_limit_rad,
+                                'N_a': SEDAN.active_coils,
+                                'd_s': pytest.approx(SEDAN.wire_diameter_m * 1e3),
+                                'D_s': pytest.approx(SEDAN.coil_diameter_m * 1e3)}
+    assert table1['vehicle'] == {'mass_kg': SEDAN.mass_kg,
+                                 'wheel_radius_m': SEDAN.wheel_radius_m,
+                                 'eta0_mpg': SEDAN.eta0_mpg}

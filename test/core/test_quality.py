@@ -15,10 +15,11 @@ PACKAGE = ROOT / 'rbla_ros'
 #: The folders that may use ROS: the node shells and the apps that start and watch them.
 ROS_LAYERS = {'nodes', 'apps'}
 #: What the pure layers import beyond the standard library, numpy, scipy and yaml, per folder:
-#: the bag format is the mcap library's, frames are packed by cantools and sent by python-can,
-#: plots are matplotlib's, and a ROS install's share directory is found by ament_index_python.
-LAYER_IMPORTS = {'bag': {'mcap'}, 'can': {'cantools', 'can'}, 'evaluation': {'matplotlib'},
-                 'params': {'ament_index_python'}}
+#: the bag format is the mcap library's (its chunks zstd), frames are packed by cantools and
+#: sent by python-can, plots are matplotlib's, and a ROS install's share directory is found by
+#: ament_index_python.
+LAYER_IMPORTS = {'bag': {'mcap', 'zstandard'}, 'can': {'cantools', 'can'},
+                 'evaluation': {'matplotlib'}, 'params': {'ament_index_python'}}
 
 
 def layer(path: Path) -> str:

@@ -37,10 +37,10 @@ def test_brake_torque_is_linear_with_eq5_slope(k_n_per_mm: float) -> None:
     model = RigModel(rig(k_n_per_mm), initial_gear=0)
     angles, torques = [], []
     for _ in range(6000):
-        model.step(DT, Drive.SPEED, 12.0)
+        model.advance(DT, Drive.SPEED, 12.0)
         if model.axle_speed_rad_s == 12.0:
             angles.append(model.axle_angle_rad)
-            torques.append(model.operator_torque_nm)
+            torques.append(model.handle_torque_nm)
     slope, offset = np.polyfit(angles, torques, 1)
     expected = k_n_per_mm * 1000.0 * R_D ** 2 * (0.125 / 2) ** 2
     assert slope == pytest.approx(expected, rel=0.01)
@@ -54,10 +54,10 @@ def test_strap_limit_is_a_rigid_stop() -> None:
     model = RigModel(rig(), initial_gear=0)
     limit = STRAP / R_D
     for _ in range(12000):  # 12 s at 8 rad/s = 96 rad of axle > 16 * 4.891 = 78.3 rad
-        model.step(DT, Drive.SPEED, 8.0)
+        model.advance(DT, Drive.SPEED, 8.0)
         assert model.spring_angle_rad <= limit + 1e-12
     assert model.spring_angle_rad == pytest.approx(limit)
-    assert model.jam_count >= 1
+    assert model.limit_events >= 1
     assert model.axle_speed_rad_s == pytest.approx(0.0, abs=8.0 * DT * 40)
     assert model.spring_energy_j == pytest.approx(0.5 * 360.0 * STRAP ** 2)
 
@@ -66,7 +66,7 @@ def test_slack_strap_gives_no_torque() -> None:
     """From empty, the launch gear unwinds past zero: the strap goes slack, only drag remains."""
     model = RigModel(rig(), initial_gear=2)
     for _ in range(1000):
-        model.step(DT, Drive.SPEED, 5.0)
+        model.advance(DT, Drive.SPEED, 5.0)
     assert model.spring_angle_rad < 0.0
     assert model.spring_torque_nm == 0.0
     assert model.spring_energy_j == 0.0
@@ -78,7 +78,7 @@ def test_idle_holds_the_spring_while_the_axle_turns() -> None:
     model = RigModel(rig(), initial_gear=1)
     model.spring_angle_rad = 2.0
     for _ in range(2000):
-        model.step(DT, Drive.SPEED, 10.0)
+        model.advance(DT, Drive.SPEED, 10.0)
     assert model.spring_angle_rad == 2.0
     assert model.axle_angle_rad > 10.0
     assert model.axle_torque_nm == pytest.approx(-DRAG)
@@ -89,12 +89,12 @@ def test_shift_needs_chain_motion_and_time() -> None:
     model = RigModel(rig(shift_travel_rad=math.pi, shift_time_s=0.05))
     model.request_gear(0)
     for _ in range(500):
-        model.step(DT, Drive.TORQUE, 0.0)  # at rest, no torque: nothing moves
+        model.advance(DT, Drive.TORQUE, 0.0)  # at rest, no torque: nothing moves
     assert model.engaged_gear == 1 and model.derailleur.shifting
     model.axle_speed_rad_s = 0.0
     turned_at_engage = None
     for _ in range(2000):
-        model.step(DT, Drive.SPEED, 20.0)
+        model.advance(DT, Drive.SPEED, 20.0)
         if model.engaged_gear == 0:
             turned_at_engage = model.axle_angle_rad
             break
@@ -105,7 +105,7 @@ def test_shift_needs_chain_motion_and_time() -> None:
 def test_zero_travel_shift_engages_after_shift_time() -> None:
     model = RigModel(rig(shift_travel_rad=0.0, shift_time_s=0.0))
     model.request_gear(2)
-    model.step(DT, Drive.TORQUE, 0.0)
+    model.advance(DT, Drive.TORQUE, 0.0)
     assert model.engaged_gear == 2
 
 
@@ -126,7 +126,7 @@ def test_release_energy_balance() -> None:
     model.spring_angle_rad = 4.5
     e0 = cfg.spring.energy(4.5)
     while model.spring_angle_rad > 0.0:
-        model.step(DT, Drive.TORQUE, 0.0)
+        model.advance(DT, Drive.TORQUE, 0.0)
     released = e0 - model.spring_energy_j
     balance = model.kinetic_energy_j + DRAG * model.axle_angle_rad
     assert released == pytest.approx(balance, rel=1e-4)
@@ -138,7 +138,7 @@ def test_static_friction_holds_a_weak_spring() -> None:
     model = RigModel(rig(0.36), initial_gear=2)
     model.spring_angle_rad = 0.5  # axle torque = 12.19 * 0.5 / 16 = 0.38 N·m < 0.73 N·m
     for _ in range(100):
-        model.step(DT, Drive.TORQUE, 0.0)
+        model.advance(DT, Drive.TORQUE, 0.0)
     assert model.axle_angle_rad == 0.0 and model.axle_speed_rad_s == 0.0
 
 

@@ -216,3 +216,79 @@ def test_host_steal_reads_proc_stat() -> None:
     first = host_steal_ns()
     assert first >= ticks * 1_000_000_000 // os.sysconf('SC_CLK_TCK') >= 0
     assert host_steal_ns() >= first
+
+
+def test_stamp_anchor_moves_only_with_a_stepped_wall_clock() -> None:
+    """Offsets read back to back: a late wake-up moves both clocks alike (no correction); a
+    wall clock stepped by +5 ms moves the origin by exactly that, once; 0.5 ms of slew stays
+    within the 1 ms slack."""
+    from rbla_ros.control.timing import StampAnchor
+
+    clock = {'wall': 1_000_000_000_000, 'mono': 5_000_000}
+    anchor = StampAnchor(slack_ns=1_000_000, wall_ns=lambda: clock['wall'],
+                         monotonic_ns=lambda: clock['mono'])
+    assert anchor.correction_ns() == 0  # the first reading sets the offset
+    clock['wall'] += 30_000_000
+    clock['mono'] += 30_000_000  # 30 ms late: both moved
+    assert anchor.correction_ns() == 0
+    clock['wall'] += 500_000
+    assert anchor.correction_ns() == 0
+    clock['wall'] += 4_500_000  # now 5 ms ahead of where it was
+    assert anchor.correction_ns() == 5_000_000
+    assert anchor.correction_ns() == 0 and anchor.reanchors == 1
+
+
+def test_follow_clock_runs_what_fell_due_and_skips_beyond_the_catch_up() -> None:
+    """1 ms steps: the origin is taken at the first reading; 3 ms later 3 steps are due (one
+    overrun tick); a 1 s jump with a catch-up of 100 runs 100 and skips 900, the origin moving
+    forward by the 900 skipped."""
+    from rbla_ros.control.timing import FollowClock
+
+    follow = FollowClock(1_000_000, max_catchup=100)
+    assert follow.due(10_000_000, 0) == 0 and follow.origin_ns == 10_000_000
+    assert follow.due(11_000_000, 0) == 1
+    assert follow.due(14_000_000, 1) == 3 and follow.overrun_ticks == 1
+    assert follow.due(1_014_000_000, 4) == 100
+    assert follow.skipped_steps == 900 and follow.origin_ns == 10_000_000 + 900_000_000
+    follow.hold(2_000_000_000, 104)
+    assert follow.due(2_000_500_000, 104) == 0
+
+
+def test_step_sender_starts_resends_and_ignores_strays() -> None:
+    """The plant's hand-shake: nothing before READY and matched writers; then one step; an
+    answer with another stamp is stray; no answer within 1 s resends; a READY while a step is
+    pending resends it; the right answer completes it."""
+    from rbla_ros.control.lockstep import StepSender
+
+    s = StepSender(timeout_ns=1_000_000_000)
+    assert s.poll(0, matched=True, finished=False) is None  # no READY yet
+    assert s.on_ready(matched=False) is False
+    assert s.poll(0, matched=False, finished=False) is None  # writers not matched
+    assert s.poll(0, matched=True, finished=False) == 'start'
+    s.sent(0, now_ns=0)
+    assert s.on_answer(10_000_000) is False and s.stray_answers == 1
+    assert s.poll(999_999_999, matched=True, finished=False) is None
+    assert s.poll(1_000_000_001, matched=True, finished=False) == 'resend' and s.timeouts == 1
+    s.sent(0, now_ns=1_000_000_001)
+    assert s.on_ready(matched=True) is True and s.ready_resends == 1
+    assert s.on_answer(0) is True and s.pending_ns is None
+    assert s.poll(2_000_000_000, matched=True, finished=True) is None  # the cycle is over
+
+
+def test_a_stale_stream_the_host_explains_is_a_host_stall() -> None:
+    """15 ms timeout, the last sample at t = 100 ms.  At 122.5 ms the stream is 22.5 ms silent:
+    with 10 ms of steal since that sample, 12.5 ms of silence is left, within the timeout, so
+    the host explains it (one host stall, no stale stream); with no steal it is a stale
+    stream; a 2 s silence (a dead plant) with 10 ms of steal is a stale stream all the same."""
+    from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+
+    ms = 1_000_000
+    dog = StalenessWatchdog(0.015)
+    assert dog.evaluate(100 * ms, 0, [Taken(100 * ms)], steal_ns=50 * ms) is Staleness.FRESH
+    assert dog.evaluate(122_500_000, 0, [], steal_ns=60 * ms) is Staleness.HOST_STALL
+    assert (dog.host_stalls, dog.stale_streams) == (1, 0)
+    assert dog.evaluate(200 * ms, 0, [Taken(200 * ms)], steal_ns=60 * ms) is Staleness.FRESH
+    assert dog.evaluate(222_500_000, 0, [], steal_ns=60 * ms) is Staleness.STALE_STREAM
+    assert dog.evaluate(300 * ms, 0, [Taken(300 * ms)], steal_ns=60 * ms) is Staleness.FRESH
+    assert dog.evaluate(2_300 * ms, 0, [], steal_ns=70 * ms) is Staleness.STALE_STREAM
+    assert (dog.host_stalls, dog.stale_streams, dog.own_overruns) == (1, 2, 0)

@@ -2,7 +2,8 @@
 
 ROS-ON-PIP.md: CAN between processes only through a namespace the test makes.  Each test runs
 test/nodes/can_scenarios.py inside ``unshare -n`` with loopback multicast set up, and asserts on
-the JSON it writes.  Where namespaces cannot be made, the tests skip and say why.
+the JSON it writes.  Where namespaces cannot be made, the tests skip and say why (under
+CI=true they fail instead, unless RBLA_ALLOW_CAN_SKIP allows it: see conftest.skip_bus_test).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from conftest import ROOT
+from conftest import ROOT, skip_bus_test
 import pytest
 
 from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
@@ -23,7 +24,7 @@ from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
 def scenario(name: str, tmp_path: Path, timeout_s: float = 120) -> dict[str, object]:
     reason = netns_unavailable()
     if reason:
-        pytest.skip(reason)
+        skip_bus_test('netns', reason)
     out = tmp_path / f'{name}.json'
     script = ROOT / 'test' / 'nodes' / 'can_scenarios.py'
     command = netns_command([sys.executable, str(script), name, str(out)])
@@ -120,6 +121,8 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     for run in (direct, can):
         control = run['nodes']['mode_controller']
         assert (control['stale_streams'], control['own_overruns']) == ('0', '0'), run['nodes']
+        # A stall the hypervisor caused is nobody's fault here, but it makes the run differ.
+        assert control['host_stalls'] == '0', ('the host took the CPU', run['nodes'])
         assert run['offset_nm'] == pytest.approx(0.73, abs=0.02), run
         assert run['slope_nm_per_rad'] == pytest.approx(run['predicted_slope'], rel=0.01), run
     # The decisions from the first brake command on (the start-up idle is not a decision), each
@@ -128,7 +131,7 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     # sample's latency, so the first demand is the anchor).  Idle follows the spring filling or
     # emptying: from the engagement of the gear it ends.  The shift takes half an axle turn of
     # chain travel from wherever the axle is when the command lands, so a command a millisecond
-    # later can engage a tenth of a second later (README: "Same decisions over CAN").
+    # later can engage a tenth of a second later (docs/can.md: "Same decisions over CAN").
     def decisions(fig: dict[str, list[list[float]]]) -> list[tuple[float, int]]:
         command = next(t for t, g in fig['gears'] if g == 0)
         out = []
@@ -203,7 +206,7 @@ def test_socketcan_vcan0_round_trip() -> None:
     """On a rig PC with vcan0: a frame the codec builds goes through the kernel and back."""
     reason = _vcan_reason()
     if reason:
-        pytest.skip(reason)
+        skip_bus_test('vcan0', reason)
     import can
 
     from rbla_ros.can.codec import CanCodec

@@ -20,6 +20,9 @@ R_D, DRAG, INERTIA = 0.184, 0.73, 0.15
 # Controller limits from config/rig.yaml: full at 4.8 - pi * (1/16) - 0.05; empty at pi / 16.
 SPRING_MAX = 4.8
 FULL = 4.8 - math.pi / 16 - 0.05
+#: What a wall-clock check here allows on top of the controller's own latency: two DDS hops
+#: (state out, gear back) and this test process's scheduling [s].
+DELIVERY_S = 0.030
 EMPTY = math.pi / 16
 
 
@@ -194,7 +197,8 @@ def test_stale_stream_idles_within_20ms_wall(ros: tuple[object, object], tmp_pat
     """Stop joint_states: the controller idles 15 ms (stale_timeout_s) after the last sample.
 
     Its own measure (sample_age_ms on /diagnostics, published the moment it went stale) must be
-    within 20 ms; the gear message must also have arrived back here within 20 ms + delivery.
+    within 20 ms.  The gear message must arrive back here within 20 ms plus DELIVERY_S (two DDS
+    hops and this process's own scheduling), 50 ms in all.
     """
     context, executor = ros
     stim = StimulusPlant(context, executor)
@@ -213,7 +217,7 @@ def test_stale_stream_idles_within_20ms_wall(ros: tuple[object, object], tmp_pat
         stale = next(d for _, d in stim.diags if d['reason'] == 'sensor data stale')
         assert float(stale['sample_age_ms']) <= 20.0, stale
         assert int(stale['stale_events']) >= 1
-        assert idle_at - last <= 0.020 + 0.030, idle_at - last
+        assert idle_at - last <= 0.020 + DELIVERY_S, idle_at - last
 
 
 def test_stale_stream_idles_within_20ms_sim_time(ros: tuple[object, object],
@@ -222,9 +226,9 @@ def test_stale_stream_idles_within_20ms_sim_time(ros: tuple[object, object],
 
     The clock advances 1 ms per step with a 5 ms wall pause, so the controller has time to
     answer each step; the first step at which the idle gear has arrived bounds the latency.
-    From 14 ms on, each step waits up to 200 ms of wall time for the gear: on a loaded
-    2-core machine a 5 ms pause was once too short for the two DDS hops, and what is tested
-    is the sim-time bound, not this machine's wall-clock latency.
+    From 14 ms on, each step waits up to 200 ms of wall time for the gear: a 5 ms pause can be
+    shorter than two DDS hops on a loaded machine, and what is tested is the sim-time bound,
+    not this machine's wall-clock latency.
     """
     context, executor = ros
     stim = StimulusPlant(context, executor, sim_time=True)
@@ -256,8 +260,7 @@ def test_non_finite_sample_idles_and_is_counted(ros: tuple[object, object],
     """A NaN sample sends the derailleur to idle on receipt (0 ms in the controller).
 
     The controller reports 'non-finite input' on /diagnostics at the moment it decides, with
-    the count; the idle gear must be back here within 20 ms plus the same 30 ms allowance for
-    two DDS hops and this process's own scheduling as the wall-time staleness test.
+    the count; the idle gear must be back here within 20 ms plus DELIVERY_S, 50 ms in all.
     """
     context, executor = ros
     stim = StimulusPlant(context, executor)
@@ -268,7 +271,7 @@ def test_non_finite_sample_idles_and_is_counted(ros: tuple[object, object],
         sent = time.monotonic()
         stim.sample(spring=math.nan)
         assert spin_until(executor, lambda: stim.gears[-1][1] == 1, 5.0), proc.log()
-        assert stim.gears[-1][0] - sent <= 0.020 + 0.030
+        assert stim.gears[-1][0] - sent <= 0.020 + DELIVERY_S
         assert spin_until(executor, lambda: any(d['reason'] == 'non-finite input'
                                                 for _, d in stim.diags), 5.0)
         diag = next(d for _, d in stim.diags if d['reason'] == 'non-finite input')

@@ -166,8 +166,8 @@ def test_lockstep_handshake_and_lost_answers(ros: tuple[object, object],
     """The test process plays the plant against a real lockstep controller.
 
     The controller must announce itself before anything is sent, and answer a re-sent state
-    again with the same gear (in CI an answer was once lost while DDS was still matching the
-    controller's writer, and a controller that dropped re-sends deadlocked the run).  Each
+    again with the same gear (an answer sent while DDS is still matching the controller's
+    writer can be lost, and a controller that dropped re-sends would deadlock the run).  Each
     state is paired with the demand stamped like it (rbla/step_demand), so a lost half costs
     its own step only: the demand of the step at 50 ms arrives without its state, that step is
     never answered, and the next state is decided on its own demand: with a spring at 0 rad, a
@@ -178,7 +178,8 @@ def test_lockstep_handshake_and_lost_answers(ros: tuple[object, object],
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Header
 
-    from rbla_ros.nodes.common import READY, STATE_QOS, STEP_DEMAND, step_demand
+    from rbla_ros.graph import READY, STEP_DEMAND
+    from rbla_ros.nodes.common import STATE_QOS, step_demand
 
     context, executor = ros
     node = Node('fake_plant', context=context)
