@@ -31,6 +31,7 @@ bag_replay:
     clock: false
     clock_rate_hz: 100.0
     start_delay_s: 0.5
+    wait_for_subscribers: 0
     regression_tolerance_s: 0.05
     answer_timeout_s: 5.0
     report_file: ''               # regression: every decision, recorded and replayed, as CSV

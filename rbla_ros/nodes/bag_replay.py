@@ -51,6 +51,8 @@ from rbla_ros.params.settings import ReplaySettings
 from rbla_ros.params.specs import REPLAY_PARAMS
 
 #: The plant topics a regression replays; everything else in the bag is the old graph's output.
+#: How long ``wait_for_subscribers`` waits at most before it plays anyway [s].
+READER_WAIT_LIMIT_S = 60.0
 PLANT_TOPICS = ('/' + graph.JOINT_STATES, '/' + graph.DEMAND)
 SPIN_S = 200e-6  # the last 200 us before a message are spun, not slept: sleeps wake late
 
@@ -98,6 +100,7 @@ class BagReplay(Node):
         self.clock = s.clock or self.mode == 'regression'
         self.clock_period_s = 1.0 / s.clock_rate_hz
         self.start_delay_s = s.start_delay_s
+        self.wait_for_subscribers = s.wait_for_subscribers
         self.tolerance_ns = int(s.regression_tolerance_s * 1e9)
         self.answer_timeout_s = s.answer_timeout_s
         self.report_file = s.report_file
@@ -167,6 +170,18 @@ class BagReplay(Node):
         deadline = time.monotonic() + self.start_delay_s
         self._wait_until(deadline)
 
+    def _wait_for_readers(self, topics: set[str]) -> None:
+        """Wait until each of ``topics`` has ``wait_for_subscribers`` matched readers."""
+        wanted = self.wait_for_subscribers
+        deadline = time.monotonic() + READER_WAIT_LIMIT_S
+        while any(self._pubs[t].get_subscription_count() < wanted for t in topics):
+            if time.monotonic() > deadline:
+                self.get_logger().warning(f'playing although not every topic has {wanted} '
+                                          f'readers after {READER_WAIT_LIMIT_S:g} s')
+                return
+            if not self._wait_until(time.monotonic() + 0.01):
+                return
+
     # -- play -----------------------------------------------------------------------------
 
     def play(self) -> int:
@@ -180,6 +195,7 @@ class BagReplay(Node):
         schedule = Schedule(first, self.offset_ns, self.rate)
         self.deviations_s: list[float] = []
         self._wait_for_discovery()
+        self._wait_for_readers({m.topic for m in messages})
         while self.context.ok():
             start = time.monotonic()
             previous = first + self.offset_ns

@@ -46,7 +46,7 @@ from rbla_ros.nodes.common import (
     status,
     SWITCH_INTERVAL_S,
     take_queued,
-    ThreadFailure,
+    ThreadGuard,
 )
 from rbla_ros.params import settings
 from rbla_ros.params.paths import config_file
@@ -65,7 +65,7 @@ DRAIN = 64
 RX_THREAD = 'can_rx'
 
 
-class CanBridge(Node):
+class CanBridge(ThreadGuard, Node):
     """Maps topics to DBC frames and back; never acts on a frame that fails a check."""
 
     def __init__(self, *, context: Context | None = None, name: str = 'can_bridge',
@@ -99,7 +99,6 @@ class CanBridge(Node):
         self._tx_lock = threading.Lock()
         self._counts = {'tx_errors': 0, 'reconnects': 0, 'published': 0, 'peer_faults': 0,
                         'connect_failures': 0, 'clock_reanchors': 0}
-        self._failure: ThreadFailure | None = None
         self._gear: int | None = None
         self._engaged: int | None = None
         self._shifting = 0
@@ -361,14 +360,6 @@ class CanBridge(Node):
             self._send_status()
 
     # -- diagnostics --------------------------------------------------------------------------
-
-    def _on_failure(self, failure: ThreadFailure) -> None:
-        self._failure = failure
-        self._publish_diagnostics()
-
-    def exit_status(self) -> int:
-        """Non-zero if a thread of this node died."""
-        return 1 if self._failure is not None else 0
 
     def _publish_diagnostics(self) -> None:
         link = self._link

@@ -223,6 +223,17 @@ class Unconvertible:
                                 f'({cls.count} so far): {err}; caused by {err.__context__!r}')
 
 
+class _Executor(SingleThreadedExecutor):
+    """rclpy's SingleThreadedExecutor, safe to lose half-built.
+
+    A SIGINT or SIGTERM that shuts the context down while the constructor runs makes it fail
+    before it sets ``_sigint_gc``, and the half-built object's ``__del__`` would then print a
+    traceback on the way out; this default gives ``__del__`` something to read.
+    """
+
+    _sigint_gc: Any = None
+
+
 def spin(node: Node) -> None:
     """Spin ``node`` until shutdown, on the executor the node asks for.
 
@@ -238,10 +249,17 @@ def spin(node: Node) -> None:
     A message that rclpy cannot convert is dropped and counted (:class:`Unconvertible`).
     """
     executor: Any
-    if getattr(node, 'events_executor', False):
-        executor = EventsExecutor(context=node.context)
-    else:
-        executor = SingleThreadedExecutor(context=node.context)
+    if not node.context.ok():
+        return  # SIGINT or SIGTERM came while the node was starting
+    try:
+        if getattr(node, 'events_executor', False):
+            executor = EventsExecutor(context=node.context)
+        else:
+            executor = _Executor(context=node.context)
+    except RCLError:
+        if node.context.ok():
+            raise
+        return  # ... or while the executor was being built
     executor.add_node(node)
     try:
         while node.context.ok():
@@ -264,6 +282,44 @@ class ThreadFailure:
 
     def __str__(self) -> str:
         return f'thread {self.thread} died: {type(self.error).__name__}: {self.error}'
+
+
+#: How long a node whose thread died waits for a /diagnostics reader to hear its ERROR [s].
+LAST_WILL_S = 3.0
+
+
+class ThreadGuard:
+    """A node that runs guarded threads: a thread's death is kept and reported.
+
+    It goes on /diagnostics at once (the node's ``_publish_diagnostics``) and becomes the
+    process's exit status.
+    """
+
+    _failure: ThreadFailure | None = None
+    _diag_pub: Any
+
+    def _publish_diagnostics(self) -> None:
+        raise NotImplementedError
+
+    def _on_failure(self, failure: ThreadFailure) -> None:
+        """Publish the ERROR; before the process ends, make sure someone could receive it.
+
+        /diagnostics is volatile: what is published before a reader has matched is lost to
+        it.  So the ERROR is published again every 0.1 s until the publisher has a matched
+        reader (and once more then), or LAST_WILL_S has passed.
+        """
+        self._failure = failure
+        deadline = time.monotonic() + LAST_WILL_S
+        while True:
+            matched = self._diag_pub.get_subscription_count() > 0
+            self._publish_diagnostics()
+            if matched or time.monotonic() > deadline:
+                return
+            time.sleep(0.1)
+
+    def exit_status(self) -> int:
+        """Non-zero if a thread of this node died."""
+        return 1 if self._failure is not None else 0
 
 
 #: ``NAME[:DELAY_S]``: the thread of that name raises InjectedFaultError after DELAY_S seconds.

@@ -6,7 +6,6 @@ from collections.abc import Callable
 import datetime
 import itertools
 from pathlib import Path
-import re
 import sys
 from typing import Any, cast
 
@@ -25,6 +24,7 @@ from rclpy.qos import (
 
 from rbla_ros import graph
 from rbla_ros.bag.format import BagWriter, message_definition, Qos, SequenceGaps
+from rbla_ros.bag.selection import subscription_qos, TopicSelection
 from rbla_ros.errors import BagError, ConfigError
 from rbla_ros.nodes.common import (
     declare_all,
@@ -100,10 +100,8 @@ class McapLogger(Node):
         super().__init__('mcap_logger')
         values = declare_all(self, LOGGER_PARAMS)
         s = settings.build(LoggerSettings, values)
-        self._topics = {self._absolute(t) for t in s.topics}
-        self._regex = self._compile('regex', s.regex)
-        self._exclude = self._compile('exclude_regex', s.exclude_regex)
-        self._hidden = s.include_hidden_topics
+        self._selection = TopicSelection.build((self._absolute(t) for t in s.topics), s.regex,
+                                               s.exclude_regex, s.include_hidden_topics)
         self._depth = s.queue_depth
         output = s.output or default_bag_name()
         try:
@@ -132,42 +130,20 @@ class McapLogger(Node):
         if drain > 0:
             self.create_timer(drain, self._drain_all, clock=steady)
         self.get_logger().info(f'recording to {self.bag_path}/ '
-                               f'({self._describe_selection()})')
+                               f'({self._selection.describe()})')
         self._discover()
 
     # -- selection ---------------------------------------------------------------------------
 
-    @staticmethod
-    def _compile(name: str, pattern: str) -> re.Pattern[str] | None:
-        if not pattern:
-            return None
-        try:
-            return re.compile(pattern)
-        except re.error as err:
-            raise ConfigError(name, f'{pattern!r} is not a regular expression: {err}') from err
-
     def _absolute(self, topic: str) -> str:
         return topic if topic.startswith('/') else self.resolve_topic_name(topic)
-
-    def _describe_selection(self) -> str:
-        parts = ([', '.join(sorted(self._topics))] if self._topics else []) + (
-            [f'regex {self._regex.pattern!r}'] if self._regex else [])
-        return ' + '.join(parts) if parts else 'all topics'
-
-    def _wanted(self, topic: str) -> bool:
-        if self._exclude and self._exclude.search(topic):
-            return False
-        if not self._hidden and any(p.startswith('_') for p in topic.split('/')):
-            return False
-        if not self._topics and self._regex is None:
-            return True
-        return topic in self._topics or bool(self._regex and self._regex.search(topic))
 
     def _discover(self) -> None:
         if self._bag is None:
             return
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._indexes or topic in self._skipped or not self._wanted(topic):
+            known = topic in self._indexes or topic in self._skipped
+            if known or not self._selection.wanted(topic):
                 continue
             if len(types) != 1:
                 self._skip(topic, f'more than one type ({", ".join(types)})')
@@ -189,18 +165,16 @@ class McapLogger(Node):
         except (BagError, ImportError, AttributeError, ValueError) as err:
             self._skip(topic, f'type {type_name} unavailable ({err})')
             return
-        profiles = [p.qos_profile for p in publishers]
+        offered = [offered_qos(p.qos_profile) for p in publishers]
         type_hash = str(publishers[0].topic_type_hash)
         if not type_hash.startswith('RIHS01_'):
             type_hash = ''
         try:
-            index = self._bag.add_topic(topic, type_name, definition,
-                                        [offered_qos(p) for p in profiles], type_hash)
+            index = self._bag.add_topic(topic, type_name, definition, offered, type_hash)
         except BagError as err:
             self._fail(err)
             return
-        reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
-        latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+        reliable, latched = subscription_qos(offered)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
                          reliability=(ReliabilityPolicy.RELIABLE if reliable
                                       else ReliabilityPolicy.BEST_EFFORT),

@@ -19,6 +19,7 @@ from rbla_ros import graph
 from rbla_ros.control import realtime
 from rbla_ros.control.lockstep import Pair, StampPairer
 from rbla_ros.control.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
+from rbla_ros.control.samples import JointReader
 from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
 from rbla_ros.errors import ConfigError
 from rbla_ros.model.drivetrain import Mode
@@ -128,14 +129,11 @@ class ModeController(Node):
         self._speed = math.nan
         self._sample_ns: int | None = None
         self._valid = True
-        self._index: tuple[int, int] | None = None
-        self._names: list[str] = []
+        self._reader = JointReader()
         self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
         self._counts = {'samples': 0, 'non_finite': 0, 'malformed': 0, 'stale_events': 0,
                         'mode_changes': 0, 'bad_demand': 0, 'missing_samples': 0,
                         'resent_samples': 0, 'early_samples': 0, 'foreign_stamps': 0}
-        self._last_stamp = 0
-        self._min_gap = 0
 
         self._gear_pub = self.create_publisher(UInt8, graph.GEAR, LATCHED_QOS)
         self._mode_pub = self.create_publisher(String, graph.MODE, LATCHED_QOS)
@@ -210,28 +208,13 @@ class ModeController(Node):
                 raise
             Unconvertible.drop(self, err)
 
-    def _indices(self, msg: JointState) -> tuple[int, int] | None:
-        if msg.name != self._names:
-            self._names = list(msg.name)
-            try:
-                self._index = (self._names.index(graph.AXLE), self._names.index(graph.SPRING))
-            except ValueError:
-                self._index = None
-        axle, spring = self._index or (-1, -1)
-        if (self._index is None or len(msg.position) <= spring
-                or len(msg.velocity) <= axle):
-            self._counts['malformed'] += 1
-            return None
-        return self._index
-
     def _read(self, msg: JointState) -> tuple[float, float, int] | None:
         """Axle speed, spring angle and stamp of a sample (None: malformed, counted)."""
-        index = self._indices(msg)
-        if index is None:
-            return None
         stamp = stamp_ns(msg.header)
-        self._count_missing(stamp)
-        return msg.velocity[index[0]], msg.position[index[1]], stamp
+        got = self._reader.read(msg.name, msg.position, msg.velocity, stamp)
+        self._counts['malformed'] = self._reader.malformed
+        self._counts['missing_samples'] = self._reader.missing
+        return None if got is None else (got[0], got[1], stamp)
 
     def _take(self, msg: JointState, info: dict[str, Any], taken: list[Taken]) -> None:
         """One wall-time sample: the newest valid one sets what the policy sees."""
@@ -273,16 +256,6 @@ class ModeController(Node):
         self._heard = True
         valid = math.isfinite(speed) and math.isfinite(angle)
         self._answer(self._pairer.add_state(stamp, (speed, angle, valid)))
-
-    def _count_missing(self, stamp: int) -> None:
-        """Samples missing from the stream, judged against the smallest stamp interval seen."""
-        gap = stamp - self._last_stamp
-        if self._last_stamp and gap > 0:
-            if not self._min_gap or gap < self._min_gap:
-                self._min_gap = gap
-            elif gap * 2 > 3 * self._min_gap:
-                self._counts['missing_samples'] += round(gap / self._min_gap) - 1
-        self._last_stamp = stamp
 
     def _on_demand(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):

@@ -51,7 +51,7 @@ from rbla_ros.nodes.common import (
     status,
     step_demand,
     SWITCH_INTERVAL_S,
-    ThreadFailure,
+    ThreadGuard,
 )
 from rbla_ros.params import settings
 from rbla_ros.params.settings import CanPortSettings, PlantSettings, RealtimeSettings
@@ -74,7 +74,7 @@ WALL_THREAD = 'rbla_plant_rt'
 STAMP_SLACK_NS = 1_000_000
 
 
-class PlantEmulator(Node):
+class PlantEmulator(ThreadGuard, Node):
     """Runs the rig or the sedan model and publishes its state.
 
     Timing (parameter ``timing``):
@@ -141,7 +141,6 @@ class PlantEmulator(Node):
             wanted, realtime_priority=max(self._priority - 1, 0) if wall else 0,
             lock_memory=wanted.lock_memory and wall))
         self._thread_grant: realtime.RealtimeGrant | None = None
-        self._failure: ThreadFailure | None = None
         self._fail_after_s = injected_fault(WALL_THREAD)
         self._wall_stamps = not self.get_parameter('use_sim_time').value
         self._anchor = StampAnchor(slack_ns=STAMP_SLACK_NS)
@@ -353,14 +352,6 @@ class PlantEmulator(Node):
         if self._steal0_ns is None:
             return 0
         return (realtime.host_steal_ns() - self._steal0_ns) // 1_000_000
-
-    def _on_failure(self, failure: ThreadFailure) -> None:
-        self._failure = failure
-        self._publish_diagnostics()
-
-    def exit_status(self) -> int:
-        """Non-zero if the timing thread died."""
-        return 1 if self._failure is not None else 0
 
     def _follow_tick(self) -> None:
         now_ns = self.get_clock().now().nanoseconds

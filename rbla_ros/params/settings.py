@@ -208,6 +208,7 @@ class ReplaySettings:
     clock: bool
     clock_rate_hz: float
     start_delay_s: float
+    wait_for_subscribers: int
     regression_tolerance_s: float
     answer_timeout_s: float
     report_file: str

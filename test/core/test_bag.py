@@ -312,3 +312,31 @@ def test_sequence_gaps_count_losses_per_writer() -> None:
     late.add(57)
     late.add(58)
     assert late.lost == 0
+
+
+def test_topic_selection_follows_rosbag2s_rules() -> None:
+    """An exclusion wins; hidden topics only when asked; no list and no pattern: everything."""
+    from rbla_ros.bag.selection import TopicSelection
+    from rbla_ros.errors import ConfigError
+
+    every = TopicSelection.build([], '', '', False)
+    assert every.wanted('/joint_states') and not every.wanted('/_internal/x')
+    assert every.describe() == 'all topics'
+    some = TopicSelection.build(['/demand'], '^/rbla/', 'energy', True)
+    assert some.wanted('/demand') and some.wanted('/rbla/mode') and some.wanted('/rbla/_x')
+    assert not some.wanted('/rbla/energy') and not some.wanted('/joint_states')
+    assert some.describe() == "/demand + regex '^/rbla/'"
+    with pytest.raises(ConfigError, match=r"^exclude_regex: '\(' is not a regular expression"):
+        TopicSelection.build([], '', '(', False)
+
+
+def test_subscription_qos_is_the_weakest_publishers() -> None:
+    """Reliable only if every publisher is; transient local only if every publisher is."""
+    from rbla_ros.bag.format import Qos
+    from rbla_ros.bag.selection import subscription_qos
+
+    reliable_latched = Qos(reliability=1, durability=1)
+    best_effort = Qos(reliability=2, durability=2)
+    assert subscription_qos([reliable_latched]) == (True, True)
+    assert subscription_qos([reliable_latched, best_effort]) == (False, False)
+    assert subscription_qos([Qos(reliability=1, durability=2)]) == (True, False)

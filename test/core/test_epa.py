@@ -135,20 +135,39 @@ def test_the_table1_file_loads() -> None:
     check_design(design, material)
 
 
-def test_the_optimizer_does_at_least_as_well_as_table1() -> None:
-    """Differential evolution on a reduced budget (5 generations of 5 x 8) under Table 1's
-    bounds and §5's constraints: the design it returns is feasible, and its eta_obj (31), by
-    the same code, is at least Table 1's (25.40 mpg here: the Table 1 spring weighs 82 kg by the
-    paper's own mass formula)."""
+def test_the_optimizer_finds_table1s_level_without_being_shown_it() -> None:
+    """Differential evolution from a random start (Table 1 not in the population; seed 1) on a
+    reduced budget (5 generations of 5 x 8) under Table 1's bounds and §5's constraints.
+
+    Its first generation's best is below Table 1's eta_obj (31) (25.40 mpg by the same
+    evaluation: the Table 1 spring weighs 82 kg by the paper's own mass formula), so the search
+    itself has to climb past the paper's optimum; the design it returns must be feasible and
+    at least as good.  A search that does not evolve, or ignores the constraints, fails here.
+    """
     from rbla_ros.evaluation.optimize import optimize, Problem
 
     problem = Problem(load_cycle())
     table1 = problem.eta_obj(TABLE1)[0]
-    out = optimize(problem, maxiter=5, popsize=5, seed=3)
+    out = optimize(problem, maxiter=5, popsize=5, seed=1, from_table1=False)
+    assert -out.history[0] < table1  # the start is worse than the paper's design
     check_design(out.design)
-    assert problem.eta_obj(out.design)[0] >= table1
-    assert out.objective == pytest.approx(-problem.eta_obj(out.design)[0])
+    assert problem.eta_obj(out.design)[0] > table1
+    assert out.objective == pytest.approx(-problem.eta_obj(out.design)[0], rel=1e-12)
     assert len(out.history) == 5 and out.history == sorted(out.history, reverse=True)
+
+
+def test_a_reduced_problem_searches_only_its_free_variables() -> None:
+    """Holding seven variables at Table 1 leaves one bound (R_s, 0.3..4.0) and designs that
+    keep the seven."""
+    from rbla_ros.evaluation.optimize import Problem
+
+    held = {n: v for n, v in TABLE1.table_units().items() if n != 'R_s'}
+    problem = Problem(load_cycle(), fixed=held)
+    assert problem.free == ('R_s',) and problem.bounds == [(0.3, 4.0)]
+    design = problem.design(np.array([1.5]))
+    assert design.rs == 1.5 and design.ra == TABLE1.ra and design.d_s == TABLE1.d_s
+    with pytest.raises(ConfigError, match='^fixed: R_X is not a design variable'):
+        Problem(load_cycle(), fixed={'R_X': 1.0})
 
 
 def test_rbla_design_command_line(tmp_path: Path) -> None:

@@ -292,3 +292,22 @@ def test_a_stale_stream_the_host_explains_is_a_host_stall() -> None:
     assert dog.evaluate(300 * ms, 0, [Taken(300 * ms)], steal_ns=60 * ms) is Staleness.FRESH
     assert dog.evaluate(2_300 * ms, 0, [], steal_ns=70 * ms) is Staleness.STALE_STREAM
     assert (dog.host_stalls, dog.stale_streams, dog.own_overruns) == (1, 2, 0)
+
+
+def test_joint_reader_finds_the_joints_and_counts_gaps() -> None:
+    """Joints by name in any order; a sample without a spring, or too short, is malformed; at
+    5 ms samples a 20 ms gap is 3 samples missing, a 7 ms one (under 1.5 intervals) none."""
+    from rbla_ros.control.samples import JointReader
+
+    ms = 1_000_000
+    reader = JointReader()
+    names = ['spring', 'axle', 'handle']
+    assert reader.read(names, [4.0, 9.0, 9.0], [0.5, 12.0, 12.0], 100 * ms) == (12.0, 4.0)
+    assert reader.read(names, [4.1, 9.0, 9.0], [0.5, 12.5, 12.5], 105 * ms) == (12.5, 4.1)
+    assert reader.read(names, [4.2, 9.0, 9.0], [0.5, 13.0, 13.0], 125 * ms) == (13.0, 4.2)
+    assert reader.missing == 3
+    reader.read(names, [4.3, 9.0, 9.0], [0.5, 13.0, 13.0], 132 * ms)
+    assert reader.missing == 3
+    assert reader.read(['axle', 'handle'], [1.0, 1.0], [1.0, 1.0], 137 * ms) is None
+    assert reader.read(names, [4.0, 9.0, 9.0], [0.5], 142 * ms) is None  # no axle speed
+    assert reader.malformed == 2

@@ -310,7 +310,8 @@ def test_replay_plays_a_foreign_bag(ros: tuple[Any, Any], tmp_path: Path) -> Non
     node.create_subscription(Clock, '/clock', lambda m: clocks.append(
         m.clock.sec * 1_000_000_000 + m.clock.nanosec), 100)
     argv = node_command('bag_replay', overrides={
-        'bag': str(tmp_path / 'foreign'), 'clock': True, 'rate': 2.0, 'start_delay_s': 1.5},
+        'bag': str(tmp_path / 'foreign'), 'clock': True, 'rate': 2.0, 'start_delay_s': 0.5,
+        'wait_for_subscribers': 1},
         scratch_dir=tmp_path) + ['-r', '/f:=/renamed']
     proc = NodeProcess(argv, log_path=tmp_path / 'replay.log')
     assert spin_until(executor, lambda: not proc.alive() and len(states) >= 100, 30), proc.log()
@@ -325,7 +326,8 @@ def test_replay_plays_a_foreign_bag(ros: tuple[Any, Any], tmp_path: Path) -> Non
     floats.clear()
     only = NodeProcess(node_command('bag_replay', overrides={
         'bag': str(tmp_path / 'foreign'), 'topics': ['/f'], 'rate': 4.0,
-        'start_offset_s': 0.5, 'start_delay_s': 1.5}, scratch_dir=tmp_path / 'o')
+        'start_offset_s': 0.5, 'start_delay_s': 0.5, 'wait_for_subscribers': 1},
+        scratch_dir=tmp_path / 'o')
         + ['-r', '/f:=/renamed'], log_path=tmp_path / 'only.log')
     assert spin_until(executor, lambda: not only.alive(), 30), only.log()
     spin_until(executor, lambda: False, 0.2)
@@ -348,7 +350,8 @@ def test_replay_loops_until_stopped(ros: tuple[Any, Any], tmp_path: Path) -> Non
     node.create_subscription(Float64, '/f', lambda m: got.append(m.data), STATE_QOS)
     proc = NodeProcess(node_command('bag_replay', overrides={
         'bag': str(tmp_path / 'l'), 'topics': ['/f'], 'loop': True, 'rate': 10.0,
-        'start_delay_s': 1.0}, scratch_dir=tmp_path), log_path=tmp_path / 'loop.log')
+        'start_delay_s': 0.5, 'wait_for_subscribers': 1}, scratch_dir=tmp_path),
+        log_path=tmp_path / 'loop.log')
     try:
         assert spin_until(executor, lambda: len(got) >= 250, 30), proc.log()
     finally:
@@ -385,7 +388,8 @@ def test_replay_refuses_bad_bags(ros: tuple[Any, Any], tmp_path: Path) -> None:
     node.create_subscription(JointState, '/joint_states', lambda m: got.append(m.position[0]),
                              STATE_QOS)
     proc = NodeProcess(node_command('bag_replay', overrides={
-        'bag': str(cut), 'rate': 5.0, 'start_delay_s': 1.5, 'topics': ['/joint_states']},
+        'bag': str(cut), 'rate': 5.0, 'start_delay_s': 0.5, 'wait_for_subscribers': 1,
+        'topics': ['/joint_states']},
         scratch_dir=tmp_path / 'c'), log_path=tmp_path / 'r2.log')
     assert spin_until(executor, lambda: not proc.alive(), 30)
     spin_until(executor, lambda: False, 0.2)

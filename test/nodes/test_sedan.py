@@ -69,22 +69,30 @@ def test_two_lockstep_runs_are_identical(two_runs: list[object]) -> None:
 
 
 def test_cycle_energy_is_eq19(two_runs: list[object]) -> None:
-    """E = 1/2 m sum over rising seconds of (v_i^2 - v_i-1^2), from the CSV, m = 1150 kg."""
+    """E = 1/2 m sum over rising seconds of (v_i^2 - v_i-1^2), from the CSV, m = 1150 kg.
+
+    The plant's 1 ms steps fall on the cycle's 1 s samples, and within a second the speed is
+    linear, so the steps' 1/2 m (v1^2 - v0^2) telescope to the same sum: equal up to rounding
+    (1e-9 relative).
+    """
     v = udds_mps()
     e19 = 0.5 * 1150.0 * sum(v[i] ** 2 - v[i - 1] ** 2 for i in range(1, len(v))
                              if v[i] > v[i - 1])
-    assert two_runs[0].energy['cycle_positive_ke_j'] == pytest.approx(e19, rel=1e-3)
+    assert two_runs[0].energy['cycle_positive_ke_j'] == pytest.approx(e19, rel=1e-9)
 
 
 def test_spring_energy_is_conserved(two_runs: list[object]) -> None:
-    """Absorbed = delivered + stored within 0.1%; stored = 1/2 k theta^2, k from Eq. (16).
+    """Absorbed = delivered + stored; stored = 1/2 k theta^2, k from Eq. (16).
+
+    Each step's work on the spring is 1/2 k (theta1^2 - theta0^2), so absorbed - delivered
+    telescopes to 1/2 k theta^2 from 0: equal up to rounding (1e-9 relative).
 
     k = d^4 E / (64 D N) = 0.0174^4 * 196.5e9 / (64 * 0.202 * 53) = 26.288 N·m/rad.
     """
     e = two_runs[0].energy
     assert e['spring_absorbed_j'] > 50e3 and e['spring_delivered_j'] > 50e3
     assert e['spring_absorbed_j'] == pytest.approx(
-        e['spring_delivered_j'] + e['spring_stored_j'], rel=1e-3)
+        e['spring_delivered_j'] + e['spring_stored_j'], rel=1e-9)
     k = 0.0174 ** 4 * 196.5e9 / (64 * 0.202 * 53)
     theta = two_runs[0].recording.spring_angle[-1]
     assert e['spring_stored_j'] == pytest.approx(0.5 * k * theta ** 2, rel=1e-6)
@@ -206,12 +214,18 @@ def test_lockstep_handshake_and_lost_answers(ros: tuple[object, object],
         assert spin_until(executor, lambda: js_pub.get_subscription_count() > 0
                           and demand_pub.get_subscription_count() > 0, 5)
         acks.clear()
+
+        def answers(stamp: int) -> list[tuple[int, str]]:
+            # The controller re-announces READY (stamped with its last answer, 0 here) in every
+            # period without a sample, so a READY can arrive between the answers: not one.
+            return [a for a in acks if a[0] == stamp and a[1] != READY]
+
         send(0, 0.0, 0.0)
-        assert spin_until(executor, lambda: any(s == 0 for s, _ in acks), 5), controller.log()
-        first = [a for a in acks if a[0] == 0]
+        assert spin_until(executor, lambda: bool(answers(0)), 5), controller.log()
+        first = answers(0)
         send(0, 0.0, 0.0)  # as if that answer had been lost: same stamp again
-        assert spin_until(executor, lambda: len([a for a in acks if a[0] == 0]) >= 2, 5)
-        assert [a for a in acks if a[0] == 0][1] == first[0]
+        assert spin_until(executor, lambda: len(answers(0)) >= 2, 5)
+        assert answers(0)[1] == first[0]
         demand_pub.publish(step_demand(50_000_000, 1.0))  # its state is lost
         send(100_000_000, 10.0, -1.0)
         assert spin_until(executor, lambda: any(s == 100_000_000 for s, _ in acks), 5)
