@@ -60,7 +60,8 @@ class RigMonitor(Node):
             spring = msg.name.index(graph.SPRING)
         except ValueError:
             return
-        handle = msg.effort[msg.name.index('handle')] if 'handle' in msg.name else math.nan
+        handle = (msg.effort[msg.name.index(graph.HANDLE)] if graph.HANDLE in msg.name
+                  else math.nan)
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.rows.append((stamp, msg.position[axle], msg.velocity[axle], msg.position[spring],
                           msg.velocity[spring], handle, msg.effort[axle]))

@@ -27,6 +27,7 @@ import time
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from rbla_ros import graph
 from rbla_ros.apps.monitor import monitor_session, RigMonitor, spin_until
 from rbla_ros.apps.processes import (
     EXECUTABLES,
@@ -146,8 +147,8 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
     # The last spring's nodes must have left the graph, or the new plant would count their
     # readers as its start_subscribers and start before this run's monitor and logger listen.
     deadline = time.monotonic() + 10.0
-    while time.monotonic() < deadline and (monitor.count_publishers('joint_states')
-                                           or monitor.count_subscribers('joint_states') > 1):
+    while time.monotonic() < deadline and (monitor.count_publishers(graph.JOINT_STATES)
+                                           or monitor.count_subscribers(graph.JOINT_STATES) > 1):
         executor.spin_once(timeout_sec=0.05)
     # Take what the last plant left queued before forgetting it: a stale sample taken after
     # reset() would start this run's span early and cut the run short.

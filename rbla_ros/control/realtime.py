@@ -32,7 +32,8 @@ class RealtimeGrant:
     """What a process or thread got.
 
     Attributes:
-        priority: the SCHED_FIFO priority in force, 0 for normal scheduling.
+        priority: the real-time priority in force, 0 for normal scheduling.
+        policy: SCHED_RR for a whole process, SCHED_FIFO for one thread (see request).
         cpus: the CPUs it may run on.
         memory_locked: True if mlockall succeeded.
         refused: what was asked for and not given, each with the reason.
@@ -43,10 +44,11 @@ class RealtimeGrant:
     cpus: tuple[int, ...]
     memory_locked: bool
     refused: tuple[str, ...] = field(default=())
+    policy: str = 'SCHED_FIFO'
 
     def describe(self) -> str:
         """One line for /diagnostics and the demo summary."""
-        policy = f'SCHED_FIFO {self.priority}' if self.priority else 'SCHED_OTHER'
+        policy = f'{self.policy} {self.priority}' if self.priority else 'SCHED_OTHER'
         text = (f'{policy}, cpus {",".join(map(str, self.cpus))}, memory '
                 f'{"locked" if self.memory_locked else "not locked"}')
         return text + (f' (refused: {"; ".join(self.refused)})' if self.refused else '')
@@ -69,11 +71,17 @@ def _may_lock_memory() -> str | None:
 
 def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool = True,
             whole_process: bool = True, reset_on_fork: bool = False) -> RealtimeGrant:
-    """Ask for SCHED_FIFO ``priority`` (0: none), the ``cpus`` (None or []: all) and locked memory.
+    """Ask for real-time ``priority`` (0: none), the ``cpus`` (None or []: all) and locked memory.
 
     With ``whole_process`` every thread that exists now is moved (DDS starts its receive
-    threads before a node reads its parameters); threads started later inherit the policy of
-    the thread that starts them.  Otherwise only the calling thread is.  ``reset_on_fork``
+    threads before a node reads its parameters), under SCHED_RR; threads started later inherit
+    the policy of the thread that starts them.  Round-robin, because those threads include
+    DDS's own, and one of them can wait on another by spinning: under SCHED_FIFO on one CPU
+    the spinner never yields to an equal, and the process hangs (a plant pinned to one CPU
+    did not stop on SIGINT, its ``dds.asyn`` thread at 95% of the CPU).  SCHED_RR hands the
+    CPU to the next equal after each 100 ms slice.  Otherwise only the calling thread is moved,
+    under SCHED_FIFO: a thread of our own (the plant's timing thread) that never spins on
+    another.  ``reset_on_fork``
     (for a process that starts others, such as a demo) makes every task it creates, threads
     included, start with normal scheduling.
     """
@@ -101,21 +109,23 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
         else:
             refused.append(f'mlockall: {why}')
     got = 0
+    policy, policy_id = (('SCHED_RR', os.SCHED_RR) if whole_process
+                         else ('SCHED_FIFO', os.SCHED_FIFO))
     if priority:
         try:
-            policy = os.SCHED_FIFO | (os.SCHED_RESET_ON_FORK if reset_on_fork else 0)
+            flags = os.SCHED_RESET_ON_FORK if reset_on_fork else 0
             for tid in targets:
-                os.sched_setscheduler(tid, policy, os.sched_param(priority))
+                os.sched_setscheduler(tid, policy_id | flags, os.sched_param(priority))
             got = priority
         except OSError as err:
-            refused.append(f'SCHED_FIFO {priority}: {err.strerror or err}')
+            refused.append(f'{policy} {priority}: {err.strerror or err}')
             for tid in targets:  # all or nothing: no half-real-time process
                 try:
                     os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
                 except OSError:
                     pass
     return RealtimeGrant(priority=got, cpus=tuple(sorted(os.sched_getaffinity(0))),
-                         memory_locked=locked, refused=tuple(refused))
+                         memory_locked=locked, refused=tuple(refused), policy=policy)
 
 
 class GcPauses:

@@ -337,7 +337,7 @@ class CanBridge(ThreadGuard, Node):
         except ValueError:
             self._link.counts['range'] += 1
             return
-        handle = msg.name.index('handle') if 'handle' in msg.name else None
+        handle = msg.name.index(graph.HANDLE) if graph.HANDLE in msg.name else None
         state = RigState(axle_speed=msg.velocity[axle], spring_angle=msg.position[spring],
                          axle_torque=msg.effort[axle], axle_angle=msg.position[axle],
                          spring_torque=msg.effort[spring], spring_speed=msg.velocity[spring],

@@ -467,7 +467,7 @@ class PlantEmulator(ThreadGuard, Node):
 
     def _publish_diagnostics(self) -> None:
         plant = self._plant
-        controllers = self.count_publishers('derailleur/gear')
+        controllers = self.count_publishers(graph.GEAR)
         lost = self._controller_seen and (
             self._port.link.timed_out if self._port is not None
             else controllers == 0 and self._timing != 'lockstep')

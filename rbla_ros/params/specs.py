@@ -152,11 +152,13 @@ RIG_PLANT = (
     _spec('profile.loop', False, '-', 'repeat the profile instead of releasing the handle'),
 )
 
-def _realtime(role: str, priority: int, *, lock: bool) -> tuple[ParamSpec, ...]:
+def _realtime(role: str, priority: int, *, lock: bool,
+              how: str = 'SCHED_RR for its threads') -> tuple[ParamSpec, ...]:
     """The scheduling a node asks for (control.realtime); refused parts fall back cleanly."""
     return (
         _spec('realtime_priority', priority, '-',
-              f'SCHED_FIFO priority of the {role} (0: normal scheduling); needs root, '
+              f'real-time priority of the {role}, {how} (0: normal '
+              'scheduling); needs root, '
               'CAP_SYS_NICE or an rtprio limit, and falls back to normal scheduling without',
               0, 99),
         _spec('cpu_affinity', '', '-', "CPUs the process may run on, e.g. '1' or '0,1' ('': "
@@ -188,8 +190,8 @@ PLANT_LOOP = (
     _spec('spin_margin_us', 100.0, 'us',
           'wall: spin on the clock for this long before each deadline instead of sleeping '
           '(costs about margin x rate of one core)', 0.0, 1e5),
-    *_realtime('plant (the wall timing thread; the rest of the process one below)', 80,
-               lock=True),
+    *_realtime('plant', 80, lock=True, how='SCHED_FIFO for its wall timing thread and SCHED_RR '
+               'one below for the rest'),
     _spec('can_interface', '', '-', "wall: put the rig's frames on this python-can interface "
           "itself, as the rig's firmware would (socketcan, udp_multicast, virtual); '' "
           'publishes joint_states and demand on ROS instead'),
