@@ -12,7 +12,9 @@ it) and its reception time (when the transport delivered it to this process).  T
   can deschedule a virtual CPU whatever the guest's priorities; the guest sees that time as
   *steal*.  If the machine's steal counter rose over the silence by enough to bring the
   silence within the timeout, neither the plant, the bus nor the consumer was late: the
-  machine was.
+  machine was.  A stolen CPU accounts its steal only when it runs again, so an episode first
+  counted as a stale stream is counted again, as a host stall, if the counter has caught up by
+  the time the stream is back.
 * ``FRESH``: neither.  A wake-up that took more than one queued sample without overrunning is a
   *drained backlog*; it is counted, and the newest sample is the one acted on.
 
@@ -87,6 +89,7 @@ class StalenessWatchdog:
 
         """
         overrun = False
+        before_ns, steal_before_ns = self.newest_stamp_ns, self._steal_at_newest_ns
         for sample in taken:
             if self.newest_stamp_ns is None or sample.stamp_ns > self.newest_stamp_ns:
                 self.newest_stamp_ns = sample.stamp_ns
@@ -108,6 +111,14 @@ class StalenessWatchdog:
             if len(taken) > 1:
                 self.backlogs += 1
                 self.backlog_samples += len(taken) - 1
+        if (self.verdict is Staleness.STALE_STREAM and verdict is not Staleness.STALE_STREAM
+                and before_ns is not None):
+            # The stream is back.  A stolen virtual CPU accounts its steal only once it runs
+            # again, so the counter may have caught up only now: judge the whole silence.
+            stolen = steal_ns - steal_before_ns
+            if stolen > 0 and now_ns - before_ns - stolen <= self.timeout_ns:
+                self.stale_streams -= 1
+                self.host_stalls += 1
         if verdict is not self.verdict:
             if verdict is Staleness.STALE_STREAM:
                 self.stale_streams += 1

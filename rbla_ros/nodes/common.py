@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -306,7 +307,8 @@ class ThreadGuard:
 
         /diagnostics is volatile: what is published before a reader has matched is lost to
         it.  So the ERROR is published again every 0.1 s until the publisher has a matched
-        reader (and once more then), or LAST_WILL_S has passed.
+        reader (and once more then), or LAST_WILL_S has passed, and then waits for the readers'
+        acknowledgements (reliable QoS).
         """
         self._failure = failure
         deadline = time.monotonic() + LAST_WILL_S
@@ -314,8 +316,11 @@ class ThreadGuard:
             matched = self._diag_pub.get_subscription_count() > 0
             self._publish_diagnostics()
             if matched or time.monotonic() > deadline:
-                return
+                break
             time.sleep(0.1)
+        # Matched on this side need not mean delivered: a reader that has not matched us yet
+        # drops the sample, and the process must outlive the reliable resend that repairs it.
+        self._diag_pub.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.5)))
 
     def exit_status(self) -> int:
         """Non-zero if a thread of this node died."""

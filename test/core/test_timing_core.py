@@ -311,3 +311,19 @@ def test_joint_reader_finds_the_joints_and_counts_gaps() -> None:
     assert reader.read(['axle', 'handle'], [1.0, 1.0], [1.0, 1.0], 137 * ms) is None
     assert reader.read(names, [4.0, 9.0, 9.0], [0.5], 142 * ms) is None  # no axle speed
     assert reader.malformed == 2
+
+
+def test_a_stale_stream_is_recounted_when_the_steal_shows_up_late() -> None:
+    """The steal of a stolen CPU is accounted when it runs again: at the trip (115.5 ms, 15.5 ms
+    of silence) the counter has not moved, so it counts as a stale stream; when the stream is
+    back at 125 ms the counter shows 10 ms, and 25 - 10 = 15 ms is within the timeout, so
+    the episode is recounted as a host stall."""
+    from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+
+    ms = 1_000_000
+    dog = StalenessWatchdog(0.015)
+    dog.evaluate(100 * ms, 0, [Taken(100 * ms)], steal_ns=50 * ms)
+    assert dog.evaluate(115_500_000, 0, [], steal_ns=50 * ms) is Staleness.STALE_STREAM
+    assert (dog.stale_streams, dog.host_stalls) == (1, 0)
+    assert dog.evaluate(125 * ms, 0, [Taken(125 * ms)], steal_ns=60 * ms) is Staleness.FRESH
+    assert (dog.stale_streams, dog.host_stalls) == (0, 1)
