@@ -131,8 +131,8 @@ class ModeController(Node):
         self._valid = True
         self._reader = JointReader()
         self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
-        self._counts = {'samples': 0, 'non_finite': 0, 'malformed': 0, 'stale_events': 0,
-                        'mode_changes': 0, 'bad_demand': 0, 'missing_samples': 0,
+        self._counts = {'samples': 0, 'non_finite': 0, 'stale_events': 0,
+                        'mode_changes': 0, 'bad_demand': 0,
                         'resent_samples': 0, 'early_samples': 0, 'foreign_stamps': 0}
 
         self._gear_pub = self.create_publisher(UInt8, graph.GEAR, LATCHED_QOS)
@@ -212,8 +212,6 @@ class ModeController(Node):
         """Axle speed, spring angle and stamp of a sample (None: malformed, counted)."""
         stamp = stamp_ns(msg.header)
         got = self._reader.read(msg.name, msg.position, msg.velocity, stamp)
-        self._counts['malformed'] = self._reader.malformed
-        self._counts['missing_samples'] = self._reader.missing
         return None if got is None else (got[0], got[1], stamp)
 
     def _take(self, msg: JointState, info: dict[str, Any], taken: list[Taken]) -> None:
@@ -369,6 +367,7 @@ class ModeController(Node):
             'unconvertible_messages': Unconvertible.count,
             'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
+            'malformed': self._reader.malformed, 'missing_samples': self._reader.missing,
         }
         values.update(self._counts)
         self._diag_pub.publish(status(self, level, decision.reason.value, values))

@@ -163,8 +163,7 @@ class PlantEmulator(ThreadGuard, Node):
         self._t0_ns: int | None = None
         self._pending_gear: int | None = None
         self._counts = {'overrun_ticks': 0, 'missed_deadlines': 0, 'skipped_steps': 0,
-                        'gear_commands': 0, 'rejected_gear_commands': 0, 'lockstep_timeouts': 0,
-                        'stray_acks': 0, 'published_states': 0, 'ready_resends': 0}
+                        'gear_commands': 0, 'rejected_gear_commands': 0, 'published_states': 0}
         self._hist = PeriodHistogram()
         self._schedule: DeadlineSchedule | None = None
         self._controller_seen = False
@@ -375,7 +374,6 @@ class PlantEmulator(ThreadGuard, Node):
         # before DDS has matched it to our writer, and what is sent then is lost to it.
         action = self._sender.poll(time.monotonic_ns(), matched=self._writers_matched(),
                                    finished=self._plant.finished)
-        self._counts['lockstep_timeouts'] = self._sender.timeouts
         if action == 'start':
             self._t0_ns = 0
         elif action == 'resend':
@@ -407,10 +405,8 @@ class PlantEmulator(ThreadGuard, Node):
         if gear is None:
             if sender.on_ready(matched=self._writers_matched()):
                 self._lockstep_send()
-            self._counts['ready_resends'] = sender.ready_resends
             return
         if not sender.on_answer(stamp_ns(msg)):
-            self._counts['stray_acks'] = sender.stray_answers
             return
         self._controller_seen = True
         try:
@@ -477,7 +473,7 @@ class PlantEmulator(ThreadGuard, Node):
             self._counts['missed_deadlines'] = schedule.missed_deadlines
         trouble = (self._counts['skipped_steps'] or self._counts['rejected_gear_commands']
                    or plant.limit_events or lost
-                   or self._counts['lockstep_timeouts'])
+                   or self._sender.timeouts)
         level = DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK
         if self._failure is not None:
             level, message = DiagnosticStatus.ERROR, str(self._failure)
@@ -512,6 +508,9 @@ class PlantEmulator(ThreadGuard, Node):
                               else self._thread_grant.describe()),
         }
         values.update(self._counts)
+        sender = self._sender
+        values.update(lockstep_timeouts=sender.timeouts, stray_acks=sender.stray_answers,
+                      ready_resends=sender.ready_resends)
         if self._port is not None:
             values.update(self._port.diagnostics())
         self._diag_pub.publish(status(self, level, message, values))
