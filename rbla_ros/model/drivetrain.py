@@ -157,10 +157,14 @@ class Derailleur:
     A requested gear engages once the chain has run ``travel_rad`` of axle rotation *and*
     ``time_s`` has passed since the request; until then the old gear carries the chain.  A new
     request during a shift restarts it.
+
+    Fault hooks (:mod:`rbla_ros.faults.plant` sets them): ``ignore_requests`` drops requests
+    (the derailleur does not engage), ``hold`` keeps a shift from ever completing (it reports
+    shifting for ever), and ``extra_time_s`` adds to the time a shift takes (late engagement).
     """
 
     __slots__ = ('engaged', 'target', 'gear_count', '_travel_needed', '_time_needed', '_travel',
-                 '_elapsed')
+                 '_elapsed', 'ignore_requests', 'hold', 'extra_time_s')
 
     def __init__(self, engaged: int, *, gear_count: int, travel_rad: float,
                  time_s: float) -> None:
@@ -172,6 +176,9 @@ class Derailleur:
         self._time_needed = time_s
         self._travel = 0.0
         self._elapsed = 0.0
+        self.ignore_requests = False
+        self.hold = False
+        self.extra_time_s = 0.0
 
     @property
     def shifting(self) -> bool:
@@ -186,7 +193,7 @@ class Derailleur:
 
         """
         check_gear(gear, self.gear_count)
-        if gear == self.target:
+        if gear == self.target or self.ignore_requests:
             return
         self.target = gear
         self._travel = 0.0
@@ -198,7 +205,17 @@ class Derailleur:
             return False
         self._travel += abs(axle_delta_rad)
         self._elapsed += dt
-        if self._travel >= self._travel_needed and self._elapsed >= self._time_needed:
+        if self.hold:
+            return False
+        if (self._travel >= self._travel_needed
+                and self._elapsed >= self._time_needed + self.extra_time_s):
             self.engaged = self.target
             return True
         return False
+
+    def slip(self, gear: int) -> None:
+        """The chain jumps onto ``gear`` by itself; the derailleur then shifts back to target."""
+        check_gear(gear, self.gear_count)
+        self.engaged = gear
+        self._travel = 0.0
+        self._elapsed = 0.0

@@ -20,6 +20,11 @@ Model (every assumption here is also in docs/paper-notes.md, "Rig model")
   request (the actuator's own travel).  Until then the old sprocket carries the chain and its
   ratio applies; the new ratio applies from the completing step on.  A request made while the
   axle stands still therefore waits for motion.  A new request during a shift restarts it.
+* Mechanism faults (set by :mod:`rbla_ros.faults.plant`): ``strap_broken`` makes the spring
+  torque zero at once and for good (its energy is counted in ``fault_loss_j``, and with no
+  strap there is no stop either); ``extra_drag_nm`` adds to the Coulomb drag; ``jammed`` stops
+  the axle dead (its kinetic energy is counted in ``fault_loss_j``) and holds it, whatever the
+  operator does.
 * Driving the axle, two ways (:class:`Drive`):
     - SPEED: the operator prescribes the handle speed (reached at most at
       ``operator_max_accel_rad_s2``) and the model reports the torque the operator must apply.
@@ -108,6 +113,10 @@ class RigModel:
         self.limit_events = 0
         self.drag_work_j = 0.0
         self.impact_loss_j = 0.0
+        self.strap_broken = False
+        self.extra_drag_nm = 0.0
+        self.jammed = False
+        self.fault_loss_j = 0.0
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -144,8 +153,8 @@ class RigModel:
 
     @property
     def spring_energy_j(self) -> float:
-        """Energy in the spring, 1/2 k x^2 [J]."""
-        return self.config.spring.energy(self.spring_angle_rad)
+        """Energy in the spring, 1/2 k x^2 [J] (none once the strap has snapped)."""
+        return 0.0 if self.strap_broken else self.config.spring.energy(self.spring_angle_rad)
 
     @property
     def axle_torque_nm(self) -> float:
@@ -159,15 +168,25 @@ class RigModel:
 
     # -- stepping -------------------------------------------------------------------------
 
+    def break_strap(self) -> None:
+        """The strap snaps: the spring's torque and energy are gone at once, for good."""
+        if not self.strap_broken:
+            self.fault_loss_j += self.spring_energy_j
+            self.strap_broken = True
+
     def advance(self, dt: float, drive: Drive, value: float) -> None:
         """Advance ``dt`` seconds with the operator applying ``value`` as ``drive``.
 
         ``value`` is the target handle speed [rad/s] for SPEED and the handle torque [N·m] for
         TORQUE.
         """
+        if self.jammed:
+            self._hold_jammed(dt, drive, value)
+            return
         g = self._rates[self.derailleur.engaged]
         omega0 = self.axle_speed_rad_s
         theta_s0 = self.spring_angle_rad
+        drag_nm = self.config.drag_torque_nm + self.extra_drag_nm
         if drive is Drive.SPEED:
             dv = min(max(value - omega0, -self.config.operator_max_accel_rad_s2 * dt),
                      self.config.operator_max_accel_rad_s2 * dt)
@@ -176,7 +195,7 @@ class RigModel:
         else:
             d_theta, omega1 = self._torque_step(dt, g, value, omega0, theta_s0)
         theta_s1 = theta_s0 + g * d_theta
-        if theta_s1 > self._limit and g * d_theta > 0.0:
+        if theta_s1 > self._limit and g * d_theta > 0.0 and not self.strap_broken:
             # Rigid stop: the strap is fully wound and the axle locks.
             d_theta = (self._limit - theta_s0) / g
             theta_s1 = self._limit
@@ -185,18 +204,18 @@ class RigModel:
             self.limit_events += 1
         spring_axle = -g * self._spring_torque(theta_s1)
         if abs(omega1) > REST_SPEED_RAD_S:
-            drag = -math.copysign(self.config.drag_torque_nm, omega1)
+            drag = -math.copysign(drag_nm, omega1)
         else:
             # Static friction takes up to the drag torque of whatever else acts.
             other = spring_axle + (value if drive is Drive.TORQUE else 0.0)
-            drag = -min(max(other, -self.config.drag_torque_nm), self.config.drag_torque_nm)
+            drag = -min(max(other, -drag_nm), drag_nm)
         if drive is Drive.SPEED:
             alpha = (omega1 - omega0) / dt
             self.handle_torque_nm = self.config.inertia_kg_m2 * alpha - spring_axle - drag
         else:
             self.handle_torque_nm = value
         if abs(omega0) > REST_SPEED_RAD_S or abs(omega1) > REST_SPEED_RAD_S:
-            self.drag_work_j += self.config.drag_torque_nm * abs(d_theta)
+            self.drag_work_j += drag_nm * abs(d_theta)
         self.drag_torque_applied_nm = drag
         self.axle_angle_rad += d_theta
         self.axle_speed_rad_s = omega1
@@ -204,9 +223,19 @@ class RigModel:
         self.time_s += dt
         self.derailleur.advance(dt, d_theta)
 
+    def _hold_jammed(self, dt: float, drive: Drive, value: float) -> None:
+        """The axle is stopped dead: it keeps its angle, and the jam takes every torque."""
+        self.fault_loss_j += self.kinetic_energy_j
+        self.axle_speed_rad_s = 0.0
+        spring_axle = -self._rates[self.derailleur.engaged] * self.spring_torque_nm
+        self.handle_torque_nm = value if drive is Drive.TORQUE else -spring_axle
+        self.drag_torque_applied_nm = 0.0
+        self.time_s += dt
+        self.derailleur.advance(dt, 0.0)
+
     def _torque_step(self, dt: float, g: float, torque: float, omega0: float,
                      theta_s0: float) -> tuple[float, float]:
-        drag_max = self.config.drag_torque_nm
+        drag_max = self.config.drag_torque_nm + self.extra_drag_nm
         inertia = self.config.inertia_kg_m2
         if abs(omega0) <= REST_SPEED_RAD_S:
             driving = torque - g * self._spring_torque(theta_s0)
@@ -235,7 +264,7 @@ class RigModel:
         return d_theta, omega1
 
     def _spring_torque(self, theta: float) -> float:
-        return self._k * theta if theta > 0.0 else 0.0
+        return self._k * theta if theta > 0.0 and not self.strap_broken else 0.0
 
 
 
