@@ -17,6 +17,8 @@ ENGAGED = 'derailleur/engaged'  #: std_msgs/UInt8, the gear the chain is on (lat
 MODE = 'rbla/mode'              #: std_msgs/String, the controller's mode and reason (latched)
 STEP_ACK = 'rbla/step_ack'      #: std_msgs/Header, lock-step: the answer to one sample
 STEP_DEMAND = 'rbla/step_demand'  #: sensor_msgs/JointState, lock-step: one step's demand
+TRUTH = 'rbla/truth'            #: sensor_msgs/JointState, the model's own state (with faults)
+FAULTS = 'rbla/faults'          #: diagnostic_msgs/DiagnosticArray, injected faults (with faults)
 CLOCK = '/clock'                #: rosgraph_msgs/Clock, sim time in lock-step and replay
 DIAGNOSTICS = '/diagnostics'    #: diagnostic_msgs/DiagnosticArray
 
@@ -24,6 +26,8 @@ DIAGNOSTICS = '/diagnostics'    #: diagnostic_msgs/DiagnosticArray
 AXLE = 'axle'
 SPRING = 'spring'
 HANDLE = 'handle'
+#: The derailleur's own sensor: position = engaged gear index, velocity = 1 while shifting.
+DERAILLEUR = 'derailleur'
 DEMAND_JOINT = 'demand'
 
 #: ``frame_id`` of the lock-step hand-shake on rbla/step_ack: the controller is listening.

@@ -115,6 +115,15 @@ class CanCodec:
             data = bytes(protected)
         return Frame(message.frame_id, bytes(data))
 
+    def with_counter(self, name: str, data: bytes, counter: int) -> bytes:
+        """A protected frame's payload with another counter, and the CRC valid for it."""
+        counter %= COUNTER_MODULO
+        raw = bytearray(data)
+        raw[1] = (raw[1] & 0xF0) | counter
+        protected = apply_profile2_crc(bytes(raw), self.data_ids[name][counter])
+        assert protected is not None
+        return bytes(protected)
+
     def decode(self, frame_id: int, data: bytes) -> tuple[str, dict[str, float]]:
         """Unpack a received frame after checking its identifier, length and CRC.
 

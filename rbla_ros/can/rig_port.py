@@ -6,6 +6,11 @@ the sample goes out as the four RigState frames.  GearStatus follows the DBC's c
 at once when the engaged gear changes; the heartbeat follows its cycle.  The checks, counters
 and heartbeat states are :class:`rbla_ros.can.link.CanLink`'s, the same as ``can_bridge``'s.
 A bus that fails is closed and reopened once a second, and the plant keeps running meanwhile.
+
+With a fault schedule attached (:meth:`RigCanPort.attach_faults`), every frame goes out
+through :class:`rbla_ros.faults.bus.BusFaults` (lost, delayed, duplicated, reordered,
+corrupted), delayed frames and the babbler's go out on each tick, and while bus-off the port
+neither sends nor acts on what it receives.
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState
 from rbla_ros.can.link import CanLink
 from rbla_ros.errors import ConfigError
+from rbla_ros.faults.bus import BusFaults, BusFrame
+from rbla_ros.faults.injector import FaultInjector
 from rbla_ros.params.paths import config_file
 from rbla_ros.params.settings import CanPortSettings
 
@@ -35,6 +42,10 @@ class PlantSide(Protocol):
 
     def rig_sample(self) -> tuple[RigState, int]:
         """The current sample, and the engaged gear."""
+
+    @property
+    def model_time_s(self) -> float:
+        """The plant's model time [s] (the fault schedule's clock)."""
 
     def get_logger(self) -> Any:
         """The node's logger."""
@@ -64,6 +75,23 @@ class RigCanPort:
         self._engaged: int | None = None
         self.counts = {'tx_errors': 0, 'bus_opens': 0, 'bus_failures': 0}
         self.error = ''
+        self._names = {frame_id: m.name for frame_id, m in codec.by_id.items()}
+        self.faults: BusFaults | None = None
+        self._injector: FaultInjector | None = None
+
+    def attach_faults(self, injector: FaultInjector) -> None:
+        """Send every frame through the bus faults of ``injector``'s schedule."""
+        codec = self.link.codec
+
+        def reencode(frame: BusFrame, counter: int) -> BusFrame:
+            return BusFrame(frame.name, frame.frame_id,
+                            codec.with_counter(frame.name, frame.data, counter))
+
+        schedule = injector.schedule
+        faults = BusFaults(schedule.faults, schedule.seed, protected=codec.protected,
+                           reencode=reencode)
+        self.faults = faults if faults else None
+        self._injector = injector
 
     @classmethod
     def from_settings(cls, s: CanPortSettings) -> RigCanPort:
@@ -106,8 +134,20 @@ class RigCanPort:
         self.error = why
 
     def _send(self, plant: PlantSide, frame: Frame | None, now_s: float) -> None:
+        faults = self.faults
+        if frame is None or self._bus is None:
+            return
+        if faults is None:
+            self._put(plant, frame, now_s)
+            return
+        name = self._names.get(frame.frame_id, '')
+        for out in faults.send(plant.model_time_s, now_s,
+                               BusFrame(name, frame.frame_id, frame.data)):
+            self._put(plant, Frame(out.frame_id, out.data), now_s)
+
+    def _put(self, plant: PlantSide, frame: Frame, now_s: float) -> None:
         bus = self._bus
-        if frame is None or bus is None:
+        if bus is None:
             return
         try:
             bus.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,
@@ -123,6 +163,7 @@ class RigCanPort:
     def poll(self, plant: PlantSide, now_s: float) -> None:
         """Take the frames queued on the bus (without waiting) and act on the gear commands."""
         bus = self._open(plant, now_s)
+        deaf = self.faults is not None and self.faults.silent(plant.model_time_s)
         for _ in range(POLL_LIMIT):
             if bus is None:
                 break
@@ -133,6 +174,8 @@ class RigCanPort:
                 break
             if message is None:
                 break
+            if deaf:
+                continue  # bus-off: what arrives is never seen
             if self.link.is_echo(message.arbitration_id, error_frame=message.is_error_frame):
                 continue
             got = self.link.receive(message.arbitration_id, bytes(message.data), now_s,
@@ -146,6 +189,14 @@ class RigCanPort:
         """The sample of this tick, and GearStatus and the heartbeat when they are due."""
         if self._bus is None:
             return
+        faults = self.faults
+        if faults is not None:
+            t_s = plant.model_time_s
+            extra = faults.due(now_s) + faults.babble(t_s, now_s)
+            for out in ([] if faults.silent(t_s) else extra):
+                self._put(plant, Frame(out.frame_id, out.data), now_s)
+            if self._injector is not None:
+                self._injector.external = dict(faults.affected)
         state, engaged = plant.rig_sample()
         for frame in self.link.encode_state(state):
             self._send(plant, frame, now_s)

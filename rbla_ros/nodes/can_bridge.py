@@ -59,6 +59,8 @@ if TYPE_CHECKING:
 
 #: Signals held back while a frame is sent and logged (see ``_send_frame``).
 QUIET_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+#: The other side's heartbeat is lost after this many of its DBC cycles without one.
+HEARTBEAT_LOSS_CYCLES = 3
 #: Queued joint_states samples taken per wake-up on the rig side (see ``take_queued``).
 DRAIN = 64
 #: Name of the receive thread (also what RBLA_FAIL_THREAD names to inject a fault).
@@ -114,9 +116,9 @@ class CanBridge(ThreadGuard, Node):
             self._demand_pub = self.create_publisher(Float64, graph.DEMAND, STATE_QOS)
             self._engaged_pub = self.create_publisher(UInt8, graph.ENGAGED, LATCHED_QOS)
             self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
-            self._js = JointState(name=[graph.AXLE, graph.SPRING, graph.HANDLE],
-                                  position=[0.0] * 3,
-                                  velocity=[0.0] * 3, effort=[0.0] * 3)
+            self._js = JointState(name=[graph.AXLE, graph.SPRING, graph.HANDLE,
+                                        graph.DERAILLEUR],
+                                  position=[0.0] * 4, velocity=[0.0] * 4, effort=[0.0] * 4)
         else:
             self._gear_pub = self.create_publisher(UInt8, graph.GEAR, LATCHED_QOS)
             self._state_sub = self.create_subscription(JointState, graph.JOINT_STATES,
@@ -125,6 +127,7 @@ class CanBridge(ThreadGuard, Node):
             self.create_subscription(Float64, graph.DEMAND, self._on_demand, STATE_QOS)
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         self._heartbeat_period = s.heartbeat_period_s
+        self._peer_cycle_s = self._link.codec.cycle_time_s(self._link.peer_heartbeat) or 0.1
         # The receive thread and the executor share the GIL: at CPython's default 5 ms switch
         # interval a frame can wait that long behind a callback.
         sys.setswitchinterval(SWITCH_INTERVAL_S)
@@ -283,9 +286,11 @@ class CanBridge(ThreadGuard, Node):
         now_ns = self.get_clock().now().nanoseconds
         stamp = self._link.sample_clock.stamp_ns(s.sample_time_us, now_ns)
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-        js.position = [s.axle_angle, s.spring_angle, s.axle_angle]
-        js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed]
-        js.effort = [s.axle_torque, s.spring_torque, s.handle_torque]
+        # The derailleur joint: the last GearStatus (NaN until one has arrived).
+        engaged = math.nan if self._engaged is None else float(self._engaged)
+        js.position = [s.axle_angle, s.spring_angle, s.axle_angle, engaged]
+        js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed, float(self._shifting)]
+        js.effort = [s.axle_torque, s.spring_torque, s.handle_torque, 0.0]
         self._js_pub.publish(js)
         self._counts['published'] += 1
         self._sample_bridged()
@@ -374,6 +379,9 @@ class CanBridge(ThreadGuard, Node):
             level, text = DiagnosticStatus.ERROR, 'bus-off'
         elif self._peer_fault or link.peer_state == 3:
             level, text = DiagnosticStatus.WARN, 'the other side reports a fault'
+        elif peer_age is not None and peer_age > HEARTBEAT_LOSS_CYCLES * self._peer_cycle_s:
+            level, text = DiagnosticStatus.WARN, (f'{link.peer_heartbeat} silent for '
+                                                  f'{peer_age:.2f} s')
         elif dropped or link.counts['bus_off']:
             level, text = DiagnosticStatus.WARN, f'{dropped} frames dropped'
         else:

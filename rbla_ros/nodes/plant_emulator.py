@@ -12,6 +12,9 @@ from typing import TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -31,6 +34,8 @@ from rbla_ros.control.timing import (
     wait_until,
 )
 from rbla_ros.errors import ConfigError, FrameError
+from rbla_ros.faults.injector import FaultInjector
+from rbla_ros.faults.schedule import FaultSchedule
 from rbla_ros.model.drivetrain import check_gear
 from rbla_ros.model.plant import Plant
 from rbla_ros.model.rig import OperatedRig
@@ -58,6 +63,7 @@ from rbla_ros.params.settings import CanPortSettings, PlantSettings, RealtimeSet
 from rbla_ros.params.specs import (
     build_profile,
     build_rig,
+    build_transmission,
     build_vehicle,
     plant_specs,
 )
@@ -106,6 +112,12 @@ class PlantEmulator(ThreadGuard, Node):
     the gear commands once per tick (:class:`rbla_ros.can.rig_port.RigCanPort`), and it
     publishes no joint_states or demand on ROS.
 
+    With ``fault_file`` the plant injects that scenario's faults (:mod:`rbla_ros.faults`): on
+    the model before each step, on the sensor values it reports, and over CAN on the frames it
+    sends.  It then also publishes the model's own state on ``rbla/truth`` with each sample, and
+    every fault's state on ``rbla/faults`` whenever one starts or ends.  ``run_for_s`` ends a run
+    at that model time; ``exit_when_finished`` then exits once the last messages are acknowledged.
+
     Every parameter is read-only: rclpy itself refuses a change at run time.
     """
 
@@ -153,11 +165,22 @@ class PlantEmulator(ThreadGuard, Node):
         self._min_subscribers = s.start_subscribers
         if model == 'rig':
             self._plant: Plant = OperatedRig(build_rig(values), build_profile(values))
-            names = [graph.AXLE, graph.SPRING, graph.HANDLE]
+            names = [graph.AXLE, graph.SPRING, graph.HANDLE, graph.DERAILLEUR]
         else:
             self._plant = VehicleModel(build_vehicle(values))
-            names = [graph.AXLE, graph.SPRING]
+            names = [graph.AXLE, graph.SPRING, graph.DERAILLEUR]
         self._model = model
+        self._run_for_steps = round(s.run_for_s * s.rate_hz)
+        self._exit_when_finished = s.exit_when_finished
+        self._exiting = False
+        self._faults: FaultInjector | None = None
+        if s.fault_file:
+            trans = build_transmission(values)
+            self._faults = FaultInjector(FaultSchedule.from_file(s.fault_file),
+                                         idle_gear=trans.idle_gear, brake_gear=trans.brake_gear,
+                                         mechanism=model == 'rig', bus=self._port is not None)
+            if self._port is not None:
+                self._port.attach_faults(self._faults)
 
         self._steps = 0
         self._t0_ns: int | None = None
@@ -180,6 +203,11 @@ class PlantEmulator(ThreadGuard, Node):
         self._energy.layout.dim = [MultiArrayDimension(label=','.join(ACCOUNT_LABELS),
                                                        size=len(ACCOUNT_LABELS), stride=1)]
         self._js_pub = self.create_publisher(JointState, graph.JOINT_STATES, STATE_QOS)
+        self._truth = JointState(name=list(names))
+        self._truth_pub = (self.create_publisher(JointState, graph.TRUTH, STATE_QOS)
+                           if self._faults is not None else None)
+        self._faults_pub = (self.create_publisher(DiagnosticArray, graph.FAULTS, STATE_QOS)
+                            if self._faults is not None else None)
         self._demand_pub = self.create_publisher(Float64, graph.DEMAND, STATE_QOS)
         self._energy_pub = (self.create_publisher(Float64MultiArray, graph.ENERGY, STATE_QOS)
                             if model == 'sedan' else None)
@@ -187,6 +215,9 @@ class PlantEmulator(ThreadGuard, Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
+        if self._exit_when_finished:
+            self.create_timer(0.05, self._exit_if_finished,
+                              clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self._publish_engaged()
 
         self._running = True
@@ -236,11 +267,17 @@ class PlantEmulator(ThreadGuard, Node):
         self._waiting = False
         self._pending_gear = gear
 
+    @property
+    def model_time_s(self) -> float:
+        """Model time [s]: the fault schedule's clock."""
+        return self._steps * self._dt_s
+
     def rig_sample(self) -> tuple[RigState, int]:
         """The sample the CAN port sends now, stamped like joint_states, and the engaged gear."""
         plant = self._plant
-        stamp = (self._t0_ns or 0) + self._steps * self._dt_ns
-        return (RigState(axle_speed=plant.axle_speed_rad_s, spring_angle=plant.spring_angle_rad,
+        stamp = self._stamp_now()
+        speed, angle = self._measured()
+        return (RigState(axle_speed=speed, spring_angle=angle,
                          axle_torque=plant.axle_torque_nm, axle_angle=plant.axle_angle_rad,
                          spring_torque=plant.spring_torque_nm,
                          spring_speed=plant.spring_speed_rad_s,
@@ -272,9 +309,12 @@ class PlantEmulator(ThreadGuard, Node):
         # in the stream (a recording holds every step).  Lock-step sends its one state per
         # control period from _lockstep_send instead.
         streaming = self._timing != 'lockstep' and self._port is None
+        faults = self._faults
         for _ in range(count):
-            if self._plant.finished:
+            if self.finished:
                 break
+            if faults is not None:
+                faults.before_step(self._steps * self._dt_s, self._plant)
             self._plant.step(self._dt_s)
             self._steps += 1
             if streaming and self._steps % self._publish_divider == 0:
@@ -283,6 +323,29 @@ class PlantEmulator(ThreadGuard, Node):
                 self._publish_demand()
         if self._plant.engaged_gear != self._last_engaged:
             self._publish_engaged()
+        if faults is not None and faults.changed(self._steps * self._dt_s):
+            self._publish_faults()
+
+    @property
+    def finished(self) -> bool:
+        """True once the profile or cycle is over, or ``run_for_s`` of model time has run."""
+        return self._plant.finished or (0 < self._run_for_steps <= self._steps)
+
+    def _exit_if_finished(self) -> None:
+        """exit_when_finished: once finished, report, wait for the readers' acks, and exit."""
+        if not self.finished or self._exiting:
+            return
+        self._exiting = True
+        self.get_logger().info(f'run finished at model time {self._steps * self._dt_s:.3f} s; '
+                               'exiting')
+        self._publish_diagnostics()
+        if self._faults is not None:
+            self._publish_faults()
+        for pub in (self._js_pub, self._truth_pub, self._faults_pub, self._diag_pub,
+                    self._engaged_pub):
+            if pub is not None:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+        self.context.try_shutdown()
 
     def _wall_loop(self) -> None:
         """The real-time thread: one tick per sensor period, on absolute deadlines."""
@@ -310,9 +373,13 @@ class PlantEmulator(ThreadGuard, Node):
         # plant's initial state, and the one-off set-up of the first send is not a late tick.
         if port is not None:
             port.send_state(self, time.monotonic())
+            self._publish_truth(self._stamp_now())
         else:
             self._publish_state()
             self._publish_demand()
+        if self._faults is not None:
+            self._faults.changed(0.0)
+            self._publish_faults()
         tick_ns = self._dt_ns * self._steps_per_tick
         schedule = DeadlineSchedule(tick_ns, max_catchup=max(self._max_catchup
                                                              // self._steps_per_tick, 1),
@@ -332,6 +399,8 @@ class PlantEmulator(ThreadGuard, Node):
                 self._advance(tick.run * self._steps_per_tick)
                 if port is not None:
                     port.send_state(self, time.monotonic())
+                    if self._truth_pub is not None:
+                        self._publish_truth(self._stamp_now())
             except RCLError:
                 # SIGINT/SIGTERM shut the context down under us: stop; anything else is real.
                 if self.context.ok():
@@ -373,7 +442,7 @@ class PlantEmulator(ThreadGuard, Node):
         # Matched endpoints, not the graph cache: count_subscribers() can report a reader
         # before DDS has matched it to our writer, and what is sent then is lost to it.
         action = self._sender.poll(time.monotonic_ns(), matched=self._writers_matched(),
-                                   finished=self._plant.finished)
+                                   finished=self.finished)
         if action == 'start':
             self._t0_ns = 0
         elif action == 'resend':
@@ -414,10 +483,10 @@ class PlantEmulator(ThreadGuard, Node):
         except ConfigError as err:
             self._counts['rejected_gear_commands'] += 1
             self.get_logger().warning(f'rejected gear in rbla/step_ack: {err}')
-        if self._plant.finished:
+        if self.finished:
             return
         self._advance(self._steps_per_control)
-        if self._plant.finished and not self._done_reported:
+        if self.finished and not self._done_reported:
             self._done_reported = True
             self.get_logger().info(f'cycle complete at model time {self._plant.time_s:.3f} s')
             self._lockstep_send()  # the final state, answered like any other
@@ -427,23 +496,73 @@ class PlantEmulator(ThreadGuard, Node):
 
     # -- outputs --------------------------------------------------------------------------
 
-    def _publish_state(self) -> None:
+    def _stamp_now(self) -> int:
+        return (self._t0_ns or 0) + self._steps * self._dt_ns
+
+    def _fill(self, msg: JointState, stamp: int, axle_speed: float,
+              spring_angle: float) -> None:
+        """One sample: the model's state, with these two sensor readings."""
         plant = self._plant
-        stamp = (self._t0_ns or 0) + self._steps * self._dt_ns
-        self._js.header.stamp.sec, self._js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-        pos, vel, eff = self._js.position, self._js.velocity, self._js.effort
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        pos, vel, eff = msg.position, msg.velocity, msg.effort
         pos[0] = plant.axle_angle_rad
-        vel[0] = plant.axle_speed_rad_s
+        vel[0] = axle_speed
         eff[0] = plant.axle_torque_nm
-        pos[1] = plant.spring_angle_rad
+        pos[1] = spring_angle
         vel[1] = plant.spring_speed_rad_s
         eff[1] = plant.spring_torque_nm
         if self._model == 'rig':
             pos[2] = pos[0]
             vel[2] = vel[0]
             eff[2] = plant.handle_torque_nm
+        pos[-1] = float(plant.engaged_gear)
+        vel[-1] = 1.0 if plant.derailleur.shifting else 0.0
+
+    def _measured(self) -> tuple[float, float]:
+        """Axle speed and spring angle as the sensors report them now."""
+        plant = self._plant
+        speed, angle = plant.axle_speed_rad_s, plant.spring_angle_rad
+        if self._faults is None:
+            return speed, angle
+        return self._faults.measure(self._steps * self._dt_s, speed, angle)
+
+    def _publish_truth(self, stamp: int) -> None:
+        if self._truth_pub is None:
+            return
+        truth = self._truth
+        if len(truth.position) != len(truth.name):
+            n = len(truth.name)
+            truth.position = array.array('d', [0.0] * n)
+            truth.velocity = array.array('d', [0.0] * n)
+            truth.effort = array.array('d', [0.0] * n)
+        self._fill(truth, stamp, self._plant.axle_speed_rad_s, self._plant.spring_angle_rad)
+        self._truth_pub.publish(truth)
+
+    def _publish_faults(self) -> None:
+        if self._faults_pub is None or self._faults is None:
+            return
+        stamp = self._stamp_now()
+        msg = DiagnosticArray()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        for state in self._faults.report(self._steps * self._dt_s):
+            f = state.fault
+            item = status(self, DiagnosticStatus.WARN if state.active else DiagnosticStatus.OK,
+                          'active' if state.active else 'inactive', {
+                              'kind': f.kind, 'class': f.fault_class, 'target': f.target,
+                              'start_s': f'{f.start_s:g}', 'end_s': f'{f.end_s:g}',
+                              'affected': state.affected,
+                              **{k: f'{v:g}' for k, v in f.params.items()}}).status[0]
+            item.name = f.label
+            msg.status.append(item)
+        self._faults_pub.publish(msg)
+
+    def _publish_state(self) -> None:
+        stamp = self._stamp_now()
+        self._fill(self._js, stamp, *self._measured())
         self._js_pub.publish(self._js)
+        self._publish_truth(stamp)
         self._counts['published_states'] += 1
+        plant = self._plant
         accounts = plant.energy_accounts() if self._energy_pub is not None else None
         if accounts is not None and self._energy_pub is not None:
             self._energy.data = array.array('d', accounts)
@@ -482,7 +601,7 @@ class PlantEmulator(ThreadGuard, Node):
         elif self._hold_for_readers and self._held():
             message = (f'waiting for {self._min_subscribers} joint_states readers '
                        f'({self._js_pub.get_subscription_count()} matched)')
-        elif plant.finished:
+        elif self.finished:
             message = 'cycle complete'
         elif lost:
             message = 'no controller: running on the last gear'

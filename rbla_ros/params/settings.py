@@ -112,6 +112,9 @@ class PlantSettings:
     wait_for_controller: bool
     can_interface: str
     diagnostics_period_s: float
+    fault_file: str
+    run_for_s: float
+    exit_when_finished: bool
 
     def __post_init__(self) -> None:
         """Check the rates against each other (each alone is checked by its declared range)."""
