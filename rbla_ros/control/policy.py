@@ -3,9 +3,13 @@
 Rules, in priority order (the first that applies wins):
 
 1. Interlocks (take effect at once, regardless of dwell):
-   no sensor sample yet, a non-finite input, a sample ``stale_timeout_s`` old or older, or a
-   controller that ran late (``PolicyInput.overrun``: a sample waited in its queue for longer
-   than ``stale_timeout_s``) -> IDLE.
+   no sensor sample yet, a non-finite input, a fault the supervision detected
+   (``PolicyInput.fault``, :mod:`rbla_ros.control.supervision`), a sample ``stale_timeout_s``
+   old or older, or a controller that ran late (``PolicyInput.overrun``: a sample waited in its
+   queue for longer than ``stale_timeout_s``) -> IDLE.  Once one has fired (any but "no sample
+   yet"), the RBLA stays in IDLE until none has fired for ``recovery_s``: a stream that comes
+   and goes (a babbling node on the bus) must not shift the derailleur with every sample that
+   gets through.
 2. Spring limits (at once): in BRAKE, a spring angle at or above
    ``spring_angle_max_rad - charge_lookahead_rad - charge_lookahead_s * |axle speed|`` -> IDLE
    ("full"); in LAUNCH, one at or below ``spring_angle_empty_rad + discharge_lookahead_rad +
@@ -58,6 +62,7 @@ class PolicyConfig:
         min_dwell_s: shortest stay in a mode for demand-driven changes [s].
         min_brake_speed_rad_s: slowest forward axle speed at which RB is used [rad/s].
         stale_timeout_s: oldest sensor sample that is still acted on [s].
+        recovery_s: interlock-free time needed before leaving IDLE after an interlock [s].
 
     """
 
@@ -74,6 +79,7 @@ class PolicyConfig:
     min_dwell_s: float = 0.1
     min_brake_speed_rad_s: float = 0.5
     stale_timeout_s: float = 0.015
+    recovery_s: float = 0.0
 
     def __post_init__(self) -> None:
         """Check each threshold and the ones that depend on each other.
@@ -85,7 +91,7 @@ class PolicyConfig:
         for name in ('charge_lookahead_rad', 'discharge_lookahead_rad', 'charge_lookahead_s',
                      'discharge_lookahead_s', 'refill_hysteresis_rad',
                      'empty_hysteresis_rad', 'demand_exit', 'min_dwell_s',
-                     'min_brake_speed_rad_s', 'spring_angle_empty_rad'):
+                     'min_brake_speed_rad_s', 'spring_angle_empty_rad', 'recovery_s'):
             check_number(name, getattr(self, name), minimum=0.0, strict=False)
         for name in ('spring_angle_max_rad', 'demand_enter', 'stale_timeout_s'):
             check_number(name, getattr(self, name), minimum=0.0)
@@ -133,6 +139,7 @@ class PolicyInput:
         spring_brake_accel: |acceleration| the spring would give in the brake gear now, in
             demand units; None switches demand matching off.
         spring_launch_accel: the same for the launch gear.
+        fault: what the supervision detected, if anything (None: nothing).
 
     """
 
@@ -145,6 +152,7 @@ class PolicyInput:
     overrun: bool = False
     spring_brake_accel: float | None = None
     spring_launch_accel: float | None = None
+    fault: str | None = None
 
 
 class Reason(enum.Enum):
@@ -152,6 +160,7 @@ class Reason(enum.Enum):
 
     NO_DATA = 'no sensor data yet'
     NON_FINITE = 'non-finite input'
+    DETECTED = 'fault detected'
     STALE = 'sensor data stale'
     OVERRUN = 'controller overrun'
     FULL = 'spring full'
@@ -161,10 +170,12 @@ class Reason(enum.Enum):
     LAUNCH_DEMAND = 'launch demanded'
     NO_DEMAND = 'no demand'
     DWELL = 'holding for minimum dwell'
+    RECOVERING = 'recovering from an interlock'
 
 
 #: Reasons that are faults rather than normal operation.
-FAULT_REASONS = frozenset({Reason.NO_DATA, Reason.NON_FINITE, Reason.STALE, Reason.OVERRUN})
+FAULT_REASONS = frozenset({Reason.NO_DATA, Reason.NON_FINITE, Reason.STALE, Reason.OVERRUN,
+                           Reason.DETECTED})
 
 
 @dataclass(frozen=True)
@@ -185,6 +196,7 @@ class ModePolicy:
         self._since_ns: int | None = None
         self._full = False
         self._empty = True
+        self._interlock_ns: int | None = None
 
     def reconfigure(self, config: PolicyConfig) -> None:
         """Swap thresholds at run time; the current mode and latches are kept."""
@@ -195,13 +207,13 @@ class ModePolicy:
         cfg = self.config
         if inp.sample_time_ns is None:
             return self._set(Mode.IDLE, Reason.NO_DATA, inp.now_ns)
-        if not (inp.sample_valid and math.isfinite(inp.demand)
-                and math.isfinite(inp.spring_angle_rad) and math.isfinite(inp.axle_speed_rad_s)):
-            return self._set(Mode.IDLE, Reason.NON_FINITE, inp.now_ns)
-        if inp.now_ns - inp.sample_time_ns >= cfg.stale_timeout_s * 1e9:
-            return self._set(Mode.IDLE, Reason.STALE, inp.now_ns)
-        if inp.overrun:
-            return self._set(Mode.IDLE, Reason.OVERRUN, inp.now_ns)
+        interlock = self._interlock(inp)
+        if interlock is not None:
+            self._interlock_ns = inp.now_ns
+            return self._set(Mode.IDLE, interlock, inp.now_ns)
+        if (self._interlock_ns is not None
+                and inp.now_ns - self._interlock_ns < cfg.recovery_s * 1e9):
+            return self._set(Mode.IDLE, Reason.RECOVERING, inp.now_ns)
 
         theta = inp.spring_angle_rad
         full = cfg.full_at(inp.axle_speed_rad_s)
@@ -226,6 +238,20 @@ class ModePolicy:
         if wanted is not self.mode and self._dwelling(inp.now_ns):
             return Decision(self.mode, Reason.DWELL, False)
         return self._set(wanted, reason, inp.now_ns)
+
+    def _interlock(self, inp: PolicyInput) -> Reason | None:
+        """The interlock that applies to ``inp``, if any (rule 1 of the module docstring)."""
+        if not (inp.sample_valid and math.isfinite(inp.demand)
+                and math.isfinite(inp.spring_angle_rad) and math.isfinite(inp.axle_speed_rad_s)):
+            return Reason.NON_FINITE
+        if inp.fault is not None:
+            return Reason.DETECTED
+        assert inp.sample_time_ns is not None
+        if inp.now_ns - inp.sample_time_ns >= self.config.stale_timeout_s * 1e9:
+            return Reason.STALE
+        if inp.overrun:
+            return Reason.OVERRUN
+        return None
 
     def _end(self, inp: PolicyInput, reason: Reason) -> Decision:
         """Leave the current mode now (no dwell): for the opposite one if it is demanded."""

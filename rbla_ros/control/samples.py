@@ -4,14 +4,18 @@ A sample carries joints by name; :class:`JointReader` finds the axle and the spr
 (the index is kept until the name list changes), refuses a sample too short for them as
 malformed, and counts samples missing from the stream, judged against the smallest stamp
 interval seen so far (a gap of more than 1.5 intervals is ``round(gap / interval) - 1``
-samples missing).
+samples missing).  :meth:`JointReader.sample` adds what the supervision checks need: the spring
+torque (the spring joint's effort) and the ``derailleur`` joint (engaged gear, shifting), where
+the sample carries them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+import math
 
 from rbla_ros import graph
+from rbla_ros.control.supervision import Sample
 
 
 class JointReader:
@@ -20,6 +24,7 @@ class JointReader:
     def __init__(self) -> None:
         self._names: list[str] = []
         self._index: tuple[int, int] | None = None
+        self._derailleur: int | None = None
         self._last_stamp_ns = 0
         self._min_gap_ns = 0
         self.malformed = 0
@@ -34,6 +39,8 @@ class JointReader:
                 self._index = (self._names.index(graph.AXLE), self._names.index(graph.SPRING))
             except ValueError:
                 self._index = None
+            self._derailleur = (self._names.index(graph.DERAILLEUR)
+                                if graph.DERAILLEUR in self._names else None)
         if self._index is None:
             self.malformed += 1
             return None
@@ -43,6 +50,22 @@ class JointReader:
             return None
         self._count_missing(stamp_ns)
         return float(velocity[axle]), float(position[spring])
+
+    def sample(self, names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float], stamp_ns: int) -> Sample | None:
+        """The whole sample the controller judges, or None if malformed (counted)."""
+        got = self.read(names, position, velocity, stamp_ns)
+        if got is None or self._index is None:
+            return None
+        spring = self._index[1]
+        torque = float(effort[spring]) if len(effort) > spring else math.nan
+        engaged: int | None = None
+        shifting = False
+        d = self._derailleur
+        if d is not None and len(position) > d and math.isfinite(position[d]):
+            engaged = int(position[d])
+            shifting = len(velocity) > d and velocity[d] > 0.5
+        return Sample(stamp_ns, got[0], got[1], torque, engaged, shifting)
 
     def _count_missing(self, stamp_ns: int) -> None:
         gap = stamp_ns - self._last_stamp_ns

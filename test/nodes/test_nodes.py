@@ -125,6 +125,10 @@ def test_runtime_parameter_sets_are_checked(ros: tuple[object, object], tmp_path
         assert plant.alive()
 
 
+#: The rig's 0.36 N/mm spring on the 184 mm spool, about the spool: k r_d^2 [N·m/rad].
+SPRING_NM_PER_RAD = 0.36e3 * 0.184 ** 2
+
+
 class StimulusPlant:
     """A test publisher standing in for the plant: real rclpy, real DDS, scripted values."""
 
@@ -173,7 +177,9 @@ class StimulusPlant:
     def sample(self, spring: float = 2.0, speed: float = 10.0) -> None:
         self._msg.position = [0.0, spring]
         self._msg.velocity = [speed, 0.0]
-        self._msg.effort = [0.0, 0.0]
+        # A consistent sample: the strap's torque for this angle, k r_d^2 theta (the controller
+        # checks the torque against the angle).
+        self._msg.effort = [0.0, SPRING_NM_PER_RAD * max(spring, 0.0)]
         self.js.publish(self._msg)
         self.demand.publish(self._float64(data=-2.0))
 

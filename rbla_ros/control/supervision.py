@@ -1,0 +1,266 @@
+"""Plausibility checks on the controller's inputs: the detections that idle the RBLA (pure).
+
+The policy trusts its two inputs, the axle speed and the spring angle.  The fault scenarios
+(``config/scenarios``) showed where that is unsafe: a spring-angle sensor that freezes or reads
+low lets the brake wind the strap onto its stop, and a derailleur that slips into the brake
+gear charges the spring while the controller believes it idles.  :class:`Supervisor` checks
+each sample against what the rest of the sample says, and names what it found:
+
+* ``sensor dropout``: a non-finite axle speed or spring angle (the sensor reads nothing).
+* ``spring broken``: the measured spring torque (the strap's load cell) is below
+  ``broken_fraction`` of what the measured angle needs, with the angle above
+  ``min_angle_rad``: the strap has snapped.  Latched for good.
+* ``spring sensor``: the torque and the angle disagree,
+  ``|tau - tau(theta)| > torque_tolerance_nm + torque_tolerance * |tau(theta)|``
+  (a frozen, biased or sign-flipped angle; a coarse one past the tolerance).
+* ``kinematics``: over ``window_s`` the spring angle moved by more or less than the engaged
+  gear's spring rate times the axle rotation integrated from the axle speed,
+  ``|dtheta_s - rate * int(omega dt)| > kinematic_tolerance_rad + kinematic_tolerance *
+  |rate * int(omega dt)|`` (a frozen or sign-flipped axle speed, or spring angle, while the
+  spring moves).  Judged only on windows without a shift.
+* ``derailleur no engage``: the engaged gear is not the commanded one ``engage_timeout_s``
+  after the command *and* after ``engage_travel_rad`` of axle rotation (a shift needs the
+  chain to run), whether or not it reports shifting.
+* ``derailleur slip``: the engaged gear changed to one that was not commanded (the command
+  before the current one is excused for ``command_latency_s``, the time a command may take
+  to reach the rig).
+
+A finding must persist for ``confirm_s`` before it counts (one noisy sample is not a fault),
+and a detection then holds for ``hold_s`` after the last sample that showed it; a broken
+spring, a derailleur that did not engage and one that slipped hold until cleared
+(:meth:`Supervisor.clear`, the controller's ``~/clear_faults`` service).  Each reaction
+time in docs/faults.md is ``confirm_s`` plus the sample period plus what the finding needs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+import math
+
+from rbla_ros.errors import check_number
+
+DROPOUT = 'sensor dropout'
+SPRING_BROKEN = 'spring broken'
+SPRING_SENSOR = 'spring sensor'
+KINEMATICS = 'kinematics'
+NO_ENGAGE = 'derailleur no engage'
+SLIP = 'derailleur slip'
+#: Findings that hold until :meth:`Supervisor.clear` (or a new run): hardware that broke or
+#: misbehaved stays suspect, so the RBLA stays in idle rather than trying again.
+LATCHED = frozenset({SPRING_BROKEN, NO_ENGAGE, SLIP})
+
+
+@dataclass(frozen=True)
+class SupervisionConfig:
+    """Thresholds of the detections; see the module docstring for each."""
+
+    spring_rates: tuple[float, ...]
+    torque_tolerance_nm: float = 0.5
+    torque_tolerance: float = 0.03
+    broken_fraction: float = 0.1
+    min_angle_rad: float = 0.2
+    kinematic_tolerance_rad: float = 0.05
+    kinematic_tolerance: float = 0.1
+    window_s: float = 0.1
+    engage_timeout_s: float = 0.5
+    engage_travel_rad: float = 2.0 * math.pi
+    command_latency_s: float = 0.1
+    confirm_s: float = 0.02
+    hold_s: float = 1.0
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        """Raises ConfigError naming the threshold that is negative or not finite."""
+        for name in ('torque_tolerance_nm', 'torque_tolerance', 'broken_fraction',
+                     'min_angle_rad', 'kinematic_tolerance_rad', 'kinematic_tolerance',
+                     'engage_travel_rad', 'command_latency_s', 'confirm_s', 'hold_s'):
+            check_number(name, getattr(self, name), minimum=0.0, strict=False)
+        for name in ('window_s', 'engage_timeout_s'):
+            check_number(name, getattr(self, name), minimum=0.0)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One sample as the controller reads it.
+
+    Attributes:
+        stamp_ns: the sample's time [ns].
+        axle_speed_rad_s: measured axle speed.
+        spring_angle_rad: measured spring angle.
+        spring_torque_nm: measured spring torque (NaN: no torque sensor).
+        engaged: the derailleur's engaged gear (None: not reported).
+        shifting: True while the derailleur reports a shift under way.
+
+    """
+
+    stamp_ns: int
+    axle_speed_rad_s: float
+    spring_angle_rad: float
+    spring_torque_nm: float = math.nan
+    engaged: int | None = None
+    shifting: bool = False
+
+
+@dataclass(frozen=True)
+class Detection:
+    """What the supervisor found: the finding, a detail, and when it was confirmed [ns]."""
+
+    finding: str
+    detail: str
+    since_ns: int
+
+    def __str__(self) -> str:
+        return f'{self.finding}: {self.detail}'
+
+
+class Supervisor:
+    """The detections of one controller; see the module docstring."""
+
+    def __init__(self, config: SupervisionConfig, spring_torque: Callable[[float], float]) -> None:
+        self.config = config
+        self._torque = spring_torque
+        self.detection: Detection | None = None
+        self._pending: dict[str, int] = {}
+        self._last_seen_ns = 0
+        self._prev: Sample | None = None
+        self._window: tuple[int, float, float] | None = None  # start, theta_s, predicted
+        self._commanded: int | None = None
+        self._commanded_ns = 0
+        self._previous_command: int | None = None
+        self._travel = 0.0
+        self._engaged: int | None = None
+        #: Confirmed detections so far, by finding.
+        self.counts: dict[str, int] = {}
+
+    def clear(self) -> str:
+        """Forget the detection in force (an operator's reset); returns what it was."""
+        was = 'none' if self.detection is None else str(self.detection)
+        self.detection = None
+        self._pending.clear()
+        return was
+
+    def command(self, gear: int, now_ns: int) -> None:
+        """The controller commanded ``gear`` at ``now_ns`` (a repeat changes nothing)."""
+        if gear == self._commanded:
+            return
+        self._previous_command, self._commanded = self._commanded, gear
+        self._commanded_ns = now_ns
+        self._travel = 0.0
+
+    def update(self, s: Sample) -> Detection | None:
+        """Judge one sample; the detection in force afterwards (None: none)."""
+        cfg = self.config
+        if not cfg.enabled:
+            return None
+        found = self._findings(s)
+        now = s.stamp_ns
+        for key in list(self._pending):
+            if key not in {f for f, _ in found}:
+                del self._pending[key]
+        confirmed: tuple[str, str] | None = None
+        for finding, detail in found:
+            first = self._pending.setdefault(finding, now)
+            if now - first >= cfg.confirm_s * 1e9 and confirmed is None:
+                confirmed = (finding, detail)
+        if confirmed is not None:
+            self._last_seen_ns = now
+            current = self.detection
+            if current is None or current.finding != confirmed[0]:
+                if current is None or current.finding not in LATCHED:
+                    self.detection = Detection(confirmed[0], confirmed[1], now)
+                    self.counts[confirmed[0]] = self.counts.get(confirmed[0], 0) + 1
+        elif (self.detection is not None and self.detection.finding not in LATCHED
+              and now - self._last_seen_ns >= cfg.hold_s * 1e9):
+            self.detection = None
+        self._prev = s
+        return self.detection
+
+    # -- the findings -------------------------------------------------------------------------
+
+    def _findings(self, s: Sample) -> list[tuple[str, str]]:
+        found: list[tuple[str, str]] = []
+        speed, angle = s.axle_speed_rad_s, s.spring_angle_rad
+        if not math.isfinite(speed) or not math.isfinite(angle):
+            which = 'axle speed' if not math.isfinite(speed) else 'spring angle'
+            found.append((DROPOUT, f'{which} reads {speed if which == "axle speed" else angle}'))
+            self._window = None
+            self._prev = None
+            return found
+        found += self._torque_check(s)
+        found += self._kinematics(s)
+        found += self._derailleur(s)
+        return found
+
+    def _torque_check(self, s: Sample) -> list[tuple[str, str]]:
+        cfg = self.config
+        tau = s.spring_torque_nm
+        if not math.isfinite(tau):
+            return []
+        expected = self._torque(max(s.spring_angle_rad, 0.0))
+        if (s.spring_angle_rad > cfg.min_angle_rad and abs(tau) < cfg.broken_fraction * expected
+                and expected > cfg.torque_tolerance_nm):
+            return [(SPRING_BROKEN, f'torque {tau:.3g} N·m at {s.spring_angle_rad:.3g} rad '
+                                    f'(a whole spring gives {expected:.3g} N·m)')]
+        if abs(tau - expected) > cfg.torque_tolerance_nm + cfg.torque_tolerance * abs(expected):
+            return [(SPRING_SENSOR, f'angle {s.spring_angle_rad:.3g} rad needs {expected:.3g} '
+                                    f'N·m, the torque reads {tau:.3g} N·m')]
+        return []
+
+    def _kinematics(self, s: Sample) -> list[tuple[str, str]]:
+        cfg = self.config
+        prev = self._prev
+        if (s.engaged is None or s.shifting or prev is None or prev.engaged != s.engaged
+                or not math.isfinite(prev.axle_speed_rad_s)):
+            self._window = None
+            return []
+        if not 0 <= s.engaged < len(cfg.spring_rates):
+            return []
+        rate = cfg.spring_rates[s.engaged]
+        dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
+        if self._window is None:
+            self._window = (prev.stamp_ns, prev.spring_angle_rad, 0.0)
+        start, theta0, predicted = self._window
+        predicted += rate * 0.5 * (prev.axle_speed_rad_s + s.axle_speed_rad_s) * dt
+        self._window = (start, theta0, predicted)
+        if (s.stamp_ns - start) * 1e-9 < cfg.window_s:
+            return []
+        self._window = (s.stamp_ns, s.spring_angle_rad, 0.0)
+        moved = s.spring_angle_rad - theta0
+        if abs(moved - predicted) > (cfg.kinematic_tolerance_rad
+                                     + cfg.kinematic_tolerance * abs(predicted)):
+            return [(KINEMATICS, f'spring moved {moved:.3g} rad in {cfg.window_s:g} s, the axle '
+                                 f'speed says {predicted:.3g} rad in gear {s.engaged}')]
+        return []
+
+    def _derailleur(self, s: Sample) -> list[tuple[str, str]]:
+        cfg = self.config
+        engaged, commanded = s.engaged, self._commanded
+        prev = self._prev
+        if prev is not None and math.isfinite(prev.axle_speed_rad_s):
+            dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
+            self._travel += 0.5 * abs(prev.axle_speed_rad_s + s.axle_speed_rad_s) * dt
+        found: list[tuple[str, str]] = []
+        if engaged is None or commanded is None:
+            self._engaged = engaged
+            return found
+        since_s = (s.stamp_ns - self._commanded_ns) * 1e-9
+        if engaged != self._engaged and self._engaged is not None and engaged != commanded:
+            if engaged == self._previous_command and since_s < cfg.command_latency_s:
+                self._engaged = engaged  # the previous command's shift, finishing late
+            else:
+                found.append((SLIP, f'gear {engaged} engaged, gear {commanded} commanded'))
+        elif (engaged != commanded and since_s >= cfg.engage_timeout_s
+              and self._travel >= cfg.engage_travel_rad):
+            state = 'reports shifting' if s.shifting else 'not shifting'
+            found.append((NO_ENGAGE, f'gear {commanded} commanded {since_s:.2f} s ago, '
+                                     f'gear {engaged} engaged, {state}'))
+        if engaged == self._engaged or engaged == commanded:
+            self._engaged = engaged
+        return found
+
+
+def spring_rates(rate_of: Callable[[int], float], gear_count: int) -> tuple[float, ...]:
+    """The spring rate of each gear, for :class:`SupervisionConfig`."""
+    return tuple(rate_of(g) for g in range(gear_count))
+
