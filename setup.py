@@ -21,7 +21,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [os.path.join('resource', PACKAGE)]),
         (os.path.join('share', PACKAGE), ['package.xml']),
-        (os.path.join('share', PACKAGE, 'config'), sorted(glob('config/*'))),
+        (os.path.join('share', PACKAGE, 'config'),
+         sorted(p for p in glob('config/*') if os.path.isfile(p))),
+        (os.path.join('share', PACKAGE, 'config', 'scenarios'),
+         sorted(glob('config/scenarios/*.yaml'))),
     ],
     install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
                       'cantools', 'python-can', 'scipy'],
@@ -51,6 +54,7 @@ setup(
             'rbla_design = rbla_ros.evaluation.cli:main',
             'can_bridge = rbla_ros.nodes.can_bridge:main',
             'can_hop = rbla_ros.apps.can_hop:main',
+            'rbla_hil = rbla_ros.apps.hil:main',
         ],
     },
 )

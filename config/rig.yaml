@@ -52,12 +52,16 @@ plant_emulator:
     profile.duration_s: [1.0, 7.0, 1.0, 5.0]
     profile.loop: false
     diagnostics_period_s: 1.0
+    fault_file: ''               # a scenario file (config/scenarios) to inject its faults
+    run_for_s: 0.0               # 0: the run ends when the profile or cycle does
+    exit_when_finished: false
 
 mode_controller:
   ros__parameters:
     spring_angle_max_rad: 4.8    # strap limit is 0.9 / 0.184 = 4.891 rad
     spring_angle_empty_rad: 0.0
     charge_margin_rad: 0.05
+    slip_margin_rad: 0.2         # room for a chain that slips into the brake gear at full charge (derailleur_slip)
     refill_hysteresis_rad: 0.2
     empty_hysteresis_rad: 0.1
     demand_enter: 0.5
@@ -65,8 +69,15 @@ mode_controller:
     min_dwell_s: 0.1
     min_brake_speed_rad_s: 0.5
     stale_timeout_s: 0.015        # 3 missed 5 ms sensor periods (requirement: idle within 20 ms)
+    recovery_s: 0.25
     limit_to_demand: false
     lockstep: false
+    supervision: true            # sensor, spring and derailleur checks (docs/faults.md)
+    torque_tolerance_nm: 0.5
+    kinematic_tolerance_rad: 0.05
+    engage_timeout_s: 0.5
+    fault_confirm_s: 0.02
+    fault_hold_s: 1.0
     realtime_priority: 60        # below the plant and the bridges; not used with lockstep
     cpu_affinity: ''
     lock_memory: true

@@ -57,12 +57,16 @@ plant_emulator:
     can_rx_timeout_s: 0.05
     wait_for_controller: false
     diagnostics_period_s: 1.0
+    fault_file: ''                        # a scenario file (config/scenarios) to inject its faults
+    run_for_s: 0.0                        # 0: the run ends with the cycle
+    exit_when_finished: false
 
 mode_controller:
   ros__parameters:
     spring_angle_max_rad: 18.8
     spring_angle_empty_rad: 0.0
     charge_margin_rad: 0.1
+    slip_margin_rad: 0.0                  # no slip scenario for the variable drive yet
     refill_hysteresis_rad: 0.3
     empty_hysteresis_rad: 0.3
     demand_enter: 0.01                    # m/s^2: the paper engages RB/LA on any slope
@@ -70,8 +74,15 @@ mode_controller:
     min_dwell_s: 0.05
     min_brake_speed_rad_s: 0.5
     stale_timeout_s: 0.015
+    recovery_s: 0.25
     limit_to_demand: true                 # §5: shift towards idle when the spring would do more
     lockstep: true
+    supervision: true                     # sensor, spring and derailleur checks (docs/faults.md)
+    torque_tolerance_nm: 0.5
+    kinematic_tolerance_rad: 0.05
+    engage_timeout_s: 0.5
+    fault_confirm_s: 0.02
+    fault_hold_s: 1.0
     realtime_priority: 60                 # not used with lockstep
     cpu_affinity: ''
     lock_memory: true

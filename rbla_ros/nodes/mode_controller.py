@@ -20,6 +20,7 @@ from rbla_ros.control import realtime
 from rbla_ros.control.lockstep import Pair, StampPairer
 from rbla_ros.control.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
 from rbla_ros.control.samples import JointReader
+from rbla_ros.control.supervision import Detection, Sample, Supervisor
 from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
 from rbla_ros.errors import ConfigError
 from rbla_ros.model.drivetrain import Mode
@@ -43,6 +44,7 @@ from rbla_ros.params import settings
 from rbla_ros.params.settings import ControllerSettings, RealtimeSettings
 from rbla_ros.params.specs import (
     build_policy,
+    build_supervision,
     build_transmission,
     build_vehicle,
     controller_specs,
@@ -98,6 +100,12 @@ class ModeController(Node):
     The decisions then depend on the data alone and a lockstep run repeats exactly.  There is
     no watchdog in lockstep: the plant cannot advance without an answer, so its data cannot go
     stale.
+
+    Supervision (``supervision``): every sample also goes through
+    :class:`~rbla_ros.control.supervision.Supervisor` (spring torque against angle, spring
+    angle against axle speed, the derailleur's engaged gear against the command).  A detection
+    sends the derailleur to idle, and /diagnostics says ERROR and names it, with the sample time
+    it was confirmed at (``detected_at_s``).
     """
 
     def __init__(self) -> None:
@@ -116,8 +124,11 @@ class ModeController(Node):
             wanted = dataclasses.replace(wanted, realtime_priority=0, lock_memory=False)
         self._grant = request_realtime(self, wanted)
         self._staleness = StalenessWatchdog(self._policy.config.stale_timeout_s)
+        self._supervisor = Supervisor(*build_supervision(self._values))
+        self._fault: Detection | None = None
+        self._reported_fault: Detection | None = None
         self._overrun = False
-        self._pairer: StampPairer[tuple[float, float, bool]] = StampPairer(PAIRING_CAPACITY)
+        self._pairer: StampPairer[Sample] = StampPairer(PAIRING_CAPACITY)
         self._answered = -1
         self._announced = False
         self._heard = False
@@ -208,22 +219,24 @@ class ModeController(Node):
                 raise
             Unconvertible.drop(self, err)
 
-    def _read(self, msg: JointState) -> tuple[float, float, int] | None:
-        """Axle speed, spring angle and stamp of a sample (None: malformed, counted)."""
-        stamp = stamp_ns(msg.header)
-        got = self._reader.read(msg.name, msg.position, msg.velocity, stamp)
-        return None if got is None else (got[0], got[1], stamp)
+    def _read(self, msg: JointState) -> Sample | None:
+        """The sample a message carries (None: malformed, counted)."""
+        return self._reader.sample(msg.name, msg.position, msg.velocity, msg.effort,
+                                   stamp_ns(msg.header))
 
     def _take(self, msg: JointState, info: dict[str, Any], taken: list[Taken]) -> None:
         """One wall-time sample: the newest valid one sets what the policy sees."""
         sample = self._read(msg)
         if sample is None:
             return
-        speed, angle, stamp = sample
+        speed, angle, stamp = sample.axle_speed_rad_s, sample.spring_angle_rad, sample.stamp_ns
         now_ns = self.get_clock().now().nanoseconds
         if abs(now_ns - stamp) > FOREIGN_STAMP_NS:
             self._counts['foreign_stamps'] += 1
             stamp = now_ns
+            sample = dataclasses.replace(sample, stamp_ns=stamp)
+        if self._sample_ns is None or stamp >= self._sample_ns:
+            self._fault = self._supervisor.update(sample)
         if not (math.isfinite(speed) and math.isfinite(angle)):
             self._counts['non_finite'] += 1
             self._valid = False
@@ -247,13 +260,11 @@ class ModeController(Node):
         sample = self._read(msg)
         if sample is None:
             return
-        speed, angle, stamp = sample
         if not self._announced:
             self._counts['early_samples'] += 1
             return
         self._heard = True
-        valid = math.isfinite(speed) and math.isfinite(angle)
-        self._answer(self._pairer.add_state(stamp, (speed, angle, valid)))
+        self._answer(self._pairer.add_state(sample.stamp_ns, sample))
 
     def _on_demand(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
@@ -267,15 +278,18 @@ class ModeController(Node):
         if self._announced:
             self._answer(self._pairer.add_demand(stamp_ns(msg.header), value))
 
-    def _answer(self, pairs: list[Pair[tuple[float, float, bool]]]) -> None:
+    def _answer(self, pairs: list[Pair[Sample]]) -> None:
         """Lockstep: decide each completed step on the sample's stamp, then answer."""
         for pair in pairs:
-            stamp, demand = pair.stamp_ns, pair.demand
-            speed, angle, valid = pair.state
+            stamp, demand, sample = pair.stamp_ns, pair.demand, pair.state
+            speed, angle = sample.axle_speed_rad_s, sample.spring_angle_rad
+            valid = math.isfinite(speed) and math.isfinite(angle)
             if stamp == 0 and self._answered > 0:
                 # Stamp 0 after later ones: a new lock-step run (a restarted plant, or a bag
                 # replayed for regression).  It starts from a fresh policy, as the first did.
                 self._policy = ModePolicy(self._policy.config)
+                self._supervisor = Supervisor(*build_supervision(self._values))
+                self._fault = None
                 self._decision = Decision(Mode.IDLE, Reason.NO_DATA, False)
                 self._answered = -1
                 self._pairer.reset()
@@ -286,6 +300,7 @@ class ModeController(Node):
                 continue
             self._demand = demand
             self._valid = valid
+            self._fault = self._supervisor.update(sample)
             if valid:
                 self._counts['samples'] += 1
                 self._speed, self._spring, self._sample_ns = speed, angle, stamp
@@ -329,7 +344,14 @@ class ModeController(Node):
             axle_speed_rad_s=self._speed, sample_time_ns=self._sample_ns,
             sample_valid=self._valid, overrun=self._overrun,
             spring_brake_accel=self._reach(Mode.BRAKE),
-            spring_launch_accel=self._reach(Mode.LAUNCH)))
+            spring_launch_accel=self._reach(Mode.LAUNCH),
+            fault=None if self._fault is None else str(self._fault)))
+        self._supervisor.command(self._transmission.gear_for(self._decision.mode), now_ns)
+        if self._fault is not self._reported_fault:
+            self._reported_fault = self._fault
+            if self._fault is not None:
+                self.get_logger().error(f'fault detected, derailleur to idle: {self._fault}')
+                self._publish_diagnostics()
         if self._decision.changed:
             self._counts['mode_changes'] += 1
             self._publish_mode(self._decision.mode)
@@ -348,7 +370,12 @@ class ModeController(Node):
     def _publish_diagnostics(self) -> None:
         decision = self._decision
         fault = decision.reason in FAULT_REASONS
+        detected = self._fault
         level = DiagnosticStatus.WARN if fault else DiagnosticStatus.OK
+        message = decision.reason.value
+        if detected is not None or decision.reason is Reason.NON_FINITE:
+            level = DiagnosticStatus.ERROR
+            message += '' if detected is None else f': {detected}'
         age = ('none' if self._sample_ns is None else
                f'{(self.get_clock().now().nanoseconds - self._sample_ns) * 1e-6:.2f}')
         values: dict[str, object] = {
@@ -368,9 +395,13 @@ class ModeController(Node):
             'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
             'malformed': self._reader.malformed, 'missing_samples': self._reader.missing,
+            'detection': 'none' if detected is None else str(detected),
+            'detected_at_s': 'none' if detected is None else f'{detected.since_ns * 1e-9:.4f}',
+            'detections': ', '.join(f'{k} x{n}' for k, n in
+                                    sorted(self._supervisor.counts.items())) or 'none',
         }
         values.update(self._counts)
-        self._diag_pub.publish(status(self, level, decision.reason.value, values))
+        self._diag_pub.publish(status(self, level, message, values))
 
 
     def destroy_node(self) -> None:

@@ -9,7 +9,7 @@ from rbla_ros.errors import ConfigError
 
 
 def config_file(name: str) -> Path:
-    """Path of ``config/<name>`` as installed.
+    """Path of ``config/<name>`` (a file, or the ``scenarios`` folder) as installed.
 
     Looks in the ament index (colcon install, or a venv once AMENT_PREFIX_PATH includes it),
     then in ``<sys.prefix>/share/rbla_ros`` (pip venv), then beside the source tree (a checkout).
@@ -30,7 +30,7 @@ def config_file(name: str) -> Path:
     candidates.append(Path(sys.prefix) / 'share' / 'rbla_ros' / 'config' / name)
     candidates.append(Path(__file__).resolve().parents[2] / 'config' / name)
     for path in candidates:
-        if path.is_file():
+        if path.exists():
             return path
     raise ConfigError('params_file', f'config/{name} not found; looked in '
                       + ', '.join(str(p) for p in candidates))

@@ -8,12 +8,13 @@ bounds rclpy enforces by itself; the builders add the checks that involve severa
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 import math
 from typing import Union
 
 from rbla_ros.control.policy import PolicyConfig
+from rbla_ros.control.supervision import SupervisionConfig
 from rbla_ros.errors import ConfigError
 from rbla_ros.model import design
 from rbla_ros.model.cycle import DriveCycle, load_cycle
@@ -207,6 +208,13 @@ PLANT_LOOP = (
           'arrives and start_subscribers joint_states readers are matched (lockstep always '
           'waits for its controller)'),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
+    _spec('fault_file', '', '-', "scenario or fault YAML whose faults and seed are injected "
+          "(docs/faults.md); '' injects none.  With faults the plant also publishes "
+          'rbla/truth and rbla/faults'),
+    _spec('run_for_s', 0.0, 's', 'model time after which the run is finished (0: when the '
+          'profile or cycle says)', 0.0, 1e7),
+    _spec('exit_when_finished', False, '-', 'exit (status 0) once the run is finished and its '
+          'last messages are acknowledged'),
 )
 
 #: Parameters only the mode controller declares.  Most may change at run time.
@@ -219,6 +227,10 @@ CONTROLLER_ONLY = (
     _spec('charge_margin_rad', 0.05, 'rad',
           'extra margin below the limit, on top of the shift look-ahead', 0.0, 1e4,
           read_only=False),
+    _spec('slip_margin_rad', 0.2, 'rad',
+          'spring angle kept free for one unwanted shift into the brake gear at full charge '
+          '(a slipping chain winds until the derailleur shifts back: shift_travel_rad x the '
+          'brake spring rate, 0.196 rad on the rig)', 0.0, 1e4, read_only=False),
     _spec('refill_hysteresis_rad', 0.2, 'rad', 'drop below full before charging resumes',
           0.0, 1e4, read_only=False),
     _spec('empty_hysteresis_rad', 0.1, 'rad', 'rise above empty before launching resumes',
@@ -234,12 +246,27 @@ CONTROLLER_ONLY = (
     _spec('stale_timeout_s', 0.015, 's',
           'joint_states silence after which the derailleur goes to idle', 1e-4, 10.0,
           read_only=False),
+    _spec('recovery_s', 0.25, 's', 'after an interlock (stale, non-finite or faulted input, '
+          'overrun), stay idle until none has fired for this long (a shift: 0.25 s at 2 rev/s)',
+          0.0, 60.0, read_only=False),
     _spec('limit_to_demand', False, '-',
           'sedan: idle when the spring would brake or launch harder than the demand (§5)',
           read_only=False),
     _spec('lockstep', False, '-',
           'answer every joint_states on rbla/step_ack, pairing it with its demand; decide on '
           "the sample stamp (use with the plant's timing: lockstep)"),
+    _spec('supervision', True, '-', 'check every sample for sensor, spring and derailleur '
+          'faults and idle on one (docs/faults.md); false only to show what the checks catch'),
+    _spec('torque_tolerance_nm', 0.5, 'N·m', 'spring torque against angle: allowed mismatch, '
+          'plus 3 % of the expected torque', 0.0, 1e6),
+    _spec('kinematic_tolerance_rad', 0.05, 'rad', 'spring angle against integrated axle speed '
+          'over 0.1 s: allowed mismatch, plus 10 % of the predicted change', 0.0, 1e4),
+    _spec('engage_timeout_s', 0.5, 's', 'a commanded gear not engaged after this long (and '
+          'twice shift_travel_rad of axle rotation) is a derailleur fault', 0.001, 60.0),
+    _spec('fault_confirm_s', 0.02, 's', 'a finding must persist this long to count as a fault',
+          0.0, 10.0),
+    _spec('fault_hold_s', 1.0, 's', 'a detected fault holds idle this long after it was last '
+          'seen', 0.0, 3600.0),
     *_realtime('controller', 60, lock=True),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
@@ -490,8 +517,8 @@ def build_policy(v: Mapping[str, ParamValue]) -> PolicyConfig:
 
     The charge look-ahead is the spring angle the brake gear still winds while a shift to idle
     completes: ``spring_rate(brake_gear) * (shift_travel_rad + shift_time_s * |axle speed|)``,
-    plus ``charge_margin_rad``; in lockstep ``control_period_s`` adds to ``shift_time_s``.  The
-    discharge look-ahead is the same for the launch gear.
+    plus ``charge_margin_rad`` and ``slip_margin_rad``; in lockstep ``control_period_s`` adds
+    to ``shift_time_s``.  The discharge look-ahead is the same for the launch gear.
 
     Raises:
         ConfigError: naming the offending parameter, including a charge limit beyond the strap.
@@ -513,7 +540,7 @@ def build_policy(v: Mapping[str, ParamValue]) -> PolicyConfig:
     # In lockstep the controller acts once per control period, so that much more may pass.
     shift_time = _float(v, 'shift_time_s') + (
         _float(v, 'control_period_s') if bool(v.get('lockstep', False)) else 0.0)
-    margin = _float(v, 'charge_margin_rad')
+    margin = _float(v, 'charge_margin_rad') + _float(v, 'slip_margin_rad')
     brake_rate = trans.spring_rate(trans.brake_gear)
     launch_rate = -trans.spring_rate(trans.launch_gear)
     return PolicyConfig(
@@ -530,7 +557,31 @@ def build_policy(v: Mapping[str, ParamValue]) -> PolicyConfig:
         min_dwell_s=_float(v, 'min_dwell_s'),
         min_brake_speed_rad_s=_float(v, 'min_brake_speed_rad_s'),
         stale_timeout_s=_float(v, 'stale_timeout_s'),
+        recovery_s=_float(v, 'recovery_s'),
     )
+
+
+def build_supervision(v: Mapping[str, ParamValue]) -> tuple[SupervisionConfig,
+                                                             Callable[[float], float]]:
+    """The supervision thresholds, and the spring's torque at an angle, from parameter values.
+
+    Raises:
+        ConfigError: naming the offending parameter.
+
+    """
+    trans = build_transmission(v)
+    spring: StrapSpring | TorsionSpring = (build_spring(v) if v.get('model', 'rig') == 'rig'
+                                           else build_torsion_spring(v))
+    config = SupervisionConfig(
+        spring_rates=tuple(trans.spring_rate(g) for g in range(trans.gear_count)),
+        torque_tolerance_nm=_float(v, 'torque_tolerance_nm'),
+        kinematic_tolerance_rad=_float(v, 'kinematic_tolerance_rad'),
+        engage_timeout_s=_float(v, 'engage_timeout_s'),
+        engage_travel_rad=2.0 * _float(v, 'shift_travel_rad'),
+        confirm_s=_float(v, 'fault_confirm_s'),
+        hold_s=_float(v, 'fault_hold_s'),
+        enabled=bool(v['supervision']))
+    return config, spring.torque
 
 
 def defaults(specs: tuple[ParamSpec, ...]) -> dict[str, ParamValue]:

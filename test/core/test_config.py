@@ -44,7 +44,9 @@ def test_rig_yaml_holds_the_papers_prototype() -> None:
     assert cfg.drag_torque_nm == 0.73
     policy = build_policy(load_params_file(RIG_YAML, 'mode_controller', CONTROLLER_PARAMS))
     assert policy.spring_angle_max_rad < 0.9 / 0.184
-    assert policy.full_threshold_rad == pytest.approx(4.8 - math.pi / 16 - 0.05)
+    # The shift to idle still winds pi/16 (half a turn at 0.0625 rad/rad), then the 0.05 rad
+    # charge margin and the 0.2 rad left for a chain that slips into the brake gear.
+    assert policy.full_threshold_rad == pytest.approx(4.8 - math.pi / 16 - 0.05 - 0.2)
 
 
 @pytest.mark.parametrize(('path', 'model'), [(RIG_YAML, 'rig'), (SEDAN_YAML, 'sedan')])

@@ -16,10 +16,11 @@ PACKAGE = ROOT / 'rbla_ros'
 ROS_LAYERS = {'nodes', 'apps'}
 #: What the pure layers import beyond the standard library, numpy, scipy and yaml, per folder:
 #: the bag format is the mcap library's (its chunks zstd), frames are packed by cantools and
-#: sent by python-can, plots are matplotlib's, and a ROS install's share directory is found by
-#: ament_index_python.
+#: sent by python-can, plots (of the design tools and the scenario runs) are matplotlib's, and a
+#: ROS install's share directory is found by ament_index_python.
 LAYER_IMPORTS = {'bag': {'mcap', 'zstandard'}, 'can': {'cantools', 'can'},
-                 'evaluation': {'matplotlib'}, 'params': {'ament_index_python'}}
+                 'evaluation': {'matplotlib'}, 'params': {'ament_index_python'},
+                 'scenario': {'matplotlib'}}
 
 
 def layer(path: Path) -> str:

@@ -1,0 +1,1 @@
+"""Fault scenarios: their files, the checks on a run's recording, and the reports (pure)."""

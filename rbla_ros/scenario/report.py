@@ -1,0 +1,155 @@
+"""One report per run: a terminal table, JUnit XML, Markdown with plots, a comparison (pure).
+
+A run is a list of :class:`Outcome`, one per scenario.  ``results.json`` keeps it, so that two
+runs (two controller builds, or two parameter sets, on the same scenarios) can be compared
+later with :func:`compare`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+import json
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree
+
+from rbla_ros.errors import ConfigError
+from rbla_ros.scenario.checks import CheckResult
+
+
+@dataclass
+class Outcome:
+    """One scenario's run: its checks, how long it took, where its files are."""
+
+    name: str
+    description: str
+    checks: list[CheckResult] = field(default_factory=list)
+    wall_s: float = 0.0
+    bag: str = ''
+    plot: str = ''
+    error: str = ''
+
+    @property
+    def passed(self) -> bool:
+        """Every check passed and the run itself did not fail."""
+        return not self.error and bool(self.checks) and all(c.passed for c in self.checks)
+
+    @property
+    def failed_checks(self) -> list[str]:
+        """The labels of the checks that failed."""
+        return [c.label for c in self.checks if not c.passed]
+
+
+def summary_table(outcomes: Sequence[Outcome]) -> str:
+    """The terminal table: one row per scenario, then the totals."""
+    width = max([len(o.name) for o in outcomes] + [8])
+    lines = [f'{"scenario":<{width}}  result  checks  wall [s]  failed checks',
+             f'{"-" * width}  ------  ------  --------  -------------']
+    for o in outcomes:
+        ok = sum(c.passed for c in o.checks)
+        failed = o.error or ', '.join(o.failed_checks) or '-'
+        lines.append(f'{o.name:<{width}}  {"PASS" if o.passed else "FAIL":<6}  '
+                     f'{ok:>2}/{len(o.checks):<3}  {o.wall_s:>8.1f}  {failed}')
+    passed = sum(o.passed for o in outcomes)
+    total = sum(o.wall_s for o in outcomes)
+    lines.append(f'{passed} of {len(outcomes)} scenarios passed in {total:.1f} s')
+    return '\n'.join(lines)
+
+
+def junit_xml(outcomes: Sequence[Outcome], *, suite: str = 'rbla_hil') -> str:
+    """JUnit XML: one testcase per scenario, a failure per failed check."""
+    root = ElementTree.Element('testsuite', name=suite, tests=str(len(outcomes)),
+                               failures=str(sum(not o.passed and not o.error for o in outcomes)),
+                               errors=str(sum(bool(o.error) for o in outcomes)),
+                               time=f'{sum(o.wall_s for o in outcomes):.3f}')
+    for o in outcomes:
+        case = ElementTree.SubElement(root, 'testcase', classname=f'{suite}.scenarios',
+                                      name=o.name, time=f'{o.wall_s:.3f}')
+        if o.error:
+            ElementTree.SubElement(case, 'error', message=o.error).text = o.error
+        for c in o.checks:
+            if not c.passed:
+                ElementTree.SubElement(case, 'failure', message=c.label).text = c.detail
+        out = '\n'.join(f'{"PASS" if c.passed else "FAIL"} {c.label}: {c.detail}'
+                        for c in o.checks)
+        ElementTree.SubElement(case, 'system-out').text = out + (f'\nbag: {o.bag}' if o.bag
+                                                                 else '')
+    ElementTree.indent(root)
+    return '<?xml version="1.0" encoding="utf-8"?>\n' + ElementTree.tostring(
+        root, encoding='unicode') + '\n'
+
+
+def markdown(outcomes: Sequence[Outcome], *, title: str, folder: Path) -> str:
+    """The Markdown report: the table, then each scenario with its checks and its plot."""
+    lines = [f'# {title}', '', '| scenario | result | checks | wall [s] |', '|---|---|---|---|']
+    for o in outcomes:
+        ok = sum(c.passed for c in o.checks)
+        lines.append(f'| [{o.name}](#{o.name.replace("_", "-")}) | '
+                     f'{"PASS" if o.passed else "**FAIL**"} | {ok}/{len(o.checks)} | '
+                     f'{o.wall_s:.1f} |')
+    for o in outcomes:
+        lines += ['', f'## {o.name}', '', o.description, '']
+        if o.error:
+            lines += [f'**Run failed:** {o.error}', '']
+        for c in o.checks:
+            lines.append(f'- {"PASS" if c.passed else "**FAIL**"} `{c.label}`: {c.detail}')
+        if o.plot:
+            rel = Path(o.plot).resolve().relative_to(folder.resolve()) if Path(
+                o.plot).resolve().is_relative_to(folder.resolve()) else Path(o.plot)
+            lines += ['', f'![{o.name}]({rel.as_posix()})']
+        if o.bag:
+            lines += ['', f'Bag: `{o.bag}`']
+    return '\n'.join(lines) + '\n'
+
+
+def save(outcomes: Sequence[Outcome], path: Path, *, label: str) -> None:
+    """Write ``results.json`` for a later :func:`compare`."""
+    doc = {'label': label, 'scenarios': [
+        {**{k: v for k, v in asdict(o).items() if k != 'checks'}, 'passed': o.passed,
+         'checks': [asdict(c) for c in o.checks]} for o in outcomes]}
+    path.write_text(json.dumps(doc, indent=1), encoding='utf-8')
+
+
+def load(path: Path) -> tuple[str, dict[str, dict[str, Any]]]:
+    """A saved run: its label and, per scenario, its outcome and its checks' outcomes.
+
+    Raises:
+        ConfigError: naming the file if it is not a results.json.
+
+    """
+    target = path / 'results.json' if path.is_dir() else path
+    try:
+        doc = json.loads(target.read_text(encoding='utf-8'))
+        return str(doc['label']), {s['name']: s for s in doc['scenarios']}
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ConfigError(str(target), f'not a rbla_hil results.json: {err}') from err
+
+
+def compare(a: Path, b: Path) -> list[str]:
+    """Every outcome that differs between two saved runs: scenarios, then checks."""
+    label_a, runs_a = load(a)
+    label_b, runs_b = load(b)
+    changes = []
+    for name in sorted(set(runs_a) | set(runs_b)):
+        ra, rb = runs_a.get(name), runs_b.get(name)
+        if ra is None or rb is None:
+            changes.append(f'{name}: only in {label_a if rb is None else label_b}')
+            continue
+        if ra['passed'] != rb['passed']:
+            changes.append(f'{name}: {_word(ra["passed"])} in {label_a}, '
+                           f'{_word(rb["passed"])} in {label_b}')
+        checks_a = {c['label']: c for c in ra['checks']}
+        checks_b = {c['label']: c for c in rb['checks']}
+        for check in sorted(set(checks_a) | set(checks_b)):
+            ca, cb = checks_a.get(check), checks_b.get(check)
+            if ca is None or cb is None or ca['passed'] != cb['passed']:
+                changes.append(f'  {name} {check}: '
+                               f'{_word(ca["passed"]) if ca else "absent"} -> '
+                               f'{_word(cb["passed"]) if cb else "absent"} '
+                               f'({cb["detail"] if cb else ""})')
+    return changes
+
+
+def _word(passed: bool) -> str:
+    return 'PASS' if passed else 'FAIL'
