@@ -160,6 +160,11 @@ class BagReplay(Node):
         result = ReadResult()
         messages = [m for m in read_bag(self.path, result)
                     if m.topic in self.selected]
+        # In log-time order, as rosbag2 plays: a file holds its messages in the order they were
+        # written, and a logger that drains topic by topic writes each topic's batch in turn.
+        # Played in file order, /clock stepped back and forth by a batch's length, and the
+        # controller judged data stale that never was.
+        messages.sort(key=lambda m: m.log_time_ns)
         if result.error is not None:
             self.bag_error = result.error
             self.get_logger().error(f'{result.error}; playing the {len(messages)} messages '

@@ -396,8 +396,9 @@ def test_replay_refuses_bad_bags(ros: tuple[Any, Any], tmp_path: Path) -> None:
     assert proc.close() == 3, proc.log()
     assert 'truncated' in proc.log() or 'damaged' in proc.log()
     # In order and from the bag's start; the sink spins one callback at a time and may drop
-    # some at 5x speed, so a subsequence of the valid prefix.
-    assert 1000 < len(got) < len(full) and got[0] == full[0]
+    # some at 5x speed, so a subsequence of the valid prefix (a third of the file holds about
+    # a third of the samples: at least a fifth must arrive).
+    assert len(full) // 5 < len(got) < len(full) and got[0] == full[0]
     remaining = iter(full)
     assert all(any(v == w for w in remaining) for v in got)
     assert 'played' in proc.log()

@@ -17,9 +17,10 @@ from rbla_ros.apps.processes import node_command, NodeProcess
 
 K_SPRING = 0.72e3          # N/m
 R_D, DRAG, INERTIA = 0.184, 0.73, 0.15
-# Controller limits from config/rig.yaml: full at 4.8 - pi * (1/16) - 0.05; empty at pi / 16.
+# Controller limits from config/rig.yaml: full at 4.8 - pi * (1/16) - 0.05 - 0.2 (the charge
+# and slip margins); empty at pi / 16.
 SPRING_MAX = 4.8
-FULL = 4.8 - math.pi / 16 - 0.05
+FULL = 4.8 - math.pi / 16 - 0.05 - 0.2
 #: What a wall-clock check here allows on top of the controller's own latency: two DDS hops
 #: (state out, gear back) and this test process's scheduling [s].
 DELIVERY_S = 0.030
