@@ -21,10 +21,12 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from std_srvs.srv import Trigger
 
 from rbla_ros import graph
 from rbla_ros.bag.format import BagWriter, message_definition, Qos, SequenceGaps
 from rbla_ros.bag.selection import subscription_qos, TopicSelection
+from rbla_ros.bag.snapshot import SnapshotRecorder
 from rbla_ros.errors import BagError, ConfigError
 from rbla_ros.nodes.common import (
     declare_all,
@@ -94,6 +96,13 @@ class McapLogger(Node):
     * **Stopping:** SIGINT and SIGTERM close the bag completely (summary and metadata.yaml).
       A write error (full disk) stops the recording with an error that names the file; what
       was flushed stays readable.
+    * **Snapshots** (``snapshot_mode``): every message goes into a bounded ring
+      (:class:`~rbla_ros.bag.snapshot.SnapshotRecorder`) instead of the bag; ``~/snapshot``
+      (std_srvs/Trigger) writes the last ``snapshot_before_s`` and the next
+      ``snapshot_after_s`` to ``output/snapshot_NNN``, and so does, with ``snapshot_on_error``,
+      any /diagnostics status of another node that turns ERROR.
+    * **Pause and resume:** ``~/pause`` and ``~/resume`` (std_srvs/Trigger) stop and restart
+      taking messages, in either mode; what arrives while paused is dropped and counted.
     """
 
     def __init__(self) -> None:
@@ -104,12 +113,27 @@ class McapLogger(Node):
                                                s.exclude_regex, s.include_hidden_topics)
         self._depth = s.queue_depth
         output = s.output or default_bag_name()
+        self._snapshots: SnapshotRecorder | None = None
         try:
-            self._bag: BagWriter | None = BagWriter(
+            if s.snapshot_mode:
+                if Path(output).exists():
+                    raise BagError(f'{output}: exists (bags are never overwritten)')
+                Path(output).mkdir(parents=True)
+                self._snapshots = SnapshotRecorder(
+                    Path(output), before_ns=int(s.snapshot_before_s * 1e9),
+                    after_ns=int(s.snapshot_after_s * 1e9), max_bytes=s.snapshot_max_bytes,
+                    chunk_size=s.chunk_size_bytes)
+            self._bag: BagWriter | SnapshotRecorder | None = self._snapshots or BagWriter(
                 Path(output), chunk_size=s.chunk_size_bytes, max_file_bytes=s.max_bag_size_bytes,
                 max_file_duration_ns=int(s.max_bag_duration_s * 1e9))
-        except BagError as err:
+        except (BagError, OSError) as err:
             raise ConfigError('output', str(err)) from err
+        self._paused = False
+        self._paused_drops = 0
+        self._levels: dict[str, int] = {}
+        self.create_service(Trigger, '~/pause', self._on_pause)
+        self.create_service(Trigger, '~/resume', self._on_resume)
+        self.create_service(Trigger, '~/snapshot', self._on_snapshot)
         self.bag_path = Path(output)
         self._indexes: dict[str, int] = {}
         self._counts: dict[str, int] = {}
@@ -129,6 +153,11 @@ class McapLogger(Node):
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         if drain > 0:
             self.create_timer(drain, self._drain_all, clock=steady)
+        if self._snapshots is not None:
+            self.create_timer(0.05, self._poll_snapshot, clock=steady)
+            if s.snapshot_on_error:
+                self.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, self._on_diagnostics,
+                                         DIAGNOSTICS_QOS)
         self.get_logger().info(f'recording to {self.bag_path}/ '
                                f'({self._selection.describe()})')
         self._discover()
@@ -225,6 +254,9 @@ class McapLogger(Node):
             bag = self._bag
             if bag is None or not holder:
                 return
+            if self._paused:
+                self._paused_drops += 1 + sum(1 for _ in take_queued(holder[0], DRAIN - 1))
+                return
             write = bag.write
             sim = isinstance(clock, ROSClock) and clock.ros_time_is_active
             n = 0
@@ -252,6 +284,54 @@ class McapLogger(Node):
                 if self._bag is None:
                     return
                 sub.callback(*taken)  # which takes up to DRAIN - 1 more itself
+
+    # -- services and snapshots ---------------------------------------------------------------
+
+    def _on_pause(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        del request
+        response.success, self._paused = not self._paused, True
+        response.message = 'paused' if response.success else 'already paused'
+        return response
+
+    def _on_resume(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        del request
+        response.success, self._paused = self._paused, False
+        response.message = 'recording' if response.success else 'was not paused'
+        return response
+
+    def _snapshot(self, why: str) -> tuple[bool, str]:
+        if self._snapshots is None:
+            return False, 'not in snapshot_mode'
+        try:
+            path = self._snapshots.trigger(self.get_clock().now().nanoseconds)
+        except BagError as err:
+            self._fail(err)
+            return False, str(err)
+        if path is None:
+            return False, 'a snapshot is being written; its seconds cover this one'
+        self.get_logger().info(f'snapshot to {path}/ ({why})')
+        return True, str(path)
+
+    def _on_snapshot(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        del request
+        response.success, response.message = self._snapshot('~/snapshot')
+        return response
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        own = f'rbla_ros: {self.get_fully_qualified_name()}'
+        for st in msg.status:
+            level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, 'little')
+            was = self._levels.get(st.name, 0)
+            self._levels[st.name] = level
+            if st.name != own and level == 2 and was != 2:
+                self._snapshot(f'{st.name}: ERROR {st.message}')
+
+    def _poll_snapshot(self) -> None:
+        if self._snapshots is not None:
+            try:
+                self._snapshots.poll(self.get_clock().now().nanoseconds)
+            except BagError as err:
+                self._fail(err)
 
     # -- output -------------------------------------------------------------------------------
 
@@ -290,7 +370,13 @@ class McapLogger(Node):
                 + (f', {sum(self._lost.values())} lost' if any(self._lost.values()) else ''))
         item = DiagnosticStatus(level=level, name=f'rbla_ros: {self.get_fully_qualified_name()}',
                                 message=text, hardware_id='rbla')
-        item.values = [KeyValue(key='bag', value=str(self.bag_path))]
+        item.values = [KeyValue(key='bag', value=str(self.bag_path)),
+                       KeyValue(key='paused', value=str(self._paused)),
+                       KeyValue(key='paused_drops', value=str(self._paused_drops))]
+        snaps = self._snapshots
+        if snaps is not None:
+            item.values += [KeyValue(key='ring_bytes', value=str(snaps.bytes))] + [
+                KeyValue(key=k, value=str(v)) for k, v in snaps.counts.items()]
         for topic in sorted(self._counts):
             item.values.append(KeyValue(key=f'{topic} messages', value=str(self._counts[topic])))
             item.values.append(KeyValue(key=f'{topic} lost', value=str(self._lost[topic])))
@@ -321,6 +407,9 @@ class McapLogger(Node):
         except BagError as err:
             self.error = self.error or err
             self._say(f'closing the bag failed: {err}', error=True)
+            return
+        if self._snapshots is not None:
+            self._say(f'snapshots: {", ".join(map(str, self._snapshots.snapshots)) or "none"}')
             return
         self._say(f'bag closed: {self.bag_path}/, {metadata["message_count"]} messages on '
                   f'{len(metadata["topics_with_message_count"])} topics')

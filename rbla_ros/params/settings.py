@@ -196,6 +196,11 @@ class LoggerSettings:
     max_bag_duration_s: float
     drain_period_s: float
     diagnostics_period_s: float
+    snapshot_mode: bool
+    snapshot_before_s: float
+    snapshot_after_s: float
+    snapshot_max_bytes: int
+    snapshot_on_error: bool
 
 
 @dataclass(frozen=True)

@@ -340,3 +340,30 @@ def test_subscription_qos_is_the_weakest_publishers() -> None:
     assert subscription_qos([reliable_latched]) == (True, True)
     assert subscription_qos([reliable_latched, best_effort]) == (False, False)
     assert subscription_qos([Qos(reliability=1, durability=2)]) == (True, False)
+
+
+def test_the_snapshot_ring_stays_bounded_over_ten_minutes(tmp_path: Path) -> None:
+    """Ten minutes of a 1 kHz, 200 B stream (600 000 messages) through a ring that keeps 10 s:
+    it never holds more than 10 s of messages (10 001 of them, 3.2 MB with 120 B of overhead
+    each), and with a 1 MB cap never more than 1 MB.  A trigger at 5 min writes exactly the
+    10 s before it and the 5 s after it: 15 001 messages."""
+    from rbla_ros.bag.format import bag_topics
+    from rbla_ros.bag.snapshot import ENTRY_OVERHEAD, SnapshotRecorder
+
+    ms = 1_000_000
+    for cap, bound in ((1 << 40, 10_001 * (200 + ENTRY_OVERHEAD)), (1 << 20, 1 << 20)):
+        ring = SnapshotRecorder(tmp_path / f'cap{cap}', before_ns=10_000 * ms,
+                                after_ns=5_000 * ms, max_bytes=cap)
+        index = ring.add_topic('/js', 'std_msgs/msg/String', 'string data', [], '')
+        payload = bytes(200)
+        worst = 0
+        for i in range(600_000):
+            ring.write(index, payload, i * ms)
+            worst = max(worst, ring.bytes)
+            if i == 300_000 and cap > bound:
+                (tmp_path / f'cap{cap}').mkdir()
+                ring.trigger(i * ms)
+        assert worst <= bound
+        ring.close()
+    topics = bag_topics(tmp_path / f'cap{1 << 40}' / 'snapshot_000')
+    assert topics['/js'].message_count == 15_001
