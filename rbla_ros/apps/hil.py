@@ -13,6 +13,8 @@ Into ``--out`` go, per scenario, the bag, the node logs and the plot, and for th
 ``summary.txt`` (the terminal table), ``junit.xml``, ``report.md`` and ``results.json``.  The
 exit status is 1 if any check failed.
 
+``--jobs N`` runs N scenarios at once, each in a ROS domain (and on a CAN group) of its own.
+
 ``compare`` lists every outcome that changed between two runs' ``results.json`` (two
 controller builds run from their own checkouts, or two ``--set`` parameter sets).
 
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from concurrent.futures import as_completed, ThreadPoolExecutor
 import os
 from pathlib import Path
 import subprocess
@@ -61,8 +64,10 @@ from rbla_ros.scenario.scenario import Scenario
 STARTUP_S = 45.0
 #: Lock-step runs slower or faster than real time; this bounds how much slower [wall/model].
 LOCKSTEP_SLOWDOWN = 6.0
-#: The CAN group the rig and the bridge share with udp_multicast (inside the namespace).
-CAN_GROUP = '239.74.163.3'
+#: The CAN group the rig and the bridge share with udp_multicast (inside the namespace); a job
+#: slot k uses the k-th group after it.
+CAN_GROUP = '239.74.163.{}'
+CAN_GROUP_BASE = 3
 
 
 def scenario_files(given: Sequence[str]) -> list[Path]:
@@ -94,11 +99,15 @@ class Runner:
     """Runs scenarios one after another; see the module docstring."""
 
     def __init__(self, out: Path, *, sets: dict[str, dict[str, ParamValue]],
-                 can_interface: str, can_channel: str) -> None:
+                 can_interface: str, can_channel: str, slot: int = 0) -> None:
         self.out = out
         self.sets = sets
         self.can_interface = can_interface
-        self.can_channel = can_channel
+        self.can_channel = can_channel or (CAN_GROUP.format(CAN_GROUP_BASE + slot)
+                                           if can_interface == 'udp_multicast' else 'vcan0')
+        base = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+        #: Slot 0 runs in this process's domain; slot k in the k-th one after it.
+        self.env = {'ROS_DOMAIN_ID': str((base + slot) % 100 if slot else base)}
 
     def params(self, sc: Scenario) -> tuple[str, dict[str, object], dict[str, object]]:
         """The params file of the scenario's model, and the plant's and controller's overrides."""
@@ -142,24 +151,25 @@ class Runner:
         params_file, plant, controller = self.params(sc)
         procs: list[NodeProcess] = []
         try:
+            env = self.env
             procs.append(NodeProcess(node_command('mcap_logger', overrides={
                 'output': str(bag), 'topics': list(TOPICS)}, scratch_dir=folder / 'logger'),
-                log_path=folder / 'mcap_logger.log'))
+                log_path=folder / 'mcap_logger.log', env=env))
             procs.append(NodeProcess(node_command('mode_controller', params_file=params_file,
                                                   overrides=controller,
                                                   scratch_dir=folder / 'controller'),
-                                     log_path=folder / 'mode_controller.log'))
+                                     log_path=folder / 'mode_controller.log', env=env))
             plant_argv = node_command('plant_emulator', params_file=params_file,
                                       overrides=plant, scratch_dir=folder / 'plant')
             if sc.topology == 'can':
                 procs.append(NodeProcess(node_command('can_bridge', overrides={
                     'side': 'controller', 'interface': self.can_interface,
                     'channel': self.can_channel, 'start_subscribers': 2},
-                    scratch_dir=folder / 'bridge'), log_path=folder / 'can_bridge.log'))
+                    scratch_dir=folder / 'bridge'), log_path=folder / 'can_bridge.log', env=env))
                 # Only the bus joins the rig to the controller: its own gear topics are private.
                 plant_argv += ['-r', 'derailleur/gear:=rig/derailleur/gear',
                                '-r', 'derailleur/engaged:=rig/derailleur/engaged']
-            plant_proc = NodeProcess(plant_argv, log_path=folder / 'plant_emulator.log')
+            plant_proc = NodeProcess(plant_argv, log_path=folder / 'plant_emulator.log', env=env)
             procs.append(plant_proc)
             limit = STARTUP_S + sc.duration_s * (LOCKSTEP_SLOWDOWN if sc.timing == 'lockstep'
                                                  else 1.5)
@@ -219,21 +229,35 @@ def cmd_run(args: argparse.Namespace) -> int:
         return subprocess.run(command, env=dict(os.environ, **{NETNS_MARK: '1'})).returncode
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    runner = Runner(out, sets=sets, can_interface=args.can_interface,
-                    can_channel=args.can_channel or (CAN_GROUP if args.can_interface
-                                                     == 'udp_multicast' else 'vcan0'))
-    outcomes = []
-    for i, sc in enumerate(scenarios, 1):
-        print(f'[{i}/{len(scenarios)}] {sc.name} ({sc.timing}, {sc.topology}, '
-              f'{sc.duration_s:g} s) ...', end=' ', flush=True)
-        outcome = runner.run_one(sc)
-        outcomes.append(outcome)
-        verdict = 'PASS' if outcome.passed else 'FAIL'
-        print(f'{verdict} {sum(c.passed for c in outcome.checks)}/{len(outcome.checks)} '
-              f'checks in {outcome.wall_s:.1f} s'
-              + (f': {outcome.error or ", ".join(outcome.failed_checks)}'
-                 if not outcome.passed else ''), flush=True)
+    jobs = max(1, min(args.jobs, len(scenarios)))
+    runners = [Runner(out, sets=sets, can_interface=args.can_interface,
+                      can_channel=args.can_channel, slot=k) for k in range(jobs)]
+    free = list(range(jobs))
+    started = time.monotonic()
+    done: dict[str, report.Outcome] = {}
+
+    def job(sc: Scenario) -> report.Outcome:
+        slot = free.pop()
+        try:
+            return runners[slot].run_one(sc)
+        finally:
+            free.append(slot)
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(job, sc): sc for sc in scenarios}
+        for future in as_completed(futures):
+            sc, outcome = futures[future], future.result()
+            done[sc.name] = outcome
+            verdict = 'PASS' if outcome.passed else 'FAIL'
+            print(f'[{len(done)}/{len(scenarios)}] {sc.name} ({sc.timing}, {sc.topology}, '
+                  f'{sc.duration_s:g} s): {verdict} {sum(c.passed for c in outcome.checks)}/'
+                  f'{len(outcome.checks)} checks in {outcome.wall_s:.1f} s'
+                  + (f': {outcome.error or ", ".join(outcome.failed_checks)}'
+                     if not outcome.passed else ''), flush=True)
+    outcomes = [done[sc.name] for sc in scenarios]
     print(write_reports(outcomes, out, args.label or out.name))
+    print(f'{len(outcomes)} scenarios in {time.monotonic() - started:.1f} s of wall time '
+          f'with {jobs} job(s)')
     print(f'report: {out / "report.md"}; JUnit: {out / "junit.xml"}')
     return 0 if all(o.passed for o in outcomes) else 1
 
@@ -268,6 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument('--can-interface', default='udp_multicast',
                      choices=('udp_multicast', 'socketcan'))
     run.add_argument('--can-channel', default='')
+    run.add_argument('--jobs', type=int, default=1, help='scenarios run at once')
     cmp = sub.add_parser('compare', help='list the outcomes that changed between two runs')
     cmp.add_argument('a')
     cmp.add_argument('b')

@@ -125,6 +125,7 @@ class Supervisor:
         self._last_seen_ns = 0
         self._prev: Sample | None = None
         self._window: tuple[int, float, float] | None = None  # start, theta_s, predicted
+        self._kinematic: list[tuple[str, str]] = []  # the last window's verdict, until the next
         self._commanded: int | None = None
         self._commanded_ns = 0
         self._previous_command: int | None = None
@@ -185,6 +186,7 @@ class Supervisor:
             which = 'axle speed' if not math.isfinite(speed) else 'spring angle'
             found.append((DROPOUT, f'{which} reads {speed if which == "axle speed" else angle}'))
             self._window = None
+            self._kinematic = []
             self._prev = None
             return found
         found += self._torque_check(s)
@@ -213,6 +215,7 @@ class Supervisor:
         if (s.engaged is None or s.shifting or prev is None or prev.engaged != s.engaged
                 or not math.isfinite(prev.axle_speed_rad_s)):
             self._window = None
+            self._kinematic = []
             return []
         if not 0 <= s.engaged < len(cfg.spring_rates):
             return []
@@ -224,14 +227,16 @@ class Supervisor:
         predicted += rate * 0.5 * (prev.axle_speed_rad_s + s.axle_speed_rad_s) * dt
         self._window = (start, theta0, predicted)
         if (s.stamp_ns - start) * 1e-9 < cfg.window_s:
-            return []
+            return self._kinematic
         self._window = (s.stamp_ns, s.spring_angle_rad, 0.0)
         moved = s.spring_angle_rad - theta0
+        self._kinematic = []
         if abs(moved - predicted) > (cfg.kinematic_tolerance_rad
                                      + cfg.kinematic_tolerance * abs(predicted)):
-            return [(KINEMATICS, f'spring moved {moved:.3g} rad in {cfg.window_s:g} s, the axle '
-                                 f'speed says {predicted:.3g} rad in gear {s.engaged}')]
-        return []
+            self._kinematic = [(KINEMATICS, f'spring moved {moved:.3g} rad in {cfg.window_s:g} '
+                                            f's, the axle speed says {predicted:.3g} rad in '
+                                            f'gear {s.engaged}')]
+        return self._kinematic
 
     def _derailleur(self, s: Sample) -> list[tuple[str, str]]:
         cfg = self.config

@@ -63,6 +63,9 @@ KINDS: dict[str, tuple[str, dict[str, tuple[float | None, float, float]]]] = {
     'babbler': (BUS, {'rate_hz': (2000.0, 1.0, 20000.0), 'frame_id': (1.0, 0.0, 0x7FF),
                       'starve': (0.5, 0.0, 1.0)}),
 }
+#: Tolerance of a fault's edges [s]: model times are whole steps, and sums of decimal seconds
+#: are not exact in binary.
+EDGE_S = 1e-9
 #: Kinds that cannot be undone: the fault lasts from its start to the end of the run.
 PERMANENT = frozenset({'strap_break'})
 
@@ -104,8 +107,12 @@ class FaultSpec:
         return f'f{self.index} {self.kind}' + (f' {self.target}' if self.target else '')
 
     def active(self, t_s: float) -> bool:
-        """True while the fault is in force at model time ``t_s``."""
-        return self.start_s <= t_s < self.end_s
+        """True while the fault is in force at model time ``t_s``.
+
+        The window is [start, end) on a 1 ns grid, so that 0.4 s + 0.2 s ends at the step
+        stamped 0.6 s, floating point or not.
+        """
+        return self.start_s - EDGE_S <= t_s < self.end_s - EDGE_S
 
     def rng(self, seed: int) -> random.Random:
         """The fault's own generator: the same seed and index give the same draws."""

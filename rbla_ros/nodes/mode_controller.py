@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, String, UInt8
+from std_srvs.srv import Trigger
 
 from rbla_ros import graph
 from rbla_ros.control import realtime
@@ -105,7 +106,8 @@ class ModeController(Node):
     :class:`~rbla_ros.control.supervision.Supervisor` (spring torque against angle, spring
     angle against axle speed, the derailleur's engaged gear against the command).  A detection
     sends the derailleur to idle, and /diagnostics says ERROR and names it, with the sample time
-    it was confirmed at (``detected_at_s``).
+    it was confirmed at (``detected_at_s``).  A broken spring and a derailleur fault latch;
+    ``~/clear_faults`` (std_srvs/Trigger) clears them once the rig has been looked at.
     """
 
     def __init__(self) -> None:
@@ -167,6 +169,7 @@ class ModeController(Node):
             self.create_timer(READY_PERIOD_S, self._announce,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(self._settings.diagnostics_period_s, self._publish_diagnostics)
+        self.create_service(Trigger, '~/clear_faults', self._on_clear_faults)
         self._publish_mode(Mode.IDLE)
         cfg = self._policy.config
         self.get_logger().info(f'mode controller: charge stops at {cfg.full_threshold_rad:.4g} '
@@ -332,6 +335,16 @@ class ModeController(Node):
         if not math.isfinite(self._spring):
             return None
         return self._vehicle.spring_acceleration(self._transmission.gear_for(mode), self._spring)
+
+    def _on_clear_faults(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        del request
+        was = self._supervisor.clear()
+        self._fault = None
+        response.success = was != 'none'
+        response.message = f'cleared: {was}' if response.success else 'no fault to clear'
+        self.get_logger().info(response.message)
+        self._publish_diagnostics()
+        return response
 
     # -- decisions ------------------------------------------------------------------------
 

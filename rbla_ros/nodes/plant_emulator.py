@@ -632,6 +632,9 @@ class PlantEmulator(ThreadGuard, Node):
                       ready_resends=sender.ready_resends)
         if self._port is not None:
             values.update(self._port.diagnostics())
+        if self._faults is not None:
+            values['faults_active'] = ', '.join(
+                self._faults.schedule.active_labels(self.model_time_s)) or 'none'
         self._diag_pub.publish(status(self, level, message, values))
 
     def destroy_node(self) -> None:

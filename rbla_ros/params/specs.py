@@ -295,6 +295,17 @@ LOGGER_PARAMS = (
     _spec('drain_period_s', 0.05, 's', 'take what arrived every this often instead of waking '
           'for each message (log times are the reception times either way; 0: each message '
           'as it comes)', 0.0, 10.0),
+    _spec('snapshot_mode', False, '-', 'keep a bounded ring of recent messages instead of '
+          'writing each one; ~/snapshot (std_srvs/Trigger) writes the last snapshot_before_s '
+          'and the next snapshot_after_s to output/snapshot_NNN'),
+    _spec('snapshot_before_s', 10.0, 's', 'snapshot_mode: seconds kept before a trigger',
+          0.0, 3600.0),
+    _spec('snapshot_after_s', 5.0, 's', 'snapshot_mode: seconds written after a trigger',
+          0.0, 3600.0),
+    _spec('snapshot_max_bytes', 64 << 20, 'B', 'snapshot_mode: most the ring holds (payloads '
+          'plus 120 B each); the oldest go first', 1024, 1 << 40),
+    _spec('snapshot_on_error', True, '-', 'snapshot_mode: trigger by itself when a '
+          '/diagnostics status turns ERROR'),
     *_realtime('logger', 50, lock=False),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )

@@ -1,0 +1,333 @@
+"""Fault injection in the core: the schedule, each fault on the model and sensors, and the bus.
+
+The bus faults are observed as an independent party would: a python-can listener on the same
+virtual bus, decoding with cantools and checking the E2E CRC with cantools' own profile-2
+function, never through rbla_ros's codec.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import can
+import cantools
+from cantools.autosar.end_to_end import check_profile2_crc
+from conftest import ROOT
+import pytest
+
+from rbla_ros.errors import ConfigError
+from rbla_ros.faults.injector import FaultInjector
+from rbla_ros.faults.plant import PlantFaults
+from rbla_ros.faults.schedule import FaultSchedule
+from rbla_ros.faults.sensors import SensorFaults
+from rbla_ros.faults.spec import CLASSES, KINDS, parse_faults
+from rbla_ros.model.drivetrain import Transmission
+from rbla_ros.model.rig import Drive, RigConfig, RigModel
+from rbla_ros.model.springs import StrapSpring
+
+DBC = ROOT / 'config' / 'rbla_rig.dbc'
+TRANS = Transmission(ratio_a=1.0, sprocket_ratios=(0.875, 1.0, 1.125), spring_ratio=1.0,
+                     wind_direction=-1, brake_gear=0, idle_gear=1, launch_gear=2)
+SPRING = StrapSpring(stiffness_n_per_m=360.0, spool_radius_m=0.184, strap_length_m=0.9)
+
+
+def faults(*items: dict[str, object], seed: int = 0) -> FaultSchedule:
+    return FaultSchedule.from_mapping({'faults': list(items), 'seed': seed})
+
+
+# -- the schedule ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize(('item', 'key'), [
+    ({'kind': 'melt', 'start_s': 1}, 'faults[0].kind'),
+    ({'kind': 'noise', 'target': 'spring_angle', 'start_s': 1}, 'faults[0].sigma'),
+    ({'kind': 'freeze', 'target': 'handle', 'start_s': 1}, 'faults[0].target'),
+    ({'kind': 'bus_off', 'target': 'axle_speed', 'start_s': 1}, 'faults[0].target'),
+    ({'kind': 'bias', 'target': 'axle_speed', 'offset': 'a lot', 'start_s': 1},
+     'faults[0].offset'),
+    ({'kind': 'dropout', 'target': 'axle_speed'}, 'faults[0].start_s'),
+    ({'kind': 'dropout', 'target': 'axle_speed', 'start_s': 1, 'duration_s': 0},
+     'faults[0].duration_s'),
+    ({'kind': 'duplicate', 'probability': 1.5, 'start_s': 1}, 'faults[0].probability'),
+    ({'kind': 'slip', 'start_s': 1, 'speed': 3}, 'faults[0].speed'),
+])
+def test_a_bad_fault_is_refused_naming_its_key(item: dict[str, object], key: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        parse_faults([item])
+    assert err.value.name == key, str(err.value)
+
+
+def test_every_class_has_kinds_and_windows_are_half_open() -> None:
+    assert {cls for cls, _ in KINDS.values()} == set(CLASSES)
+    (f,) = parse_faults([{'kind': 'freeze', 'target': 'axle_speed', 'start_s': 1.0,
+                          'duration_s': 0.5}])
+    assert (f.active(0.999), f.active(1.0), f.active(1.499), f.active(1.5)) == (
+        False, True, True, False)
+    (snap,) = parse_faults([{'kind': 'strap_break', 'start_s': 2.0}])
+    assert snap.end_s == math.inf  # a snapped strap stays snapped
+
+
+def test_the_same_seed_gives_the_same_noise_and_another_seed_other_noise() -> None:
+    item = {'kind': 'noise', 'target': 'spring_angle', 'start_s': 0.0, 'sigma': 0.1}
+
+    def draws(seed: int) -> list[float]:
+        s = SensorFaults(faults(item, seed=seed).faults, seed)
+        return [s.apply(i * 0.01, 0.0, 1.0)[1] for i in range(200)]
+
+    assert draws(7) == draws(7)
+    assert draws(7) != draws(8)
+    d = draws(7)
+    mean = sum(d) / len(d)
+    sd = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1))
+    # 200 draws of N(1, 0.1): the sample sd is within 0.1 (1 +- 4/sqrt(2*199)) at 4 sigma.
+    assert abs(mean - 1.0) < 4 * 0.1 / math.sqrt(200) and 0.08 < sd < 0.12
+
+
+def test_each_sensor_fault_changes_only_its_signal_as_specified() -> None:
+    """Axle 10 rad/s, spring 2.345 rad; each fault from t = 1 s for 1 s on one signal."""
+    def one(kind: str, target: str, **p: float) -> tuple[list[float], list[float]]:
+        s = SensorFaults(faults({'kind': kind, 'target': target, 'start_s': 1.0,
+                                 'duration_s': 1.0, **p}).faults, 0)
+        got = [s.apply(t, 10.0 + t, 2.345 + t) for t in (0.5, 1.0, 1.5, 2.5)]
+        return [g[0] for g in got], [g[1] for g in got]
+
+    axle, spring = one('dropout', 'spring_angle')
+    assert axle == [10.5, 11.0, 11.5, 12.5] and math.isnan(spring[1]) and math.isnan(spring[2])
+    axle, spring = one('freeze', 'axle_speed')
+    assert axle == [10.5, 11.0, 11.0, 12.5]
+    assert spring == pytest.approx([2.845, 3.345, 3.845, 4.845])
+    _, spring = one('bias', 'spring_angle', offset=-0.6)
+    assert spring[1:3] == pytest.approx([3.345 - 0.6, 3.845 - 0.6])
+    assert spring[3] == pytest.approx(4.845)
+    _, spring = one('quantize', 'spring_angle', step=0.5)
+    assert spring[1:3] == [3.5, 4.0]
+    axle, _ = one('sign_flip', 'axle_speed')
+    assert axle == [10.5, -11.0, -11.5, 12.5]
+
+
+def _rig(**kw: float) -> RigModel:
+    return RigModel(RigConfig(transmission=TRANS, spring=SPRING, **kw))
+
+
+def test_derailleur_faults_on_the_model() -> None:
+    """At 4 pi rad/s the shift's half turn takes 0.25 s (> shift_time_s 0.02 s)."""
+    def run(kind: str, *, until: float = 1.0, **p: float) -> tuple[RigModel, list[tuple[float,
+                                                                                        int]]]:
+        rig = _rig()
+        pf = PlantFaults(faults({'kind': kind, 'start_s': 0.0, 'duration_s': 0.8, **p}).faults,
+                         idle_gear=1, brake_gear=0, mechanism=True)
+        engaged = []
+        for i in range(int(until * 1000)):
+            t = i * 1e-3
+            pf.apply(t, rig)
+            if i == 100:
+                rig.request_gear(0)  # brake at 0.1 s
+            rig.advance(1e-3, Drive.SPEED, 4 * math.pi)
+            engaged.append((round(t + 1e-3, 3), rig.engaged_gear))
+        return rig, engaged
+
+    def first(engaged: list[tuple[float, int]], gear: int) -> float:
+        return next(t for t, g in engaged if g == gear)
+
+    _, healthy = run('drag_rise', torque_nm=0.0)
+    # From rest the axle reaches 4 pi at 40 rad/s^2 by t1 = 0.314 s, having turned
+    # 20 (t1^2 - 0.01) rad since the request at 0.1 s; the rest of the half turn at 4 pi rad/s.
+    t1 = 4 * math.pi / 40
+    done = t1 + (math.pi - 20 * (t1 ** 2 - 0.01)) / (4 * math.pi)
+    assert first(healthy, 0) == pytest.approx(done, abs=2e-3)
+    rig, engaged = run('no_engage')
+    assert all(g == 1 for _, g in engaged) and not rig.derailleur.shifting
+    _, late = run('late_engage', delay_s=0.5)
+    assert first(late, 0) == pytest.approx(0.1 + 0.02 + 0.5, abs=2e-3)  # time, not travel, rules
+    rig, stuck = run('stuck_shifting')
+    assert all(g == 1 for t, g in stuck if t <= 0.8) and rig.engaged_gear == 0  # done after 0.8
+    rig, slipped = run('slip', until=0.05)
+    assert slipped[0][1] == 0  # idle slips onto the brake sprocket at once ...
+    assert rig.derailleur.target == 1 and rig.derailleur.shifting  # ... and shifts back
+
+
+def test_mechanism_faults_on_the_model() -> None:
+    rig = _rig(drag_torque_nm=0.73)
+    rig.request_gear(0)
+    for _ in range(2000):
+        rig.advance(1e-3, Drive.SPEED, 4 * math.pi)
+    theta = rig.spring_angle_rad
+    stored = 0.5 * SPRING.torsional_stiffness_nm_per_rad * theta ** 2
+    pf = PlantFaults(faults({'kind': 'drag_rise', 'start_s': 0.0, 'duration_s': 1.0,
+                             'torque_nm': 2.0}, {'kind': 'handle_stop', 'start_s': 1.0,
+                                                 'duration_s': 0.5},
+                            {'kind': 'strap_break', 'start_s': 2.0}).faults,
+                     idle_gear=1, brake_gear=0, mechanism=True)
+    before = rig.handle_torque_nm
+    pf.apply(0.0, rig)
+    rig.advance(1e-3, Drive.SPEED, 4 * math.pi)
+    # At constant speed the operator's torque carries the drag: 2 N·m more of it.
+    assert rig.handle_torque_nm - before == pytest.approx(2.0, abs=0.02)
+    pf.apply(1.0, rig)
+    rig.advance(1e-3, Drive.SPEED, 4 * math.pi)
+    assert rig.axle_speed_rad_s == 0.0 and rig.jammed
+    pf.apply(2.0, rig)
+    assert rig.spring_torque_nm == 0.0 and rig.spring_energy_j == 0.0
+    assert rig.fault_loss_j >= 0.95 * stored
+    with pytest.raises(ConfigError, match='needs the rig'):
+        PlantFaults(faults({'kind': 'handle_stop', 'start_s': 0.0}).faults, idle_gear=1,
+                    brake_gear=0, mechanism=False)
+    with pytest.raises(ConfigError, match='no bus'):
+        FaultInjector(faults({'kind': 'bus_off', 'start_s': 0.0}), idle_gear=1, brake_gear=0,
+                      mechanism=True, bus=False)
+
+
+# -- the bus, seen by an independent listener -------------------------------------------------
+
+class RigSide:
+    """The plant side the CAN port needs: a rig stepping at 5 ms ticks (no ROS)."""
+
+    def __init__(self) -> None:
+        from rbla_ros.model.rig import OperatedRig, OperatorPhase, OperatorProfile
+
+        self.rig = OperatedRig(RigConfig(transmission=TRANS, spring=SPRING), OperatorProfile(
+            (OperatorPhase('spin', Drive.SPEED, 4 * math.pi, 0.0, 100.0),)))
+        self.t = 0.0
+
+    @property
+    def model_time_s(self) -> float:
+        return self.t
+
+    def apply_gear_command(self, gear: int) -> None:
+        self.rig.request_gear(gear)
+
+    def rig_sample(self) -> tuple[object, int]:
+        from rbla_ros.can.codec import RigState
+
+        r = self.rig
+        return RigState(axle_speed=r.axle_speed_rad_s, spring_angle=r.spring_angle_rad,
+                        axle_torque=r.axle_torque_nm, axle_angle=r.axle_angle_rad,
+                        spring_torque=r.spring_torque_nm, spring_speed=r.spring_speed_rad_s,
+                        handle_torque=r.handle_torque_nm, demand=0.0,
+                        sample_time_us=int(self.t * 1e6)), r.engaged_gear
+
+    def get_logger(self) -> object:
+        import logging
+
+        return logging.getLogger('rig')
+
+
+def bus_run(items: list[dict[str, object]], *, channel: str, seed: int = 0,
+            seconds: float = 2.0) -> list[tuple[float, can.Message]]:
+    """Run the rig's port for ``seconds`` of 5 ms ticks on a virtual bus; return what a
+    listener on the bus received, each with the tick's time."""
+    from rbla_ros.can.codec import CanCodec
+    from rbla_ros.can.rig_port import RigCanPort
+
+    port = RigCanPort(CanCodec(DBC), {'interface': 'virtual', 'channel': channel},
+                      rx_timeout_s=0.05)
+    side = RigSide()
+    port.attach_faults(FaultInjector(faults(*items, seed=seed), idle_gear=1, brake_gear=0,
+                                     mechanism=True, bus=True))
+    got: list[tuple[float, can.Message]] = []
+    with can.Bus(interface='virtual', channel=channel, receive_own_messages=False) as ear:
+        for i in range(int(seconds / 0.005)):
+            side.t = i * 0.005
+            port.poll(side, side.t)
+            for _ in range(5):
+                side.rig.step(0.001)
+            port.send_state(side, side.t)
+            while (m := ear.recv(timeout=0.0)) is not None:
+                got.append((side.t, m))
+        port.close()
+    return got
+
+
+DB = cantools.database.load_file(str(DBC))
+BASE = {'RigStateA': 16, 'RigStateB': 32, 'RigStateC': 48, 'RigStateD': 96, 'GearStatus': 80}
+
+
+def named(got: list[tuple[float, can.Message]], name: str) -> list[tuple[float, can.Message]]:
+    frame_id = DB.get_message_by_name(name).frame_id
+    return [(t, m) for t, m in got if m.arbitration_id == frame_id]
+
+
+def crc_ok(m: can.Message) -> bool:
+    name = DB.get_message_by_frame_id(m.arbitration_id).name
+    return bool(check_profile2_crc(bytes(m.data), (BASE[name] + (m.data[1] & 0x0F)) % 256))
+
+
+def in_window(got: list[tuple[float, can.Message]], lo: float,
+              hi: float) -> list[tuple[float, can.Message]]:
+    return [(t, m) for t, m in got if lo <= t < hi]
+
+
+def test_bus_loss_and_bursts_are_seen_by_a_listener() -> None:
+    got = named(bus_run([{'kind': 'frame_loss', 'start_s': 1.0, 'duration_s': 1.0,
+                          'probability': 0.3}], channel='loss'), 'RigStateA')
+    healthy, lossy = in_window(got, 0.0, 1.0), in_window(got, 1.0, 2.0)
+    assert len(healthy) == 200
+    # 200 frames each kept with p = 0.7: 140 +- 4 sd (sd = sqrt(200 * 0.3 * 0.7) = 6.5).
+    assert abs(len(lossy) - 140) < 26, len(lossy)
+    burst = named(bus_run([{'kind': 'frame_loss', 'start_s': 1.0, 'duration_s': 1.0,
+                            'burst_rate': 0.02, 'burst_frames': 40}], channel='burst'),
+                  'RigStateA')
+    ticks = sorted({round(t / 0.005) for t, _ in in_window(burst, 1.0, 2.0)})
+    gaps = [b - a for a, b in zip(ticks, ticks[1:], strict=False)]
+    # 40 frames of the 1800 a second (A-D, GearStatus, heartbeat) make a burst of about 9 ticks.
+    assert max(gaps) >= 8, gaps
+
+
+def test_delay_duplicates_and_reordering_are_seen_by_a_listener() -> None:
+    got = named(bus_run([{'kind': 'delay', 'start_s': 0.5, 'duration_s': 0.5,
+                          'delay_s': 0.02}], channel='delay'), 'RigStateD')
+    for t, m in in_window(got, 0.52, 0.99):
+        sent = DB.decode_message(m.arbitration_id, m.data)['SampleTimeUs'] * 1e-6
+        assert t - sent == pytest.approx(0.02, abs=0.0051)  # released on the first tick due
+    dup = named(bus_run([{'kind': 'duplicate', 'start_s': 0.5, 'duration_s': 1.0,
+                          'probability': 0.2}], channel='dup'), 'RigStateA')
+    twice = sum(1 for (_, a), (_, b) in zip(dup, dup[1:], strict=False) if a.data == b.data)
+    assert 20 < twice < 60  # 200 frames x 0.2 = 40 +- 4 sd (5.7)
+    re = bus_run([{'kind': 'reorder', 'start_s': 0.5, 'duration_s': 1.0,
+                   'probability': 0.2}], channel='reorder')
+    # The frames of one sample go out A, B, C, D; a held frame comes after the next one.
+    order = [m.arbitration_id for _, m in re if 256 <= m.arbitration_id <= 259]
+    swapped = sum(1 for a, b in zip(order, order[1:], strict=False) if b == a - 1)
+    assert swapped > 40  # 800 state frames x 0.2 = 160 held, most of them swapped back
+
+
+def test_bad_crc_counter_jumps_silence_bus_off_and_a_babbler_are_seen_by_a_listener() -> None:
+    got = bus_run([{'kind': 'bad_crc', 'start_s': 0.2, 'duration_s': 0.4, 'probability': 0.5},
+                   {'kind': 'counter_jump', 'start_s': 0.6, 'duration_s': 0.4,
+                    'probability': 0.5, 'jump': 3},
+                   {'kind': 'heartbeat_silence', 'start_s': 1.0, 'duration_s': 0.4},
+                   {'kind': 'bus_off', 'start_s': 1.4, 'duration_s': 0.2},
+                   {'kind': 'babbler', 'start_s': 1.7, 'duration_s': 0.2, 'rate_hz': 1000,
+                    'frame_id': 1, 'starve': 0.0}], channel='mixed', seconds=2.0)
+    a = named(got, 'RigStateA')
+    bad = [m for _, m in in_window(a, 0.2, 0.6) if not crc_ok(m)]
+    assert 20 < len(bad) < 60  # 80 ticks' frames x 0.5 = 40 +- 4 sd (4.5)
+    assert all(crc_ok(m) for _, m in in_window(a, 0.0, 0.2) + in_window(a, 0.6, 1.4))
+    jumps = [b[1].data[1] - a_[1].data[1] for a_, b in zip(in_window(a, 0.6, 1.0),
+                                                          in_window(a, 0.6, 1.0)[1:],
+                                                          strict=False)]
+    assert any(j % 16 not in (0, 1) for j in jumps)  # valid CRC, jumped counter
+    beats = named(got, 'RigHeartbeat')
+    assert in_window(beats, 0.0, 1.0) and not in_window(beats, 1.0, 1.4)
+    assert in_window(a, 1.0, 1.4)  # the state frames keep coming
+    assert not in_window(got, 1.4, 1.6)
+    babble = [m for _, m in in_window(got, 1.7, 1.9) if m.arbitration_id == 1]
+    # 40 ticks at 1 kHz: one frame at the first tick, then the 5 that fell due at each later one.
+    assert len(babble) == 1 + 39 * 5
+
+
+def test_the_same_seed_gives_the_same_frames() -> None:
+    item = {'kind': 'bad_crc', 'start_s': 0.0, 'duration_s': 1.0, 'probability': 0.5}
+    first = [bytes(m.data) for _, m in bus_run([item], channel='s1', seed=3, seconds=1.0)]
+    again = [bytes(m.data) for _, m in bus_run([item], channel='s2', seed=3, seconds=1.0)]
+    other = [bytes(m.data) for _, m in bus_run([item], channel='s3', seed=4, seconds=1.0)]
+    assert first == again and first != other
+
+
+def test_the_fault_file_of_a_scenario_is_read(tmp_path: Path) -> None:
+    path = tmp_path / 'f.yaml'
+    path.write_text('seed: 5\nfaults:\n  - {kind: slip, start_s: 1}\n', encoding='utf-8')
+    schedule = FaultSchedule.from_file(path)
+    assert schedule.seed == 5 and schedule.faults[0].label == 'f0 slip'
+    with pytest.raises(ConfigError, match='fault_file'):
+        FaultSchedule.from_file(tmp_path / 'missing.yaml')

@@ -1,0 +1,144 @@
+"""The scenario library, scenario files, and the offline checks on recordings built by hand."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import ROOT
+import numpy as np
+import pytest
+
+from rbla_ros.errors import ConfigError
+from rbla_ros.faults.spec import KINDS
+from rbla_ros.scenario import report
+from rbla_ros.scenario.checks import CheckContext, CheckResult, evaluate
+from rbla_ros.scenario.recording import DiagnosticRecord, FaultWindow, Recording, Series
+from rbla_ros.scenario.scenario import CheckSpec, Scenario
+
+LIBRARY = sorted((ROOT / 'config' / 'scenarios').glob('*.yaml'))
+CTX = CheckContext(model='rig', idle_gear=1, limit_rad=0.9 / 0.184, inertia_kg_m2=0.15,
+                   spring_rates=(0.0625, 0.0, -0.0625))
+
+
+def test_the_library_covers_every_fault_kind_at_least_once() -> None:
+    scenarios = [Scenario.load(p) for p in LIBRARY]
+    assert len(scenarios) >= 15
+    kinds = {f.kind for s in scenarios for f in s.schedule.faults}
+    assert kinds == set(KINDS), set(KINDS) - kinds
+    assert len({s.name for s in scenarios}) == len(scenarios)
+    assert any(s.timing == 'wall' and s.topology == 'can' for s in scenarios)
+    assert all(s.topology == 'can' for s in scenarios
+               if any(f.fault_class == 'bus' for f in s.schedule.faults))
+
+
+@pytest.mark.parametrize(('text', 'key'), [
+    ('name: x\nduration_s: 5\nchecks: [{check: spring_limit}]\ncolour: red\n', 'colour'),
+    ('duration_s: -1\nchecks: [{check: spring_limit}]\n', 'duration_s'),
+    ('duration_s: 5\ntopology: can\ntiming: lockstep\nchecks: [{check: spring_limit}]\n',
+     'timing'),
+    ('duration_s: 5\nchecks: []\n', 'checks'),
+    ('duration_s: 5\nchecks: [{check: spring_limit}]\nfaults: [{kind: melt, start_s: 1}]\n',
+     'faults[0].kind'),
+    ('duration_s: 5\nseed: -3\nchecks: [{check: spring_limit}]\n', 'seed'),
+])
+def test_a_bad_scenario_names_the_file_and_the_key(tmp_path: Path, text: str, key: str) -> None:
+    path = tmp_path / 'bad.yaml'
+    path.write_text(text, encoding='utf-8')
+    with pytest.raises(ConfigError) as err:
+        Scenario.load(path)
+    assert err.value.name == f'bad.yaml: {key}', str(err.value)
+
+
+def recording(commands: list[tuple[float, int]], *, angle_max: float = 4.5,
+              faults: list[FaultWindow] | None = None,
+              diags: list[DiagnosticRecord] | None = None) -> Recording:
+    t = np.linspace(0.0, 10.0, 1001)
+    truth = Series(t=t, spring_angle=np.linspace(0.0, angle_max, t.size),
+                   axle_speed=np.full(t.size, 12.0))
+    return Recording(truth=truth, commands=commands, faults=faults or [],
+                     diagnostics=diags or [])
+
+
+FREEZE = FaultWindow('f0 freeze spring_angle', 'freeze', 'sensor', 4.0, 6.0, 400)
+
+
+def one(rec: Recording, check: str, **params: object) -> CheckResult:
+    return evaluate(rec, CTX, [CheckSpec(check, params)])[0]
+
+
+def test_idle_while_faulted_reads_the_gear_commands() -> None:
+    """Brake from 1 s; the fault 4-6 s.  Idle at 4.08 s passes a 0.1 s limit and fails 0.05 s;
+    a brake command at 5 s inside the window fails; one at 6.0 s (the window's end) does not."""
+    good = recording([(1.0, 0), (4.08, 1), (6.0, 0)], faults=[FREEZE])
+    assert one(good, 'idle_while_faulted', within_s=0.1).passed
+    assert not one(good, 'idle_while_faulted', within_s=0.05).passed
+    bad = recording([(1.0, 0), (4.08, 1), (5.0, 0)], faults=[FREEZE])
+    result = one(bad, 'idle_while_faulted', within_s=0.1)
+    assert not result.passed and result.marks == (5.0,)
+
+
+def test_spring_limit_and_diagnostics_error() -> None:
+    assert one(recording([], angle_max=4.8), 'spring_limit').passed
+    assert not one(recording([], angle_max=4.9), 'spring_limit').passed  # strap stop 4.891 rad
+    error = DiagnosticRecord(4.05, 'rbla_ros: /mode_controller', 2,
+                             'fault detected: spring sensor: ...', {'detected_at_s': '4.1200'})
+    rec = recording([], faults=[FREEZE], diags=[error])
+    # The detection's own sample time (4.12 s) counts, not the status's stamp (4.05 s).
+    assert one(rec, 'diagnostics_error', within_s=0.15, names='spring sensor').passed
+    assert not one(rec, 'diagnostics_error', within_s=0.10, names='spring sensor').passed
+    assert not one(rec, 'diagnostics_error', within_s=0.15, names='derailleur').passed
+
+
+def test_energy_balance_of_a_constant_speed_crank() -> None:
+    """At omega = 12 rad/s in the brake gear for 2 s the spring winds to 1.5 rad and stores
+    k 1.5^2 / 2 = 13.71 J (k = 12.19 N·m/rad), and the drag takes 0.73 N·m x 24 rad = 17.52 J.
+    A handle torque equal to the spring's reflected torque plus the drag, at constant speed,
+    supplies exactly that; a handle that gives 10 % less fails."""
+    k, w = 360.0 * 0.184 ** 2, 12.0
+    t = np.linspace(0.0, 2.0, 401)
+    theta = 0.0625 * w * t
+    tau = k * theta
+    drag = -0.73
+    axle = -0.0625 * tau + drag
+    handle = 0.0625 * tau + 0.73
+    truth = Series(t=t, axle_speed=np.full(t.size, w), spring_angle=theta, spring_torque=tau,
+                   axle_torque=axle, handle_torque=handle, engaged=np.zeros(t.size))
+    assert one(Recording(truth=truth), 'energy_balance', tolerance=0.01).passed
+    truth.handle_torque = 0.9 * handle
+    assert not one(Recording(truth=truth), 'energy_balance', tolerance=0.01).passed
+
+
+def test_frames_counted_and_never_acted_on() -> None:
+    crc = FaultWindow('f0 bad_crc', 'bad_crc', 'bus', 2.0, 4.0, 50)
+    bridge = DiagnosticRecord(5.0, 'rbla_ros: /can_bridge', 1, '50 frames dropped',
+                              {'crc': '50', 'counter': '3'})
+    rec = recording([], faults=[crc], diags=[bridge])
+    assert one(rec, 'frames_counted', kind='crc').passed
+    bridge.values['crc'] = '49'
+    assert not one(rec, 'frames_counted', kind='crc').passed
+    rec.measured = Series(t=rec.truth.t[:10], axle_speed=rec.truth.axle_speed[:10] + 0.004,
+                          spring_angle=rec.truth.spring_angle[:10])
+    assert one(rec, 'never_acted_on').passed  # within one 0.01 rad/s step of the truth
+    rec.measured.spring_angle = rec.measured.spring_angle + 0.3
+    assert not one(rec, 'never_acted_on').passed
+
+
+def test_the_reports_and_the_comparison(tmp_path: Path) -> None:
+    a = [report.Outcome('s1', 'd', [CheckResult('spring_limit', True, 'ok')], 3.0),
+         report.Outcome('s2', 'd', [CheckResult('spring_limit', False, 'over')], 4.0)]
+    b = [report.Outcome('s1', 'd', [CheckResult('spring_limit', False, 'over')], 3.0),
+         report.Outcome('s2', 'd', [CheckResult('spring_limit', False, 'over')], 4.0)]
+    table = report.summary_table(a)
+    assert 's1' in table and 'FAIL' in table and '1 of 2 scenarios passed' in table
+    from xml.etree import ElementTree
+
+    suite = ElementTree.fromstring(report.junit_xml(a).split('\n', 1)[1])
+    assert suite.get('tests') == '2' and suite.get('failures') == '1'
+    assert [c.get('name') for c in suite.iter('testcase')] == ['s1', 's2']
+    report.save(a, tmp_path / 'a.json', label='A')
+    report.save(b, tmp_path / 'b.json', label='B')
+    changes = report.compare(tmp_path / 'a.json', tmp_path / 'b.json')
+    assert changes[0] == 's1: PASS in A, FAIL in B' and len(changes) == 2
+    assert report.compare(tmp_path / 'a.json', tmp_path / 'a.json') == []
+    with pytest.raises(ConfigError):
+        report.load(tmp_path / 'missing.json')

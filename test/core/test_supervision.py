@@ -1,0 +1,133 @@
+"""The controller's detections, on samples built from the rig's physics (no ROS).
+
+The rig's strap spring is k r_d^2 = 360 N/m x (0.184 m)^2 = 12.19 N·m/rad about the spool; the
+brake gear winds 0.0625 rad per rad of axle (R_s (R_A - R_BB) / 2 with R_BB = 14/16).  Samples
+are 5 ms apart, the sensor rate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from rbla_ros.control.policy import ModePolicy, PolicyConfig, PolicyInput, Reason
+from rbla_ros.control.supervision import (
+    KINEMATICS,
+    NO_ENGAGE,
+    Sample,
+    SLIP,
+    SPRING_BROKEN,
+    SPRING_SENSOR,
+    SupervisionConfig,
+    Supervisor,
+)
+from rbla_ros.model.drivetrain import Mode
+
+K = 360.0 * 0.184 ** 2
+RATES = (0.0625, 0.0, -0.0625)
+MS = 1_000_000
+
+
+def supervisor(**kw: float) -> Supervisor:
+    return Supervisor(SupervisionConfig(spring_rates=RATES, **kw),
+                      lambda theta: K * theta if theta > 0 else 0.0)
+
+
+def braking(n: int, *, omega: float = 4 * math.pi, theta0: float = 1.0, t0: int = 0,
+            angle: float | None = None, torque: float | None = None,
+            engaged: int = 0) -> list[Sample]:
+    """n samples of the rig braking at ``omega``: the spring winds at 0.0625 omega."""
+    out = []
+    for i in range(n):
+        theta = theta0 + RATES[engaged] * omega * i * 0.005
+        out.append(Sample(t0 + i * 5 * MS, omega, theta if angle is None else angle,
+                          K * theta if torque is None else torque, engaged, False))
+    return out
+
+
+def run(sup: Supervisor, samples: list[Sample], gear: int = 0) -> list[object]:
+    sup.command(gear, samples[0].stamp_ns)
+    return [sup.update(s) for s in samples]
+
+
+def test_consistent_samples_raise_nothing() -> None:
+    sup = supervisor()
+    assert all(d is None for d in run(sup, braking(400)))
+
+
+def test_a_frozen_spring_angle_is_caught_by_its_torque() -> None:
+    """Frozen at 1 rad while the spring winds at 0.785 rad/s, the torque grows 9.57 N·m/s away
+    from the angle's 12.19 N·m: the 0.5 N·m + 3 % tolerance (0.87 N·m) is passed after 91 ms,
+    and confirmed 20 ms later."""
+    sup = supervisor()
+    samples = [Sample(s.stamp_ns, s.axle_speed_rad_s, 1.0, s.spring_torque_nm, 0, False)
+               for s in braking(100)]
+    found = run(sup, samples)
+    first = next(i for i, d in enumerate(found) if d is not None)
+    assert found[first].finding == SPRING_SENSOR  # type: ignore[attr-defined]
+    expected = (0.5 + 0.03 * K) / (K * 0.0625 * 4 * math.pi) + 0.020
+    assert first * 0.005 == pytest.approx(expected, abs=0.0051)
+
+
+def test_a_snapped_strap_is_broken_not_a_sensor_fault_and_latches() -> None:
+    sup = supervisor(hold_s=0.1)
+    found = run(sup, braking(10, torque=0.0, theta0=3.0))
+    assert found[-1].finding == SPRING_BROKEN  # type: ignore[attr-defined]
+    assert run(sup, braking(100, t0=50 * MS, theta0=3.0))[-1] is not None  # latched
+    assert sup.clear().startswith(SPRING_BROKEN) and sup.detection is None
+
+
+def test_a_biased_angle_is_caught_within_the_confirmation_time() -> None:
+    sup = supervisor()
+    samples = [Sample(s.stamp_ns, s.axle_speed_rad_s, s.spring_angle_rad - 0.6,
+                      s.spring_torque_nm, 0, False) for s in braking(10)]
+    found = run(sup, samples)
+    # 0.6 rad is 7.3 N·m off at once; 20 ms of confirmation is the 5th sample after the first.
+    assert found[3] is None and found[4].finding == SPRING_SENSOR  # type: ignore[attr-defined]
+
+
+def test_a_frozen_axle_speed_is_caught_by_the_kinematics_once_the_spring_moves() -> None:
+    """The axle speed reads 0 while the spring winds 0.785 rad/s: 0.0785 rad in a 0.1 s window,
+    over the 0.05 rad tolerance; the torque agrees with the angle, so only kinematics fires."""
+    sup = supervisor()
+    samples = [Sample(s.stamp_ns, 0.0, s.spring_angle_rad, s.spring_torque_nm, 0, False)
+               for s in braking(100)]
+    found = [d for d in run(sup, samples) if d is not None]
+    assert found and found[0].finding == KINEMATICS  # type: ignore[attr-defined]
+
+
+def test_a_derailleur_that_does_not_engage_or_slips() -> None:
+    sup = supervisor()
+    # Brake commanded, idle stays engaged: 0.5 s and 2 pi of travel (0.5 s at 4 pi) needed.
+    found = run(sup, braking(200, engaged=1), gear=0)
+    first = next(i for i, d in enumerate(found) if d is not None)
+    assert found[first].finding == NO_ENGAGE  # type: ignore[attr-defined]
+    assert first * 0.005 == pytest.approx(0.5 + 0.02, abs=0.0051)
+    slip = supervisor()
+    samples = braking(20, engaged=1) + braking(20, engaged=0, t0=100 * MS, theta0=1.0)
+    found = run(slip, samples, gear=1)
+    assert found[-1].finding == SLIP  # type: ignore[attr-defined]
+    # The previous command's shift finishing just after a new command is not a slip.
+    late = supervisor()
+    late.command(0, 0)
+    for s in braking(10, engaged=1):
+        late.update(s)
+    late.command(1, 50 * MS)
+    assert all(late.update(s) is None
+               for s in braking(5, engaged=0, t0=55 * MS, theta0=1.0))
+
+
+def test_a_detection_idles_the_policy_and_an_interlock_needs_recovery() -> None:
+    """After an interlock the policy stays idle for recovery_s (0.25 s) of clean samples."""
+    policy = ModePolicy(PolicyConfig(spring_angle_max_rad=4.8, recovery_s=0.25, min_dwell_s=0.0))
+
+    def decide(t_ms: int, fault: str | None = None) -> Reason:
+        return policy.decide(PolicyInput(now_ns=t_ms * MS, demand=-2.0, spring_angle_rad=1.0,
+                                         axle_speed_rad_s=10.0, sample_time_ns=t_ms * MS,
+                                         fault=fault)).reason
+
+    assert decide(0) is Reason.BRAKE_DEMAND
+    assert decide(5, 'spring sensor: x') is Reason.DETECTED and policy.mode is Mode.IDLE
+    assert decide(250) is Reason.RECOVERING
+    assert decide(255) is Reason.BRAKE_DEMAND
