@@ -3,7 +3,8 @@
 rosbag2's snapshot mode keeps a buffer and writes it on request.  :class:`SnapshotRecorder`
 does that and more: a trigger at time T writes every buffered message logged since
 T - ``before_ns`` to a new bag, keeps writing what arrives until T + ``after_ns``, then closes
-it (``snapshot_000``, ``snapshot_001``, ... under ``folder``).  A trigger while a snapshot is
+it (``snapshot_000``, ``snapshot_001``, ... under ``folder``) once :meth:`poll` finds its end
+plus ``grace_ns`` past.  A trigger while a snapshot is
 still being written is counted and ignored (its seconds are in the one being written).
 
 The ring is bounded twice: by age (nothing older than ``before_ns`` behind the newest message
@@ -39,12 +40,15 @@ class SnapshotRecorder:
     """The ring and the snapshots; see the module docstring."""
 
     def __init__(self, folder: Path, *, before_ns: int, after_ns: int, max_bytes: int,
-                 chunk_size: int = 256 * 1024) -> None:
+                 chunk_size: int = 256 * 1024, grace_ns: int = 0) -> None:
         self.folder = folder
         self.before_ns = before_ns
         self.after_ns = after_ns
         self.max_bytes = max_bytes
         self._chunk_size = chunk_size
+        #: How long after its end :meth:`poll` still waits for messages logged before the end
+        #: (a logger that takes its messages in batches hands them over that late).
+        self.grace_ns = grace_ns
         self._topics: list[TopicInfo] = []
         self._ring: deque[tuple[int, bytes, int, int]] = deque()
         self.bytes = 0
@@ -88,11 +92,8 @@ class SnapshotRecorder:
         self._ring.append((index, data, log_ns, publish_ns))
         self.bytes += len(data) + ENTRY_OVERHEAD
         self._evict(log_ns)
-        if self._writer is not None:
-            if log_ns > self._end_ns:
-                self.finish()
-            else:
-                self._put(index, data, log_ns, publish_ns)
+        if self._writer is not None and log_ns <= self._end_ns:
+            self._put(index, data, log_ns, publish_ns)
 
     def _evict(self, newest_ns: int) -> None:
         ring = self._ring
@@ -133,7 +134,7 @@ class SnapshotRecorder:
 
     def poll(self, now_ns: int) -> None:
         """Close the snapshot in progress once its after-trigger seconds have passed."""
-        if self._writer is not None and now_ns > self._end_ns:
+        if self._writer is not None and now_ns > self._end_ns + self.grace_ns:
             self.finish()
 
     def finish(self) -> None:

@@ -40,6 +40,9 @@ from rbla_ros.params import settings
 from rbla_ros.params.settings import LoggerSettings, RealtimeSettings
 from rbla_ros.params.specs import LOGGER_PARAMS
 
+#: A snapshot stays open this long past its end, plus one drain period, for the messages logged
+#: before its end that are still on their way [s].
+SNAPSHOT_GRACE_S = 0.1
 #: At most this many queued messages are taken per callback (see ``_writer_for``).
 DRAIN = 256
 
@@ -122,7 +125,8 @@ class McapLogger(Node):
                 self._snapshots = SnapshotRecorder(
                     Path(output), before_ns=int(s.snapshot_before_s * 1e9),
                     after_ns=int(s.snapshot_after_s * 1e9), max_bytes=s.snapshot_max_bytes,
-                    chunk_size=s.chunk_size_bytes)
+                    chunk_size=s.chunk_size_bytes,
+                    grace_ns=int((s.drain_period_s + SNAPSHOT_GRACE_S) * 1e9))
             self._bag: BagWriter | SnapshotRecorder | None = self._snapshots or BagWriter(
                 Path(output), chunk_size=s.chunk_size_bytes, max_file_bytes=s.max_bag_size_bytes,
                 max_file_duration_ns=int(s.max_bag_duration_s * 1e9))
@@ -302,14 +306,15 @@ class McapLogger(Node):
     def _snapshot(self, why: str) -> tuple[bool, str]:
         if self._snapshots is None:
             return False, 'not in snapshot_mode'
+        now_ns = self.get_clock().now().nanoseconds
         try:
-            path = self._snapshots.trigger(self.get_clock().now().nanoseconds)
+            path = self._snapshots.trigger(now_ns)
         except BagError as err:
             self._fail(err)
             return False, str(err)
         if path is None:
             return False, 'a snapshot is being written; its seconds cover this one'
-        self.get_logger().info(f'snapshot to {path}/ ({why})')
+        self.get_logger().info(f'snapshot to {path}/ at {now_ns * 1e-9:.4f} s ({why})')
         return True, str(path)
 
     def _on_snapshot(self, request: Trigger.Request, response: Trigger.Response) -> Any:

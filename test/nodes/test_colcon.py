@@ -46,7 +46,8 @@ def test_installed_executable_takes_params_file(install: Path, ros: tuple[object
     """Run install/rbla_ros/lib/rbla_ros/mode_controller as `ros2 run` would, from setup.bash.
 
     The params file sets spring_angle_max_rad = 4.2, so the controller reports a full
-    threshold of 4.2 - pi/16 - 0.05 = 3.95365 rad on /diagnostics.
+    threshold of 4.2 - pi/16 - 0.05 - 0.2 = 3.75365 rad on /diagnostics (the shift's travel,
+    the charge margin and the slip margin of rig.yaml).
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
@@ -73,7 +74,7 @@ def test_installed_executable_takes_params_file(install: Path, ros: tuple[object
         if not started:
             proc.terminate()
             pytest.fail(proc.communicate(timeout=20)[0])
-        assert float(seen[-1]['full_threshold_rad']) == pytest.approx(3.95365, abs=1e-5)
+        assert float(seen[-1]['full_threshold_rad']) == pytest.approx(3.75365, abs=1e-5)
     finally:
         proc.terminate()
         out, _ = proc.communicate(timeout=20)

@@ -128,7 +128,7 @@ def test_an_unsafe_controller_fails_the_right_checks(library: Path, tmp_path: Pa
     """Supervision off and no room for a slip: the frozen sensor and the slipping chain both
     wind the strap onto its stop, and nothing reports them; the noise scenario still passes."""
     out = tmp_path / 'unsafe'
-    done = hil('run', *(str(SCENARIOS / f'{n}.yaml') for n in (
+    done = hil('run', '--jobs', '2', *(str(SCENARIOS / f'{n}.yaml') for n in (
         'spring_angle_freeze_braking', 'derailleur_slip', 'spring_angle_noise')),
         '--out', str(out), '--label', 'unsafe', '--set', 'mode_controller.supervision=false',
         '--set', 'mode_controller.slip_margin_rad=0.0')

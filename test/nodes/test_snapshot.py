@@ -61,7 +61,7 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
         # The broken strap latched in the controller; an operator clears it by service.
         ok, message = call(node, executor, '/mode_controller/clear_faults')
         assert ok and 'spring broken' in message, message
-        spin_until(executor, lambda: False, AFTER_S + 0.3)
+        spin_until(executor, lambda: False, AFTER_S + 0.5)
     finally:
         executor.remove_node(node)  # type: ignore[attr-defined]
         node.destroy_node()
@@ -69,6 +69,8 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
         plant.close()
         assert logger.close() == 0, logger.log()
     assert 'snapshot to' in logger.log() and 'spring broken' in logger.log(), logger.log()
+    first = next(line for line in logger.log().splitlines() if 'snapshot_000/ at' in line)
+    trigger = float(first.split(' at ', 1)[1].split(' s ', 1)[0])
 
     from rosbags.highlevel import AnyReader
 
@@ -84,10 +86,12 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
                     if st.level == 2 and values.get('detected_at_s', 'none') != 'none':
                         detected = float(values['detected_at_s'])
     assert detected is not None and times
-    # The trigger is the ERROR's arrival, within a few ms of the detection it reports.
-    assert detected - BEFORE_S - 0.1 <= min(times) <= detected - BEFORE_S + 0.1
-    assert detected + AFTER_S - 0.1 <= max(times) <= detected + AFTER_S + 0.1
-    # 200 Hz joint_states: the 2.5 s window holds about 500 samples, none missing.
+    # The trigger is the controller's ERROR arriving at the logger, after the detection.
+    assert detected <= trigger <= detected + 1.0
+    # The window is [trigger - 1.5 s, trigger + 1.0 s] of log time, to within a 5 ms sample.
+    assert trigger - BEFORE_S <= min(times) <= trigger - BEFORE_S + 0.005
+    assert trigger + AFTER_S - 0.005 <= max(times) <= trigger + AFTER_S
+    # 200 Hz joint_states: the 2.5 s window holds about 500 samples.
     assert len(times) == pytest.approx(200 * (BEFORE_S + AFTER_S), rel=0.05)
 
     from mcap_ros2.reader import read_ros2_messages
