@@ -20,7 +20,9 @@ each sample against what the rest of the sample says, and names what it found:
   spring moves).  Judged only on windows without a shift.
 * ``derailleur no engage``: the engaged gear is not the commanded one ``engage_timeout_s``
   after the command *and* after ``engage_travel_rad`` of axle rotation (a shift needs the
-  chain to run), whether or not it reports shifting.
+  chain to run), whether or not it reports shifting.  After a gap in the samples of more
+  than ``stream_gap_s`` both count again from the first sample after it: a command sent while
+  the bus was down may only now have reached the rig.
 * ``derailleur slip``: the engaged gear changed to one that was not commanded (the command
   before the current one is excused for ``command_latency_s``, the time a command may take
   to reach the rig).
@@ -66,6 +68,7 @@ class SupervisionConfig:
     engage_timeout_s: float = 0.5
     engage_travel_rad: float = 2.0 * math.pi
     command_latency_s: float = 0.1
+    stream_gap_s: float = 0.05
     confirm_s: float = 0.02
     hold_s: float = 1.0
     enabled: bool = True
@@ -74,7 +77,8 @@ class SupervisionConfig:
         """Raises ConfigError naming the threshold that is negative or not finite."""
         for name in ('torque_tolerance_nm', 'torque_tolerance', 'broken_fraction',
                      'min_angle_rad', 'kinematic_tolerance_rad', 'kinematic_tolerance',
-                     'engage_travel_rad', 'command_latency_s', 'confirm_s', 'hold_s'):
+                     'engage_travel_rad', 'command_latency_s', 'confirm_s', 'hold_s',
+                     'stream_gap_s'):
             check_number(name, getattr(self, name), minimum=0.0, strict=False)
         for name in ('window_s', 'engage_timeout_s'):
             check_number(name, getattr(self, name), minimum=0.0)
@@ -131,6 +135,7 @@ class Supervisor:
         self._previous_command: int | None = None
         self._travel = 0.0
         self._engaged: int | None = None
+        self._last_ns: int | None = None
         #: Confirmed detections so far, by finding.
         self.counts: dict[str, int] = {}
 
@@ -246,6 +251,10 @@ class Supervisor:
             dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
             self._travel += 0.5 * abs(prev.axle_speed_rad_s + s.axle_speed_rad_s) * dt
         found: list[tuple[str, str]] = []
+        if self._last_ns is not None and s.stamp_ns - self._last_ns > cfg.stream_gap_s * 1e9:
+            self._commanded_ns = s.stamp_ns
+            self._travel = 0.0
+        self._last_ns = s.stamp_ns
         if engaged is None or commanded is None:
             self._engaged = engaged
             return found

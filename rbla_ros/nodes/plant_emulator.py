@@ -338,6 +338,11 @@ class PlantEmulator(ThreadGuard, Node):
         self._exiting = True
         self.get_logger().info(f'run finished at model time {self._steps * self._dt_s:.3f} s; '
                                'exiting')
+        # The timing thread has nothing left to do; stopped first, it cannot be held up (and
+        # counted late) while this thread waits for the acknowledgements below.
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
         self._publish_diagnostics()
         if self._faults is not None:
             self._publish_faults()

@@ -104,6 +104,16 @@ def test_a_derailleur_that_does_not_engage_or_slips() -> None:
     first = next(i for i, d in enumerate(found) if d is not None)
     assert found[first].finding == NO_ENGAGE  # type: ignore[attr-defined]
     assert first * 0.005 == pytest.approx(0.5 + 0.02, abs=0.0051)
+    # A command sent into a 0.3 s gap in the stream (the bus was down): its 0.5 s start again
+    # from the first sample after the gap.
+    gap = supervisor()
+    gap.command(0, 0)
+    for sample in braking(10, engaged=1) + braking(200, engaged=1, t0=350 * MS):
+        found_gap = gap.update(sample)
+        if found_gap is not None:
+            break
+    assert found_gap is not None and found_gap.since_ns == pytest.approx(
+        (350 + 520) * MS, abs=5 * MS)
     slip = supervisor()
     samples = braking(20, engaged=1) + braking(20, engaged=0, t0=100 * MS, theta0=1.0)
     found = run(slip, samples, gear=1)
