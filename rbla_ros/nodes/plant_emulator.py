@@ -160,8 +160,9 @@ class PlantEmulator(ThreadGuard, Node):
         self._spin_margin_ns = int(s.spin_margin_us * 1000)
         self._sender = StepSender(int(s.lockstep_timeout_s * 1e9))
         self._waiting = s.wait_for_controller
-        # Over CAN the plant has no ROS readers to wait for; the first gear command starts it.
-        self._hold_for_readers = self._waiting and self._port is None
+        # Over CAN the plant has no joint_states readers to wait for; the first gear command
+        # starts it (and, with faults, the first reader of rbla/truth: see _held).
+        self._hold_for_readers = self._waiting
         self._min_subscribers = s.start_subscribers
         if model == 'rig':
             self._plant: Plant = OperatedRig(build_rig(values), build_profile(values))
@@ -292,11 +293,17 @@ class PlantEmulator(ThreadGuard, Node):
 
         That is, no gear command yet, or fewer joint_states readers matched than
         ``start_subscribers`` (a monitor or logger that started with the controller would
-        otherwise miss the first samples).  Once released it stays released: a reader that
-        leaves later does not stop the plant.
+        otherwise miss the first samples); over CAN, where joint_states is not the plant's,
+        no reader of rbla/truth yet when there is one (the recording of a fault run needs the
+        truth from t = 0).  Once released it stays released: a reader that leaves later does
+        not stop the plant.
         """
-        held = self._waiting or (self._hold_for_readers and self._js_pub.get_subscription_count()
-                                 < self._min_subscribers)
+        if self._port is None:
+            readers = self._js_pub.get_subscription_count() < self._min_subscribers
+        else:
+            readers = (self._truth_pub is not None
+                       and self._truth_pub.get_subscription_count() < 1)
+        held = self._waiting or (self._hold_for_readers and readers)
         if not held:
             self._hold_for_readers = False
         return held
@@ -604,7 +611,8 @@ class PlantEmulator(ThreadGuard, Node):
         elif self._waiting:
             message = 'waiting for the controller'
         elif self._hold_for_readers and self._held():
-            message = (f'waiting for {self._min_subscribers} joint_states readers '
+            message = ('waiting for a reader of rbla/truth' if self._port is not None else
+                       f'waiting for {self._min_subscribers} joint_states readers '
                        f'({self._js_pub.get_subscription_count()} matched)')
         elif self.finished:
             message = 'cycle complete'
