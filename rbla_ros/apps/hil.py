@@ -263,10 +263,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    """``rbla_hil compare``: 0 if nothing changed, 1 otherwise."""
-    changes = report.compare(Path(args.a), Path(args.b))
-    print('\n'.join(changes) if changes else 'no outcome changed')
-    return 1 if changes else 0
+    """``rbla_hil compare``: 0 if no outcome of a scenario both ran changed, 1 otherwise."""
+    result = report.compare(Path(args.a), Path(args.b))
+    print('\n'.join(result.lines()) if result.changes else
+          '\n'.join(['no outcome changed'] + result.lines()))
+    return 1 if result.changes else 0
 
 
 def cmd_list(args: argparse.Namespace) -> int:

@@ -111,7 +111,7 @@ def spring_limit(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> CheckRes
         return CheckResult(spec.label, False, 'no rbla/truth samples recorded')
     worst = float(np.max(angle))
     events = int(rec.last_values('plant_emulator').get('limit_events', '0'))
-    over = rec.truth.t[angle > limit]
+    over = rec.truth.t[angle >= limit - 1e-9]  # at the stop, or past it
     ok = worst <= limit and events == 0
     return CheckResult(spec.label, ok, f'max spring angle {worst:.4f} rad (limit {limit:.4f}), '
                        f'{events} stops', tuple(float(t) for t in over[:1]))
@@ -138,8 +138,9 @@ def idle_while_faulted(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> Ch
             if g == ctx.idle_gear and math.isinf(first_idle):
                 first_idle = t
             elif g != ctx.idle_gear and t >= w.start_s + within:
-                bad.append(f'{w.label}: gear {g} at {t:.3f} s')
-                marks.append(t)
+                if not bad or not bad[-1].startswith(w.label):
+                    bad.append(f'{w.label}: gear {g} at {t:.3f} s')
+                    marks.append(t)  # the first command of the window that breaks the rule
         if first_idle - w.start_s > within:
             bad.append(f'{w.label}: not idle within {within:g} s')
             marks.append(w.start_s + within)

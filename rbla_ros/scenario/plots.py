@@ -42,11 +42,12 @@ def plot_run(rec: Recording, results: Sequence[CheckResult], path: Path, *, titl
     for r in results:
         if r.passed:
             continue
-        for mark in r.marks:
+        for i, mark in enumerate(r.marks):
             for ax in (gears, spring, axle):
                 ax.axvline(mark, color='red', linewidth=1.0)
-            gears.annotate(f'FAIL {r.label}', (mark, 0.0), color='red', fontsize=7, rotation=90,
-                           va='bottom')
+            if i == 0:
+                gears.annotate(f'FAIL {r.label}', (mark, 0.0), color='red', fontsize=7,
+                               rotation=90, va='bottom')
     gears.set_ylabel('gear')
     spring.set_ylabel('spring angle [rad]')
     axle.set_ylabel('axle speed [rad/s]')

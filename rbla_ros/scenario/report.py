@@ -126,16 +126,31 @@ def load(path: Path) -> tuple[str, dict[str, dict[str, Any]]]:
         raise ConfigError(str(target), f'not a rbla_hil results.json: {err}') from err
 
 
-def compare(a: Path, b: Path) -> list[str]:
-    """Every outcome that differs between two saved runs: scenarios, then checks."""
+@dataclass(frozen=True)
+class Comparison:
+    """What differs between two saved runs: changed outcomes, and scenarios only one ran."""
+
+    changes: list[str]
+    only: dict[str, list[str]]
+
+    def lines(self) -> list[str]:
+        """The changes, then one line per run for the scenarios only it has."""
+        return self.changes + [f'only in {label}: {", ".join(names)}'
+                               for label, names in self.only.items() if names]
+
+
+def compare(a: Path, b: Path) -> Comparison:
+    """Every outcome that differs between two saved runs, on the scenarios both ran.
+
+    Raises:
+        ConfigError: naming a file that is not a results.json.
+
+    """
     label_a, runs_a = load(a)
     label_b, runs_b = load(b)
     changes = []
-    for name in sorted(set(runs_a) | set(runs_b)):
-        ra, rb = runs_a.get(name), runs_b.get(name)
-        if ra is None or rb is None:
-            changes.append(f'{name}: only in {label_a if rb is None else label_b}')
-            continue
+    for name in sorted(set(runs_a) & set(runs_b)):
+        ra, rb = runs_a[name], runs_b[name]
         if ra['passed'] != rb['passed']:
             changes.append(f'{name}: {_word(ra["passed"])} in {label_a}, '
                            f'{_word(rb["passed"])} in {label_b}')
@@ -148,7 +163,8 @@ def compare(a: Path, b: Path) -> list[str]:
                                f'{_word(ca["passed"]) if ca else "absent"} -> '
                                f'{_word(cb["passed"]) if cb else "absent"} '
                                f'({cb["detail"] if cb else ""})')
-    return changes
+    return Comparison(changes, {label_a: sorted(set(runs_a) - set(runs_b)),
+                                label_b: sorted(set(runs_b) - set(runs_a))})
 
 
 def _word(passed: bool) -> str:

@@ -137,8 +137,11 @@ def test_the_reports_and_the_comparison(tmp_path: Path) -> None:
     assert [c.get('name') for c in suite.iter('testcase')] == ['s1', 's2']
     report.save(a, tmp_path / 'a.json', label='A')
     report.save(b, tmp_path / 'b.json', label='B')
-    changes = report.compare(tmp_path / 'a.json', tmp_path / 'b.json')
-    assert changes[0] == 's1: PASS in A, FAIL in B' and len(changes) == 2
-    assert report.compare(tmp_path / 'a.json', tmp_path / 'a.json') == []
+    result = report.compare(tmp_path / 'a.json', tmp_path / 'b.json')
+    assert result.changes[0] == 's1: PASS in A, FAIL in B' and len(result.changes) == 2
+    assert report.compare(tmp_path / 'a.json', tmp_path / 'a.json').changes == []
+    report.save(a[:1], tmp_path / 'c.json', label='C')
+    only = report.compare(tmp_path / 'a.json', tmp_path / 'c.json')
+    assert only.changes == [] and only.lines() == ['only in A: s2']
     with pytest.raises(ConfigError):
         report.load(tmp_path / 'missing.json')
