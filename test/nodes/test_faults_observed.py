@@ -38,9 +38,13 @@ faults:
 def observe(tmp_path: Path, ros: tuple[object, object], tag: str) -> dict[str, np.ndarray]:
     """One run; returns, per quantity, the arrays of truth and sensor on common stamps."""
     from rclpy.node import Node
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from rbla_ros.nodes.common import STATE_QOS
+    # Keep every sample: a lock-step plant is paced by its controller alone, so a reader that
+    # falls behind (this process, under load) must not lose what its history could not hold.
+    keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                          reliability=ReliabilityPolicy.RELIABLE)
 
     context, executor = ros
     faults = tmp_path / 'faults.yaml'
@@ -50,7 +54,7 @@ def observe(tmp_path: Path, ros: tuple[object, object], tag: str) -> dict[str, n
     seen: dict[str, dict[int, JointState]] = {'joint_states': {}, 'rbla/truth': {}}
     for topic, store in seen.items():
         node.create_subscription(JointState, topic, lambda m, s=store: s.__setitem__(
-            m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m), STATE_QOS)
+            m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m), keep_all)
     folder = tmp_path / tag
     plant = NodeProcess(node_command('plant_emulator', params_file=RIG_YAML, overrides={
         'timing': 'lockstep', 'fault_file': str(faults), 'run_for_s': 10.0,
