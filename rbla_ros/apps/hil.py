@@ -179,8 +179,8 @@ class Runner:
                 code = None
             if code != 0:
                 outcome.error = (f'plant did not finish within {limit:.0f} s' if code is None
-                                 else f'plant exited with status {code}: see '
-                                 f'{plant_proc.log_path}')
+                                 else f'plant exited with status {code} ({last_error(plant_proc)})'
+                                 f'; see {plant_proc.log_path}')
         finally:
             for proc in reversed(procs):
                 proc.close()
@@ -195,6 +195,13 @@ class Runner:
                 outcome.error = str(err)
         outcome.wall_s = time.monotonic() - started
         return outcome
+
+
+def last_error(proc: NodeProcess) -> str:
+    """The last ERROR line a node process printed (or its last line), for a report."""
+    lines = [line for line in proc.log().splitlines() if line.strip()]
+    errors = [line for line in lines if 'ERROR' in line or 'Error' in line]
+    return (errors or lines or ['no output'])[-1].split(']: ', 1)[-1][:300]
 
 
 def write_reports(outcomes: list[report.Outcome], out: Path, label: str) -> str:
