@@ -378,6 +378,12 @@ def main(args: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 0
+    except RCLError:
+        # SIGINT/SIGTERM shut the context down between a wait and a publish: a clean stop.
+        # With the context still up the error is real.
+        if rclpy.ok():
+            raise
+        return 0
     finally:
         # The spinning thread must be joined before the interpreter exits, or the C++ side
         # aborts.
