@@ -199,8 +199,10 @@ class BagReplay(Node):
         first = min(m.log_time_ns for m in messages)
         schedule = Schedule(first, self.offset_ns, self.rate)
         self.deviations_s: list[float] = []
-        self._wait_for_discovery()
+        # Readers first, then the start delay: a writer counts a reader as matched before the
+        # reader has matched the writer, and what is published in between is lost to it.
         self._wait_for_readers({m.topic for m in messages})
+        self._wait_for_discovery()
         while self.context.ok():
             start = time.monotonic()
             previous = first + self.offset_ns

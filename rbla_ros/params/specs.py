@@ -325,8 +325,9 @@ REPLAY_PARAMS = (
     _spec('clock_rate_hz', 100.0, 'Hz', '/clock rate between messages', 1.0, 1e4),
     _spec('start_delay_s', 0.5, 's', 'time given to discovery before the first message',
           0.0, 60.0),
-    _spec('wait_for_subscribers', 0, '-', 'play mode: after start_delay_s, also wait until each '
-          'played topic has this many matched readers (at most 60 s)', 0, 1000),
+    _spec('wait_for_subscribers', 0, '-', 'play mode: first wait until each played topic has '
+          'this many matched readers (at most 60 s); start_delay_s then gives their side of the '
+          'match time to complete', 0, 1000),
     _spec('regression_tolerance_s', 0.05, 's', 'wall-time bags: how far a gear change may move '
           'before it is a difference', 0.0, 60.0),
     _spec('answer_timeout_s', 5.0, 's', 'lock-step bags: how long to wait for each answer',
