@@ -138,8 +138,7 @@ class Runner:
         inertia = float(str(values.get('inertia_kg_m2', 0.0)))
         return CheckContext(model=sc.model, idle_gear=trans.idle_gear, limit_rad=limit,
                             inertia_kg_m2=inertia,
-                            spring_rates=tuple(trans.spring_rate(g)
-                                               for g in range(trans.gear_count)))
+                            spring_rates=trans.spring_rates)
 
     def run_one(self, sc: Scenario) -> report.Outcome:
         """Run, record and check one scenario."""

@@ -14,7 +14,7 @@ from std_msgs.msg import Header, UInt8
 from rbla_ros import graph
 from rbla_ros.bag.format import read_bag, ReadResult
 from rbla_ros.errors import BagError, FrameError
-from rbla_ros.nodes.common import stamp_ns
+from rbla_ros.nodes.common import diagnostic_level, stamp_ns
 from rbla_ros.scenario.recording import DiagnosticRecord, FaultWindow, Recording, Series
 
 #: The topics a scenario run records (absolute names).
@@ -82,7 +82,7 @@ def read_recording(bag: Path, *, lockstep: bool) -> Recording:
         elif m.topic == '/' + graph.FAULTS:
             faults_msg = deserialize_message(m.data, DiagnosticArray)
             for st in faults_msg.status:
-                level = _level(st.level)
+                level = diagnostic_level(st.level)
                 if level != levels.get(st.name, 0):
                     edges.setdefault(st.name, []).append(stamp_ns(faults_msg.header))
                 levels[st.name] = level
@@ -110,8 +110,9 @@ def read_recording(bag: Path, *, lockstep: bool) -> Recording:
         t_s = (float(np.interp(log_ns, log_t[order], model_t[order])) * 1e-9 if lockstep
                else (header_ns - t0) * 1e-9)
         for st in msg.status:
-            rec.diagnostics.append(DiagnosticRecord(t_s, st.name, _level(st.level), st.message,
-                                                    {kv.key: kv.value for kv in st.values}))
+            rec.diagnostics.append(DiagnosticRecord(
+                t_s, st.name, diagnostic_level(st.level), st.message,
+                {kv.key: kv.value for kv in st.values}))
     if faults_msg is not None:
         for st in faults_msg.status:
             v = {kv.key: kv.value for kv in st.values}
@@ -126,6 +127,3 @@ def read_recording(bag: Path, *, lockstep: bool) -> Recording:
                                           start, end, int(v.get('affected', '0'))))
     return rec
 
-
-def _level(value: Any) -> int:
-    return value if isinstance(value, int) else int.from_bytes(value, 'little')

@@ -77,7 +77,6 @@ class RigCanPort:
         self.error = ''
         self._names = {frame_id: m.name for frame_id, m in codec.by_id.items()}
         self.faults: BusFaults | None = None
-        self._injector: FaultInjector | None = None
 
     def attach_faults(self, injector: FaultInjector) -> None:
         """Send every frame through the bus faults of ``injector``'s schedule."""
@@ -91,7 +90,7 @@ class RigCanPort:
         faults = BusFaults(schedule.faults, schedule.seed, protected=codec.protected,
                            reencode=reencode)
         self.faults = faults if faults else None
-        self._injector = injector
+        injector.external = faults.affected  # the live counts, read when a report is made
 
     @classmethod
     def from_settings(cls, s: CanPortSettings) -> RigCanPort:
@@ -195,8 +194,6 @@ class RigCanPort:
             extra = faults.due(now_s) + faults.babble(t_s, now_s)
             for out in ([] if faults.silent(t_s) else extra):
                 self._put(plant, Frame(out.frame_id, out.data), now_s)
-            if self._injector is not None:
-                self._injector.external = dict(faults.affected)
         state, engaged = plant.rig_sample()
         for frame in self.link.encode_state(state):
             self._send(plant, frame, now_s)

@@ -139,10 +139,9 @@ class Supervisor:
         #: Confirmed detections so far, by finding.
         self.counts: dict[str, int] = {}
 
-    def clear(self) -> str:
+    def clear(self) -> Detection | None:
         """Forget the detection in force (an operator's reset); returns what it was."""
-        was = 'none' if self.detection is None else str(self.detection)
-        self.detection = None
+        was, self.detection = self.detection, None
         self._pending.clear()
         return was
 
@@ -272,9 +271,4 @@ class Supervisor:
         if engaged == self._engaged or engaged == commanded:
             self._engaged = engaged
         return found
-
-
-def spring_rates(rate_of: Callable[[int], float], gear_count: int) -> tuple[float, ...]:
-    """The spring rate of each gear, for :class:`SupervisionConfig`."""
-    return tuple(rate_of(g) for g in range(gear_count))
 

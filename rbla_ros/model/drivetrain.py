@@ -109,6 +109,11 @@ class Transmission:
                 'launching needs R_B < R_A for +1 and R_B > R_A for -1')
 
     @property
+    def spring_rates(self) -> tuple[float, ...]:
+        """The spring rate of every gear, by gear index."""
+        return tuple(self.spring_rate(g) for g in range(self.gear_count))
+
+    @property
     def gear_count(self) -> int:
         """Number of selectable gears."""
         return len(self.sprocket_ratios)

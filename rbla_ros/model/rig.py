@@ -101,7 +101,7 @@ class RigModel:
         self.derailleur = Derailleur(gear, gear_count=trans.gear_count,
                                      travel_rad=config.shift_travel_rad,
                                      time_s=config.shift_time_s)
-        self._rates = tuple(trans.spring_rate(g) for g in range(trans.gear_count))
+        self._rates = trans.spring_rates
         self._k = config.spring.torsional_stiffness_nm_per_rad
         self._limit = config.spring.wound_limit_rad
         self.time_s = 0.0

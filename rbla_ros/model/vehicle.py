@@ -100,7 +100,7 @@ class VehicleModel:
         self.derailleur = Derailleur(trans.idle_gear, gear_count=trans.gear_count,
                                      travel_rad=config.shift_travel_rad,
                                      time_s=config.shift_time_s)
-        self._rates = tuple(trans.spring_rate(g) for g in range(trans.gear_count))
+        self._rates = trans.spring_rates
         self._k = config.spring.stiffness_nm_per_rad
         self._limit = config.spring.max_angle_rad
         self.steps = 0

@@ -157,16 +157,27 @@ def declare_model(node: Node) -> str:
     return value
 
 
+def status_item(name: str, level: bytes, message: str,
+                values: dict[str, object]) -> DiagnosticStatus:
+    """One DiagnosticStatus of this project's, its values as strings."""
+    item = DiagnosticStatus(level=level, name=name, message=message, hardware_id='rbla')
+    item.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    return item
+
+
 def status(node: Node, level: bytes, message: str,
            values: dict[str, object]) -> DiagnosticArray:
     """A one-status DiagnosticArray named after the node, stamped with the node clock."""
     msg = DiagnosticArray()
     msg.header.stamp = node.get_clock().now().to_msg()
-    item = DiagnosticStatus(level=level, name=f'rbla_ros: {node.get_fully_qualified_name()}',
-                            message=message, hardware_id='rbla')
-    item.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-    msg.status = [item]
+    msg.status = [status_item(f'rbla_ros: {node.get_fully_qualified_name()}', level, message,
+                              values)]
     return msg
+
+
+def diagnostic_level(value: int | bytes) -> int:
+    """A DiagnosticStatus level as a number (rclpy hands ``byte`` fields over as bytes)."""
+    return value if isinstance(value, int) else int.from_bytes(value, 'little')
 
 
 #: GIL switch interval for nodes with a second thread on the data path [s].  CPython's

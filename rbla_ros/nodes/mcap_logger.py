@@ -30,6 +30,7 @@ from rbla_ros.bag.snapshot import SnapshotRecorder
 from rbla_ros.errors import BagError, ConfigError
 from rbla_ros.nodes.common import (
     declare_all,
+    diagnostic_level,
     DIAGNOSTICS_QOS,
     message_class,
     request_realtime,
@@ -325,7 +326,7 @@ class McapLogger(Node):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         own = f'rbla_ros: {self.get_fully_qualified_name()}'
         for st in msg.status:
-            level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, 'little')
+            level = diagnostic_level(st.level)
             was = self._levels.get(st.name, 0)
             self._levels[st.name] = level
             if st.name != own and level == 2 and was != 2:

@@ -340,8 +340,8 @@ class ModeController(Node):
         del request
         was = self._supervisor.clear()
         self._fault = None
-        response.success = was != 'none'
-        response.message = f'cleared: {was}' if response.success else 'no fault to clear'
+        response.success = was is not None
+        response.message = f'cleared: {was}' if was is not None else 'no fault to clear'
         self.get_logger().info(response.message)
         self._publish_diagnostics()
         return response

@@ -54,6 +54,7 @@ from rbla_ros.nodes.common import (
     stamp_ns,
     STATE_QOS,
     status,
+    status_item,
     step_demand,
     SWITCH_INTERVAL_S,
     ThreadGuard,
@@ -78,6 +79,16 @@ PR_SET_TIMERSLACK = 29
 WALL_THREAD = 'rbla_plant_rt'
 #: Largest |stamp - wall clock| before the stamps are re-anchored on the wall clock [ns].
 STAMP_SLACK_NS = 1_000_000
+
+
+def joint_state(names: list[str]) -> JointState:
+    """A JointState of ``names`` with its three arrays allocated once, filled in place."""
+    msg = JointState()
+    msg.name = list(names)
+    msg.position = array.array('d', [0.0] * len(names))
+    msg.velocity = array.array('d', [0.0] * len(names))
+    msg.effort = array.array('d', [0.0] * len(names))
+    return msg
 
 
 class PlantEmulator(ThreadGuard, Node):
@@ -194,17 +205,13 @@ class PlantEmulator(ThreadGuard, Node):
         self._last_engaged = -1
         self._done_reported = False
 
-        self._js = JointState()
-        self._js.name = names
-        self._js.position = array.array('d', [0.0] * len(names))
-        self._js.velocity = array.array('d', [0.0] * len(names))
-        self._js.effort = array.array('d', [0.0] * len(names))
+        self._js = joint_state(names)
         self._demand_msg = Float64()
         self._energy = Float64MultiArray()
         self._energy.layout.dim = [MultiArrayDimension(label=','.join(ACCOUNT_LABELS),
                                                        size=len(ACCOUNT_LABELS), stride=1)]
         self._js_pub = self.create_publisher(JointState, graph.JOINT_STATES, STATE_QOS)
-        self._truth = JointState(name=list(names))
+        self._truth = joint_state(names)
         self._truth_pub = (self.create_publisher(JointState, graph.TRUTH, STATE_QOS)
                            if self._faults is not None else None)
         self._faults_pub = (self.create_publisher(DiagnosticArray, graph.FAULTS, STATE_QOS)
@@ -321,7 +328,7 @@ class PlantEmulator(ThreadGuard, Node):
             if self.finished:
                 break
             if faults is not None:
-                faults.before_step(self._steps * self._dt_s, self._plant)
+                faults.before_step(self.model_time_s, self._plant)
             self._plant.step(self._dt_s)
             self._steps += 1
             if streaming and self._steps % self._publish_divider == 0:
@@ -330,7 +337,7 @@ class PlantEmulator(ThreadGuard, Node):
                 self._publish_demand()
         if self._plant.engaged_gear != self._last_engaged:
             self._publish_engaged()
-        if faults is not None and faults.changed(self._steps * self._dt_s):
+        if faults is not None and faults.changed(self.model_time_s):
             self._publish_faults()
 
     @property
@@ -343,7 +350,7 @@ class PlantEmulator(ThreadGuard, Node):
         if not self.finished or self._exiting:
             return
         self._exiting = True
-        self.get_logger().info(f'run finished at model time {self._steps * self._dt_s:.3f} s; '
+        self.get_logger().info(f'run finished at model time {self.model_time_s:.3f} s; '
                                'exiting')
         # The timing thread has nothing left to do; stopped first, it cannot be held up (and
         # counted late) while this thread waits for the acknowledgements below.
@@ -536,19 +543,13 @@ class PlantEmulator(ThreadGuard, Node):
         speed, angle = plant.axle_speed_rad_s, plant.spring_angle_rad
         if self._faults is None:
             return speed, angle
-        return self._faults.measure(self._steps * self._dt_s, speed, angle)
+        return self._faults.measure(self.model_time_s, speed, angle)
 
     def _publish_truth(self, stamp: int) -> None:
         if self._truth_pub is None:
             return
-        truth = self._truth
-        if len(truth.position) != len(truth.name):
-            n = len(truth.name)
-            truth.position = array.array('d', [0.0] * n)
-            truth.velocity = array.array('d', [0.0] * n)
-            truth.effort = array.array('d', [0.0] * n)
-        self._fill(truth, stamp, self._plant.axle_speed_rad_s, self._plant.spring_angle_rad)
-        self._truth_pub.publish(truth)
+        self._fill(self._truth, stamp, self._plant.axle_speed_rad_s, self._plant.spring_angle_rad)
+        self._truth_pub.publish(self._truth)
 
     def _publish_faults(self) -> None:
         if self._faults_pub is None or self._faults is None:
@@ -556,16 +557,14 @@ class PlantEmulator(ThreadGuard, Node):
         stamp = self._stamp_now()
         msg = DiagnosticArray()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-        for state in self._faults.report(self._steps * self._dt_s):
+        for state in self._faults.report(self.model_time_s):
             f = state.fault
-            item = status(self, DiagnosticStatus.WARN if state.active else DiagnosticStatus.OK,
-                          'active' if state.active else 'inactive', {
-                              'kind': f.kind, 'class': f.fault_class, 'target': f.target,
-                              'start_s': f'{f.start_s:g}', 'end_s': f'{f.end_s:g}',
-                              'affected': state.affected,
-                              **{k: f'{v:g}' for k, v in f.params.items()}}).status[0]
-            item.name = f.label
-            msg.status.append(item)
+            msg.status.append(status_item(
+                f.label, DiagnosticStatus.WARN if state.active else DiagnosticStatus.OK,
+                'active' if state.active else 'inactive', {
+                    'kind': f.kind, 'class': f.fault_class, 'target': f.target,
+                    'start_s': f'{f.start_s:g}', 'end_s': f'{f.end_s:g}',
+                    'affected': state.affected, **{k: f'{v:g}' for k, v in f.params.items()}}))
         self._faults_pub.publish(msg)
 
     def _publish_state(self) -> None:

@@ -585,7 +585,7 @@ def build_supervision(v: Mapping[str, ParamValue]) -> tuple[SupervisionConfig,
     spring: StrapSpring | TorsionSpring = (build_spring(v) if v.get('model', 'rig') == 'rig'
                                            else build_torsion_spring(v))
     config = SupervisionConfig(
-        spring_rates=tuple(trans.spring_rate(g) for g in range(trans.gear_count)),
+        spring_rates=trans.spring_rates,
         torque_tolerance_nm=_float(v, 'torque_tolerance_nm'),
         kinematic_tolerance_rad=_float(v, 'kinematic_tolerance_rad'),
         engage_timeout_s=_float(v, 'engage_timeout_s'),

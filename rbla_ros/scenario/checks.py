@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from rbla_ros.errors import ConfigError
-from rbla_ros.scenario.recording import FaultWindow, Recording, Series
+from rbla_ros.scenario.recording import DiagnosticRecord, FaultWindow, Recording, Series
 from rbla_ros.scenario.scenario import CheckSpec
 
 #: Diagnostic levels, as diagnostic_msgs/DiagnosticStatus numbers them.
@@ -156,7 +156,7 @@ def _last_time(rec: Recording) -> float:
     return float(rec.truth.t[-1]) if len(rec.truth) else math.inf
 
 
-def _status_time(rec: Recording, d: Any) -> float:
+def _status_time(rec: Recording, d: DiagnosticRecord) -> float:
     at = d.values.get('detected_at_s', 'none')
     if at not in ('none', ''):
         return float(at) - rec.t0_ns * 1e-9

@@ -75,7 +75,7 @@ def test_a_snapped_strap_is_broken_not_a_sensor_fault_and_latches() -> None:
     found = run(sup, braking(10, torque=0.0, theta0=3.0))
     assert found[-1].finding == SPRING_BROKEN  # type: ignore[attr-defined]
     assert run(sup, braking(100, t0=50 * MS, theta0=3.0))[-1] is not None  # latched
-    assert sup.clear().startswith(SPRING_BROKEN) and sup.detection is None
+    assert str(sup.clear()).startswith(SPRING_BROKEN) and sup.detection is None
 
 
 def test_a_biased_angle_is_caught_within_the_confirmation_time() -> None:
