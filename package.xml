@@ -23,6 +23,10 @@
   <exec_depend>python3-can</exec_depend>
   <!-- cantools has no rosdep key either: `pip install cantools==45.1.0`. -->
   <!-- The mcap Python library has no rosdep key: `pip install mcap==1.6.0` (see README). -->
+  <!-- The design tools: `pip install numba==0.68.1 distributed==2026.8.0 pyarrow==26.0.1`.
+       Without numba the cycle evaluation runs interpreted (same numbers, about 30x slower);
+       without distributed `rbla_design sweep` refuses with that name; without pyarrow the
+       sweep writes CSV only. -->
 
   <test_depend>python3-pytest</test_depend>
 

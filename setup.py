@@ -27,11 +27,14 @@ setup(
          sorted(glob('config/scenarios/*.yaml'))),
     ],
     install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
-                      'cantools', 'python-can', 'scipy'],
+                      'cantools', 'python-can', 'scipy', 'numba', 'distributed', 'pyarrow'],
     extras_require={
         'venv': ROS_WHEELS + ['numpy==2.4.6', 'matplotlib==3.11.2', 'pyyaml==6.0.4',
                               'mcap==1.6.0', 'zstandard==0.26.0', 'cantools==45.1.0',
-                              'python-can==4.6.1', 'msgpack==1.2.4', 'scipy==1.17.1'],
+                              'python-can==4.6.1', 'msgpack==1.2.4', 'scipy==1.17.1',
+                              # The design tools: the compiled evaluation, Dask sweeps.
+                              'numba==0.68.1', 'dask==2026.8.0', 'distributed==2026.8.0',
+                              'pyarrow==26.0.1'],
         # Independent readers for the bag tests: rosbags, and mcap's own ROS 2 decoder.
         'test': ['pytest==9.2.0', 'ruff==0.17.7', 'mypy==2.4.1',
                  'colcon-common-extensions==0.3.0', 'rosbags==0.11.9',

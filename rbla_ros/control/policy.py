@@ -39,6 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import enum
 import math
+from typing import Any
 
 from rbla_ros.errors import check_number, ConfigError
 from rbla_ros.model.drivetrain import Mode
@@ -187,110 +188,155 @@ class Decision:
     changed: bool
 
 
+#: Mode and reason codes of the kernel, by index.
+MODES = (Mode.IDLE, Mode.BRAKE, Mode.LAUNCH)
+REASONS = tuple(Reason)
+IDLE, BRAKE, LAUNCH = 0, 1, 2
+(R_NO_DATA, R_NON_FINITE, R_DETECTED, R_STALE, R_OVERRUN, R_FULL, R_EMPTY, R_EXCEEDS,
+ R_BRAKE_DEMAND, R_LAUNCH_DEMAND, R_NO_DEMAND, R_DWELL, R_RECOVERING) = range(len(REASONS))
+#: Slots of the kernel's state: mode, since [ns], since set, full, empty, interlock [ns], set.
+S_MODE, S_SINCE, S_HAS_SINCE, S_FULL, S_EMPTY, S_LOCK, S_HAS_LOCK = range(7)
+#: Slots of the kernel's configuration (PolicyConfig.kernel_config).
+(C_FULL, C_EMPTY, C_CHARGE_S, C_DISCHARGE_S, C_REFILL, C_EMPTY_H, C_ENTER, C_EXIT, C_DWELL_NS,
+ C_MIN_BRAKE, C_STALE_NS, C_RECOVERY_NS) = range(12)
+
+
+def kernel_config(config: PolicyConfig) -> list[float]:
+    """The thresholds as the kernel reads them (times in ns)."""
+    return [config.full_threshold_rad, config.empty_threshold_rad, config.charge_lookahead_s,
+            config.discharge_lookahead_s, config.refill_hysteresis_rad,
+            config.empty_hysteresis_rad, config.demand_enter, config.demand_exit,
+            config.min_dwell_s * 1e9, config.min_brake_speed_rad_s,
+            config.stale_timeout_s * 1e9, config.recovery_s * 1e9]
+
+
+def initial_state() -> list[int]:
+    """The kernel's state before the first decision: idle, empty, nothing latched."""
+    return [IDLE, 0, 0, 0, 1, 0, 0]
+
+
+def decide_step(cfg: Any, st: Any, now_ns: int, demand: float, theta: float, speed: float,
+                has_sample: bool, sample_ns: int, sample_valid: bool, overrun: bool,
+                brake_acc: float, launch_acc: float, fault: bool) -> tuple[int, int, bool]:
+    """The policy's one decision (the module docstring's rules), on plain numbers.
+
+    This is the one implementation of the rules.  :class:`ModePolicy` runs it interpreted, on
+    Python lists, for the controller node; the cycle evaluation runs it compiled by numba
+    (:mod:`rbla_ros.jit`), on numpy arrays, inside its step loop.  So it calls nothing but
+    ``math`` and ``abs``, and takes:
+
+    * ``cfg``: :func:`kernel_config`; ``st``: :func:`initial_state`, updated in place;
+    * the :class:`PolicyInput` fields, with ``has_sample`` for ``sample_time_ns is not None``,
+      NaN for a spring acceleration that is not supplied, and ``fault`` as a bool.
+
+    Returns (mode code, reason code, changed).
+    """
+    mode = st[S_MODE]
+    new = IDLE
+    why = R_NO_DATA
+    if has_sample:
+        lock = -1
+        if not (sample_valid and math.isfinite(demand) and math.isfinite(theta)
+                and math.isfinite(speed)):
+            lock = R_NON_FINITE
+        elif fault:
+            lock = R_DETECTED
+        elif now_ns - sample_ns >= cfg[C_STALE_NS]:
+            lock = R_STALE
+        elif overrun:
+            lock = R_OVERRUN
+        if lock >= 0:
+            st[S_LOCK] = now_ns
+            st[S_HAS_LOCK] = 1
+            why = lock
+        elif st[S_HAS_LOCK] and now_ns - st[S_LOCK] < cfg[C_RECOVERY_NS]:
+            why = R_RECOVERING
+        else:
+            full = cfg[C_FULL] - cfg[C_CHARGE_S] * abs(speed)
+            empty = cfg[C_EMPTY] + cfg[C_DISCHARGE_S] * abs(speed)
+            if theta >= full:
+                st[S_FULL] = 1
+            elif theta < full - cfg[C_REFILL]:
+                st[S_FULL] = 0
+            if theta <= empty:
+                st[S_EMPTY] = 1
+            elif theta > empty + cfg[C_EMPTY_H]:
+                st[S_EMPTY] = 0
+            # Demand matching: NaN (not supplied) never exceeds.
+            exceeds_brake = brake_acc > abs(demand)
+            exceeds_launch = launch_acc > abs(demand)
+            # The mode the demand asks for (rule 3), before dwell.
+            wanted = IDLE
+            wanted_why = R_NO_DEMAND
+            if demand < -(cfg[C_EXIT] if mode == BRAKE else cfg[C_ENTER]):
+                if st[S_FULL]:
+                    wanted_why = R_FULL
+                elif exceeds_brake:
+                    wanted_why = R_EXCEEDS
+                elif speed >= cfg[C_MIN_BRAKE]:
+                    wanted = BRAKE
+                    wanted_why = R_BRAKE_DEMAND
+            elif demand > (cfg[C_EXIT] if mode == LAUNCH else cfg[C_ENTER]):
+                if st[S_EMPTY]:
+                    wanted_why = R_EMPTY
+                elif exceeds_launch:
+                    wanted_why = R_EXCEEDS
+                else:
+                    wanted = LAUNCH
+                    wanted_why = R_LAUNCH_DEMAND
+            # Rule 2: a mode that ends now goes to the opposite mode if it is demanded.
+            end = -1
+            if mode == BRAKE and st[S_FULL]:
+                end = R_FULL
+            elif mode == LAUNCH and st[S_EMPTY]:
+                end = R_EMPTY
+            elif ((mode == BRAKE and exceeds_brake) or (mode == LAUNCH and exceeds_launch)):
+                end = R_EXCEEDS
+            if end >= 0:
+                if wanted != IDLE and wanted != mode:
+                    new = wanted
+                    why = wanted_why
+                else:
+                    why = end
+            elif (wanted != mode and st[S_HAS_SINCE]
+                  and now_ns - st[S_SINCE] < cfg[C_DWELL_NS]):
+                return mode, R_DWELL, False
+            else:
+                new = wanted
+                why = wanted_why
+    changed = new != mode
+    if changed or not st[S_HAS_SINCE]:
+        st[S_MODE] = new
+        st[S_SINCE] = now_ns
+        st[S_HAS_SINCE] = 1
+    return new, why, changed
+
+
 class ModePolicy:
-    """The stateful policy.  One instance per controlled RBLA."""
+    """The stateful policy.  One instance per controlled RBLA; it runs :func:`decide_step`."""
 
     def __init__(self, config: PolicyConfig) -> None:
-        self.config = config
-        self.mode = Mode.IDLE
-        self._since_ns: int | None = None
-        self._full = False
-        self._empty = True
-        self._interlock_ns: int | None = None
+        self.state = initial_state()
+        self.reconfigure(config)
 
     def reconfigure(self, config: PolicyConfig) -> None:
         """Swap thresholds at run time; the current mode and latches are kept."""
         self.config = config
+        self.kernel = kernel_config(config)
+
+    @property
+    def mode(self) -> Mode:
+        """The mode in force."""
+        return MODES[self.state[S_MODE]]
 
     def decide(self, inp: PolicyInput) -> Decision:
         """Choose the mode for ``inp``; see the module docstring for the rules."""
-        cfg = self.config
-        if inp.sample_time_ns is None:
-            return self._set(Mode.IDLE, Reason.NO_DATA, inp.now_ns)
-        interlock = self._interlock(inp)
-        if interlock is not None:
-            self._interlock_ns = inp.now_ns
-            return self._set(Mode.IDLE, interlock, inp.now_ns)
-        if (self._interlock_ns is not None
-                and inp.now_ns - self._interlock_ns < cfg.recovery_s * 1e9):
-            return self._set(Mode.IDLE, Reason.RECOVERING, inp.now_ns)
-
-        theta = inp.spring_angle_rad
-        full = cfg.full_at(inp.axle_speed_rad_s)
-        empty = cfg.empty_at(inp.axle_speed_rad_s)
-        if theta >= full:
-            self._full = True
-        elif theta < full - cfg.refill_hysteresis_rad:
-            self._full = False
-        if theta <= empty:
-            self._empty = True
-        elif theta > empty + cfg.empty_hysteresis_rad:
-            self._empty = False
-
-        if self.mode is Mode.BRAKE and self._full:
-            return self._end(inp, Reason.FULL)
-        if self.mode is Mode.LAUNCH and self._empty:
-            return self._end(inp, Reason.EMPTY)
-        if self.mode is not Mode.IDLE and self._exceeds(inp, self.mode):
-            return self._end(inp, Reason.EXCEEDS_DEMAND)
-
-        wanted, reason = self._wanted(inp)
-        if wanted is not self.mode and self._dwelling(inp.now_ns):
-            return Decision(self.mode, Reason.DWELL, False)
-        return self._set(wanted, reason, inp.now_ns)
-
-    def _interlock(self, inp: PolicyInput) -> Reason | None:
-        """The interlock that applies to ``inp``, if any (rule 1 of the module docstring)."""
-        if not (inp.sample_valid and math.isfinite(inp.demand)
-                and math.isfinite(inp.spring_angle_rad) and math.isfinite(inp.axle_speed_rad_s)):
-            return Reason.NON_FINITE
-        if inp.fault is not None:
-            return Reason.DETECTED
-        assert inp.sample_time_ns is not None
-        if inp.now_ns - inp.sample_time_ns >= self.config.stale_timeout_s * 1e9:
-            return Reason.STALE
-        if inp.overrun:
-            return Reason.OVERRUN
-        return None
-
-    def _end(self, inp: PolicyInput, reason: Reason) -> Decision:
-        """Leave the current mode now (no dwell): for the opposite one if it is demanded."""
-        wanted, why = self._wanted(inp)
-        if wanted is not Mode.IDLE and wanted is not self.mode:
-            return self._set(wanted, why, inp.now_ns)
-        return self._set(Mode.IDLE, reason, inp.now_ns)
-
-    def _wanted(self, inp: PolicyInput) -> tuple[Mode, Reason]:
-        cfg = self.config
-        brake_level = cfg.demand_exit if self.mode is Mode.BRAKE else cfg.demand_enter
-        launch_level = cfg.demand_exit if self.mode is Mode.LAUNCH else cfg.demand_enter
-        if inp.demand < -brake_level:
-            if self._full:
-                return Mode.IDLE, Reason.FULL
-            if self._exceeds(inp, Mode.BRAKE):
-                return Mode.IDLE, Reason.EXCEEDS_DEMAND
-            if inp.axle_speed_rad_s >= cfg.min_brake_speed_rad_s:
-                return Mode.BRAKE, Reason.BRAKE_DEMAND
-        elif inp.demand > launch_level:
-            if self._empty:
-                return Mode.IDLE, Reason.EMPTY
-            if self._exceeds(inp, Mode.LAUNCH):
-                return Mode.IDLE, Reason.EXCEEDS_DEMAND
-            return Mode.LAUNCH, Reason.LAUNCH_DEMAND
-        return Mode.IDLE, Reason.NO_DEMAND
-
-    @staticmethod
-    def _exceeds(inp: PolicyInput, mode: Mode) -> bool:
-        available = inp.spring_brake_accel if mode is Mode.BRAKE else inp.spring_launch_accel
-        return available is not None and available > abs(inp.demand)
-
-    def _dwelling(self, now_ns: int) -> bool:
-        return (self._since_ns is not None
-                and now_ns - self._since_ns < self.config.min_dwell_s * 1e9)
-
-    def _set(self, mode: Mode, reason: Reason, now_ns: int) -> Decision:
-        changed = mode is not self.mode
-        if changed or self._since_ns is None:
-            self.mode = mode
-            self._since_ns = now_ns
-        return Decision(mode, reason, changed)
+        nan = math.nan
+        mode, reason, changed = decide_step(
+            self.kernel, self.state, inp.now_ns, inp.demand, inp.spring_angle_rad,
+            inp.axle_speed_rad_s, inp.sample_time_ns is not None, inp.sample_time_ns or 0,
+            inp.sample_valid, inp.overrun,
+            nan if inp.spring_brake_accel is None else inp.spring_brake_accel,
+            nan if inp.spring_launch_accel is None else inp.spring_launch_accel,
+            inp.fault is not None)
+        return Decision(MODES[mode], REASONS[reason], changed)

@@ -1,12 +1,14 @@
-"""The §5 design evaluation: a design's spring, mass and fuel economy on the EPA city cycle.
+"""The §5 design evaluation: a design's spring, mass and fuel economy on a drive cycle.
 
-Pure core (numpy and the standard library).  ``evaluate`` steps the cycle exactly as §5 does:
+Pure core (numpy, the standard library, and numba through :mod:`rbla_ros.jit` where it is
+installed).  ``evaluate`` steps the cycle exactly as §5 does:
 
 * each interval's acceleration and distance by the finite differences (20) and (21);
-* the mode from the same :class:`~rbla_ros.control.policy.ModePolicy` that ``mode_controller``
-  runs,
-  configured with the paper's rule (:func:`paper_policy`): RB while decelerating with the
-  spring short of theta_smax, LA while accelerating with the spring not empty, else idle;
+* the mode from the same policy kernel, :func:`~rbla_ros.control.policy.decide_step`, that
+  ``mode_controller``'s :class:`~rbla_ros.control.policy.ModePolicy` runs (here compiled,
+  inside the step loop :func:`cycle_steps`), configured with the paper's rule
+  (:func:`paper_policy`): RB while decelerating with the spring short of theta_smax, LA
+  while accelerating with the spring not empty, else idle;
 * RB by (22), or by (24) where the spring alone would brake harder than the trace (23);
   clamped at theta_smax;
 * LA by (25), or by (27) where the spring alone would launch harder than the trace (26);
@@ -26,9 +28,21 @@ from dataclasses import dataclass, field, fields
 import math
 from typing import Any
 
-from rbla_ros.control.policy import ModePolicy, PolicyConfig, PolicyInput
+import numpy as np
+import numpy.typing as npt
+
+from rbla_ros import jit
+from rbla_ros.control.policy import (
+    BRAKE,
+    decide_step,
+    IDLE,
+    LAUNCH,
+    ModePolicy,
+    MODES,
+    PolicyConfig,
+)
 from rbla_ros.errors import ConfigError
-from rbla_ros.model.cycle import DriveCycle
+from rbla_ros.model.cycle import DriveCycle, FloatArray
 from rbla_ros.model.design import (
     bending_stress,
     effective_inertia_kinetic,
@@ -40,7 +54,6 @@ from rbla_ros.model.design import (
     stress_factor,
     torsion_spring_stiffness,
 )
-from rbla_ros.model.drivetrain import Mode
 from rbla_ros.model.sedan import SEDAN
 
 #: Litres per 100 km times miles per US gallon (100 km / 3.785411784 L per gal / 1.609344 km).
@@ -288,16 +301,90 @@ class CycleResult:
     m_d_kg: float
     epsilon_mpg_per_kg: float
     eta_obj_mpg: float  # (31), as a fuel economy (the objective is its negative)
-    theta: list[float]
-    mode: list[str]
-    x_c_dot: list[float]
+    theta: FloatArray
+    mode_codes: npt.NDArray[np.int8]  # rbla_ros.control.policy.MODES by index
+    x_c_dot: FloatArray
     spring: SpringSizing
     masses: dict[str, float]
+    releases: int  # launch episodes: the spring's load cycles on one run of the cycle
 
     @property
     def gain(self) -> float:
         """Eta / eta0 - 1 of Eq. (30)."""
         return self.eta_mpg / self.eta0_mpg - 1.0
+
+    @property
+    def released_gain(self) -> float:
+        """Eq. (30)'s gain with E_L the spring energy released: released / E."""
+        return self.spring_released_j / self.e_j if self.e_j > 0 else 0.0
+
+    @property
+    def eta_released_mpg(self) -> float:
+        """Eq. (31) with E_L the spring energy released, mass penalty included [mpg]."""
+        return self.eta0_mpg * (1.0 + self.released_gain) - self.epsilon_mpg_per_kg * self.m_d_kg
+
+    @property
+    def mode(self) -> list[str]:
+        """The mode of each step, by name."""
+        return [MODES[c].value for c in self.mode_codes.tolist()]
+
+
+def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b: float,
+                gain_l: float, acc_b: float, acc_l: float, theta_smax: float, m: float,
+                k: float, zero_rb: bool, theta: Any, xc: Any,
+                modes: Any) -> tuple[float, float, float, float, int]:
+    """Steps (20)-(29) over the trace ``t``, ``v``, with ``decide`` for the mode.
+
+    ``decide`` is :func:`rbla_ros.control.policy.decide_step` (compiled or not), with its
+    ``cfg`` and state ``st``; ``theta``, ``xc`` and ``modes`` are filled in, one entry per
+    sample.  Written on plain numbers so that :mod:`rbla_ros.jit` can compile it.  Returns
+    (E, E_L, released, absorbed, launch episodes).
+    """
+    e = 0.0
+    e_l = 0.0
+    released = 0.0
+    absorbed = 0.0
+    releases = 0
+    theta[0] = 0.0
+    xc[0] = 0.0
+    modes[0] = IDLE
+    for i in range(1, len(t)):
+        dt = t[i] - t[i - 1]
+        a_r = (v[i] - v[i - 1]) / dt  # (20)
+        dx = 0.5 * (v[i] + v[i - 1]) * dt  # (21)
+        th0 = theta[i - 1]
+        x0 = xc[i - 1]
+        now = int(round(t[i - 1] * 1e9))
+        mode = decide(cfg, st, now, a_r, th0, v[i - 1] / r, True, now, True, False,
+                      math.nan, math.nan, False)[0]
+        th = th0
+        x = x0
+        if mode == BRAKE:
+            th = th0 - gain_b * dx  # (22); R_A - R_BB < 0, so theta grows
+            if abs(acc_b * th) > abs(a_r):  # (23): the spring alone brakes harder
+                # (24), read as the deflection at which (23) equals the trace's deceleration
+                # (printed: theta_i-1 + ..., which need not even exceed theta_i-1).
+                th = max(th0, a_r / acc_b)
+            th = min(th, theta_smax)
+            if zero_rb:
+                x = 0.0
+            absorbed += 0.5 * k * (th * th - th0 * th0)
+        elif mode == LAUNCH:
+            if modes[i - 1] != LAUNCH:
+                releases += 1
+            th = th0 - gain_l * dx  # (25)
+            if acc_l * th > a_r:  # (26): the spring alone launches harder
+                th = min(th0, a_r / acc_l)  # (27), read as (24) is
+            th = max(th, 0.0)
+            x = (th0 - th) / (gain_l * dt)  # (28)
+            released += 0.5 * k * (th0 * th0 - th * th)
+        if v[i] > v[i - 1]:
+            e += 0.5 * m * (v[i] * v[i] - v[i - 1] * v[i - 1])  # (19)
+            e_l += 0.5 * m * (x * x - x0 * x0)  # (29)
+        theta[i] = th
+        xc[i] = x
+        modes[i] = mode
+    return e, e_l, released, absorbed, releases
 
 
 def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
@@ -309,13 +396,14 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
     §5 does not say.  'hold' (the default) keeps it, as §5 says of idle; 'zero' sets it to 0
     (the spring is not driving).  (29) depends on it a great deal; ``rbla_design report`` shows
     both.  ``k_theta`` replaces the stiffness of Eq. (16) (a spring that is not a wire coil,
-    or a hand-worked example).
+    or a hand-worked example).  ``policy`` (default :func:`paper_policy`) is stepped from its
+    current state and left in its final one.
     """
     if rb_attributed not in ('hold', 'zero'):
         raise ConfigError('rb_attributed', f"{rb_attributed!r} is not 'hold' or 'zero'")
     vehicle = vehicle or Vehicle()
     spring = size_spring(design, material)
-    k = spring.k_theta if k_theta is None else k_theta
+    k = float(spring.k_theta if k_theta is None else k_theta)
     m, r = vehicle.mass_kg, vehicle.wheel_radius_m
     policy = policy or paper_policy(design.theta_smax)
     # The spring's speed per unit of vehicle travel, R_s (R_A - R_B) / (2 r_w) [rad/m], and the
@@ -326,42 +414,21 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
     j_l = effective_inertia_kinetic(vehicle.inertia, design.ra, design.rb_l, design.rs)
     acc_b = design.rs * (design.ra - design.rb_b) * r * k / (2.0 * (j_b + m * r * r))
     acc_l = design.rs * (design.ra - design.rb_l) * r * k / (2.0 * (j_l + m * r * r))
-    t, v = cycle.t_s.tolist(), cycle.v_m_s.tolist()
-    theta, xc = [0.0], [0.0]
-    modes = ['idle']
-    e = e_l = released = absorbed = 0.0
-    for i in range(1, len(t)):
-        dt = t[i] - t[i - 1]
-        a_r = (v[i] - v[i - 1]) / dt  # (20)
-        dx = 0.5 * (v[i] + v[i - 1]) * dt  # (21)
-        th0, x0 = theta[-1], xc[-1]
-        mode = policy.decide(PolicyInput(
-            now_ns=round(t[i - 1] * 1e9), demand=a_r, spring_angle_rad=th0,
-            axle_speed_rad_s=v[i - 1] / r, sample_time_ns=round(t[i - 1] * 1e9))).mode
-        th, x = th0, x0
-        if mode is Mode.BRAKE:
-            th = th0 - gain_b * dx  # (22); R_A - R_BB < 0, so theta grows
-            if abs(acc_b * th) > abs(a_r):  # (23): the spring alone brakes harder
-                # (24), read as the deflection at which (23) equals the trace's deceleration
-                # (printed: theta_i-1 + ..., which need not even exceed theta_i-1).
-                th = max(th0, a_r / acc_b)
-            th = min(th, design.theta_smax)
-            if rb_attributed == 'zero':
-                x = 0.0
-            absorbed += 0.5 * k * (th * th - th0 * th0)
-        elif mode is Mode.LAUNCH:
-            th = th0 - gain_l * dx  # (25)
-            if acc_l * th > a_r:  # (26): the spring alone launches harder
-                th = min(th0, a_r / acc_l)  # (27), read as (24) is
-            th = max(th, 0.0)
-            x = (th0 - th) / (gain_l * dt)  # (28)
-            released += 0.5 * k * (th0 * th0 - th * th)
-        if v[i] > v[i - 1]:
-            e += 0.5 * m * (v[i] ** 2 - v[i - 1] ** 2)  # (19)
-            e_l += 0.5 * m * (x * x - x0 * x0)  # (29)
-        theta.append(th)
-        xc.append(x)
-        modes.append(mode.value)
+    n = cycle.t_s.size
+    theta, xc = np.empty(n), np.empty(n)
+    modes = np.empty(n, dtype=np.int8)
+    cfg: Any
+    st: Any
+    if jit.enabled():
+        cfg, st = np.asarray(policy.kernel), np.asarray(policy.state, dtype=np.int64)
+        t, v = cycle.t_s, cycle.v_m_s
+    else:  # interpreted: Python lists index faster than numpy arrays
+        cfg, st, t, v = policy.kernel, policy.state, cycle.t_s.tolist(), cycle.v_m_s.tolist()
+    e, e_l, released, absorbed, releases = jit.compiled(cycle_steps)(
+        jit.compiled(decide_step), cfg, st, t, v, r, gain_b, gain_l, acc_b, acc_l,
+        design.theta_smax, m, k, rb_attributed == 'zero', theta, xc, modes)
+    policy.state = [int(x) for x in st]
+    e, e_l, released, absorbed = float(e), float(e_l), float(released), float(absorbed)
     eta = vehicle.eta0_mpg * (1.0 + e_l / e) if e > 0 else vehicle.eta0_mpg  # (30)
     masses = gear_masses(design, vehicle) | {'spring': spring.mass_paper_kg}
     m_d = sum(masses.values())
@@ -369,7 +436,8 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
     return CycleResult(e_j=e, e_l_j=e_l, spring_released_j=released,
                        spring_absorbed_j=absorbed, eta0_mpg=vehicle.eta0_mpg, eta_mpg=eta,
                        m_d_kg=m_d, epsilon_mpg_per_kg=eps, eta_obj_mpg=eta - eps * m_d,
-                       theta=theta, mode=modes, x_c_dot=xc, spring=spring, masses=masses)
+                       theta=theta, mode_codes=modes, x_c_dot=xc, spring=spring,
+                       masses=masses, releases=releases)
 
 
 def load_design(path: str) -> tuple[Design, Material, Vehicle]:

@@ -1,4 +1,4 @@
-"""Drive cycles: the packaged EPA UDDS trace, its kinematics, and the cycle energy of Eq. (19)."""
+"""Drive cycles: the packaged EPA traces, their kinematics, and the cycle energy of Eq. (19)."""
 
 from __future__ import annotations
 
@@ -19,6 +19,18 @@ FloatArray = npt.NDArray[np.float64]
 MPH = 0.44704
 #: The packaged UDDS trace (provenance in the file's header and docs/paper-notes.md).
 UDDS_PATH = Path(__file__).resolve().parents[1] / 'data' / 'udds.csv'
+#: The packaged HWFET trace, from the same FASTSim 3.1.0 resources (provenance in its header).
+HWFET_PATH = UDDS_PATH.with_name('hwfet.csv')
+#: The packaged cycles by name: the city (UDDS, the paper's) and the highway (HWFET).
+CYCLES = {'udds': UDDS_PATH, 'hwfet': HWFET_PATH}
+
+
+def cycle_label(spec: str | Path | None) -> str:
+    """A short name for a cycle argument: 'udds', 'hwfet', or the file's stem."""
+    if spec in (None, ''):
+        return 'udds'
+    text = str(spec)
+    return text.lower() if text.lower() in CYCLES else Path(text).stem
 
 
 @dataclass(frozen=True)
@@ -86,13 +98,15 @@ def load_cycle(path: str | Path | None = None) -> DriveCycle:
     """Read a ``time_s,speed_mph`` (or ``time_s,speed_m_s``) CSV; '#' lines are comments.
 
     Args:
-        path: the file; None for the packaged UDDS.
+        path: the file, or the name of a packaged cycle ('udds', 'hwfet'); None or '' for
+            the UDDS.
 
     Raises:
         ConfigError: naming ``cycle_file`` if the file is missing or malformed.
 
     """
-    where = UDDS_PATH if path in (None, '') else Path(path)
+    named = str(path).lower() if path not in (None, '') else 'udds'
+    where = CYCLES[named] if named in CYCLES else Path(str(path))
     try:
         text = where.read_text(encoding='utf-8')
     except OSError as err:

@@ -132,7 +132,7 @@ SEDAN_ROAD = (
     _spec('frontal_area_m2', 2.2, 'm^2', 'S', 0.0, 100.0),
     _spec('air_density_kg_m3', 1.225, 'kg/m^3', 'rho_a', 0.01, 10.0),
     _spec('grade_rad', 0.0, 'rad', 'road grade psi of Eq. (1) (paper: 0)', -0.5, 0.5),
-    _spec('cycle_file', '', '-', "time_s,speed_mph CSV; '' for the packaged EPA UDDS"),
+    _spec('cycle_file', '', '-', "time_s,speed_mph CSV, or udds or hwfet; '' for the EPA UDDS"),
 )
 
 #: The rig's operator and mechanics, plant only.

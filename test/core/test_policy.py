@@ -129,3 +129,54 @@ def test_a_full_spring_launches_at_once_when_the_demand_turns() -> None:
     assert policy.decide(inp(200, -2.0, 4.0)).mode is Mode.BRAKE
     d = policy.decide(inp(201, 2.0, 4.55))
     assert (d.mode, d.reason, d.changed) == (Mode.LAUNCH, Reason.LAUNCH_DEMAND, True)
+
+
+def test_the_compiled_kernel_decides_as_the_controllers_policy() -> None:
+    """One implementation, two callers: the controller's ModePolicy (decide_step interpreted,
+    on lists) and the cycle evaluation (decide_step compiled by numba, on arrays) must choose
+    the same mode and reason, and keep the same state, on every step of a random stream that
+    visits every rule: interlocks (NaN, fault, stale, overrun, no data), recovery, the limits
+    with look-aheads and hysteresis, demand matching, dwell."""
+    import numpy as np
+
+    from rbla_ros import jit
+    from rbla_ros.control.policy import decide_step, kernel_config, MODES, REASONS
+
+    if not jit.enabled():
+        pytest.skip('numba is not installed: the kernel runs interpreted only')
+    compiled = jit.compiled(decide_step)
+    assert compiled is not decide_step
+    config = PolicyConfig(spring_angle_max_rad=4.8, charge_lookahead_rad=0.25,
+                          discharge_lookahead_rad=0.2, charge_lookahead_s=0.01,
+                          discharge_lookahead_s=0.01, min_dwell_s=0.05,
+                          stale_timeout_s=0.015, recovery_s=0.03)
+    policy = ModePolicy(config)
+    cfg = np.asarray(kernel_config(config))
+    st = np.asarray(policy.state, dtype=np.int64)
+    rng = np.random.default_rng(7)
+    seen = set()
+    theta, now = 2.0, 10 * MS
+    for _ in range(20000):
+        now += int(rng.integers(1, 12)) * MS
+        theta = float(np.clip(theta + rng.normal(0.0, 0.4), -0.5, 5.5))
+        roll = rng.random()
+        inp_ = PolicyInput(
+            now_ns=now, demand=float(rng.choice([-2.0, -0.3, 0.0, 0.3, 2.0])),
+            spring_angle_rad=math.nan if roll < 0.01 else theta,
+            axle_speed_rad_s=float(rng.uniform(-1.0, 20.0)),
+            sample_time_ns=None if roll > 0.995 else now - int(rng.integers(0, 18)) * MS,
+            overrun=bool(roll < 0.02), fault='x' if 0.02 < roll < 0.03 else None,
+            spring_brake_accel=float(rng.uniform(0, 3)) if roll < 0.3 else None,
+            spring_launch_accel=float(rng.uniform(0, 3)) if roll < 0.3 else None)
+        want = policy.decide(inp_)
+        got = compiled(cfg, st, inp_.now_ns, inp_.demand, inp_.spring_angle_rad,
+                       inp_.axle_speed_rad_s, inp_.sample_time_ns is not None,
+                       inp_.sample_time_ns or 0, inp_.sample_valid, inp_.overrun,
+                       math.nan if inp_.spring_brake_accel is None else inp_.spring_brake_accel,
+                       math.nan if inp_.spring_launch_accel is None
+                       else inp_.spring_launch_accel, inp_.fault is not None)
+        assert (MODES[got[0]], REASONS[got[1]], bool(got[2])) == (
+            want.mode, want.reason, want.changed)
+        assert st.tolist() == policy.state
+        seen.add(want.reason)
+    assert seen == set(Reason), set(Reason) - seen

@@ -18,7 +18,7 @@ ROS_LAYERS = {'nodes', 'apps'}
 #: the bag format is the mcap library's (its chunks zstd), frames are packed by cantools and
 #: sent by python-can, plots (of the design tools and the scenario runs) are matplotlib's, and a
 #: ROS install's share directory is found by ament_index_python.
-LAYER_IMPORTS = {'bag': {'mcap', 'zstandard'}, 'can': {'cantools', 'can'},
+LAYER_IMPORTS = {'': {'numba'}, 'bag': {'mcap', 'zstandard'}, 'can': {'cantools', 'can'},
                  'evaluation': {'matplotlib'}, 'params': {'ament_index_python'},
                  'scenario': {'matplotlib'}}
 
@@ -52,9 +52,9 @@ def test_mypy_package() -> None:
 
 
 def test_the_layers_are_the_folders() -> None:
-    """Every module sits in a layer folder; only errors.py and graph.py are shared by all."""
+    """Every module sits in a layer folder; only errors.py, graph.py and jit.py are shared."""
     top = {p.name for p in PACKAGE.glob('*.py')}
-    assert top == {'__init__.py', 'errors.py', 'graph.py'}, top
+    assert top == {'__init__.py', 'errors.py', 'graph.py', 'jit.py'}, top
 
 
 @pytest.mark.parametrize('path', CORE, ids=lambda p: str(p.relative_to(PACKAGE)))
