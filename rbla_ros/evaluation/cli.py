@@ -2,10 +2,14 @@
 
     rbla_design launch  [--k-nm-per-deg 4.5 --theta0-deg 240 ... --png launch.png]
     rbla_design spring  [DESIGN.yaml] [--material A228|CNT]
-    rbla_design cycle   DESIGN.yaml [--png fig7.png] [--rb-attributed hold|zero]
+    rbla_design cycle   DESIGN.yaml [--cycle udds|hwfet|FILE] [--png fig7.png]
+    rbla_design optimize [--cycle ...] [--measure released|paper] [--scheduler tcp://H:P]
+    rbla_design report  [--markdown report.md] [--png report.png]
+    rbla_design sweep   SWEEP.yaml [--out DIR] [--scheduler tcp://H:P | --workers N]
 
-Each prints a table; ``--png`` also writes the plot.  Exit status 0, or 2 with the reason for a
-bad design file or argument.
+Each prints a table; ``--png`` also writes the plot.  Exit status 0; 1 if ``optimize`` finds
+no design that meets every constraint (or a sweep none at all); 2 with the reason for a bad
+design, sweep or limits file or argument.
 """
 
 from __future__ import annotations
@@ -14,11 +18,18 @@ import argparse
 import math
 from pathlib import Path
 import sys
+import time
+from typing import Any, TYPE_CHECKING
 
 from rbla_ros.errors import ConfigError
+from rbla_ros.evaluation.constraints import (
+    BuildLimits,
+    check_design,
+    Constraint,
+    paper_constraints,
+)
 from rbla_ros.evaluation.epa import (
     A228,
-    check_design,
     Design,
     evaluate,
     load_design,
@@ -29,9 +40,13 @@ from rbla_ros.evaluation.epa import (
     VARIABLES,
     Vehicle,
 )
-from rbla_ros.model.cycle import load_cycle
+from rbla_ros.model.cycle import cycle_label, load_cycle
 from rbla_ros.model.design import LaunchResponse
 from rbla_ros.model.sedan import SEDAN
+
+if TYPE_CHECKING:
+    from rbla_ros.evaluation.optimize import Mapper, Outcome
+    from rbla_ros.evaluation.sweep import Point
 
 
 def _launch(args: argparse.Namespace) -> int:
@@ -104,24 +119,45 @@ def _spring(args: argparse.Namespace) -> int:
     return 0
 
 
+def _constraint_lines(constraints: list[Constraint], paper_count: int) -> list[str]:
+    out = []
+    for i, c in enumerate(constraints):
+        tag = '§5' if i < paper_count else 'builder'
+        state = 'ACTIVE' if c.active else ('ok' if c.ok else 'BROKEN')
+        out.append(f'  {state:7s} [{tag}] {c}')
+    return out
+
+
 def _cycle(args: argparse.Namespace) -> int:
+    from rbla_ros.evaluation.optimize import Problem
+
     design, material, vehicle = _design_from(args)
-    cycle = load_cycle(args.cycle_file or None)
+    cycle = load_cycle(args.cycle)
     r = evaluate(design, cycle, vehicle, material, rb_attributed=args.rb_attributed)
-    rows = (('E, cycle energy (19)', f'{r.e_j / 1e3:.2f} kJ'),
+    rows = (('cycle', f'{cycle_label(args.cycle)}: {cycle.distance_m() / 1e3:.2f} km in '
+                      f'{cycle.duration_s:.0f} s'),
+            ('E, cycle energy (19)', f'{r.e_j / 1e3:.2f} kJ'),
             ('E_L, KE attributed to the spring (29)', f'{r.e_l_j / 1e3:.2f} kJ '
              f'({100 * r.e_l_j / r.e_j:.2f}% of E)'),
             ('spring energy released, 1/2 k (th_i-1^2 - th_i^2)',
              f'{r.spring_released_j / 1e3:.2f} kJ '
              f'({100 * r.spring_released_j / r.e_j:.2f}% of E)'),
             ('spring energy absorbed in RB', f'{r.spring_absorbed_j / 1e3:.2f} kJ'),
+            ("launches (the spring's load cycles) a run", f'{r.releases}'),
             ('eta (30)', f'{r.eta0_mpg:g} -> {r.eta_mpg:.2f} mpg ({100 * r.gain:+.2f}%)'),
-            ('m_d (spring + six 25 mm gears)', f'{r.m_d_kg:.1f} kg'),
+            ('m_d (spring + six 25 mm gears)', f"{r.m_d_kg:.1f} kg by the paper's spring mass, "
+             f"{r.m_build_kg:.1f} kg with the wire's"),
             ('epsilon (0.7 L/100 km per 100 kg at eta0)', f'{r.epsilon_mpg_per_kg:.5f} mpg/kg'),
-            ('eta_obj (31), as fuel economy', f'{r.eta_obj_mpg:.2f} mpg '
-             f'({100 * (r.eta_obj_mpg / r.eta0_mpg - 1):+.2f}%)'))
+            ('eta_obj (31), as printed: (29), paper mass', f'{r.eta_obj_mpg:.2f} mpg '
+             f'({100 * (r.eta_obj_mpg / r.eta0_mpg - 1):+.2f}%)'),
+            ('eta_obj (31), physical: released, wire mass', f'{r.eta_released_mpg:.2f} mpg '
+             f'({100 * (r.eta_released_mpg / r.eta0_mpg - 1):+.2f}%)'))
     for name, value in rows:
         print(f'  {name:52s} {value}')
+    problem = Problem(cycle, vehicle, material)
+    constraints = problem.constraints(design, r)
+    print("constraints (§5, then the builder's; docs/design-tools.md gives each one's source):")
+    print('\n'.join(_constraint_lines(constraints, len(paper_constraints(design, material)))))
     if args.png:
         from rbla_ros.evaluation.plots import fig7_cycle
 
@@ -129,14 +165,36 @@ def _cycle(args: argparse.Namespace) -> int:
     return 0
 
 
+def _limits(args: argparse.Namespace) -> BuildLimits | None:
+    """The builder's limits the arguments ask for; None for §5's constraints only."""
+    which = args.constraints or ('paper' if args.measure == 'paper' else 'builder')
+    if which == 'paper':
+        return None
+    if not args.limits:
+        return BuildLimits()
+    import yaml
+
+    try:
+        doc = yaml.safe_load(Path(args.limits).read_text(encoding='utf-8')) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError('limits', f'cannot read {args.limits}: {err}') from err
+    section = doc.get('constraints') if isinstance(doc, dict) else None
+    if not isinstance(section, dict):
+        raise ConfigError('limits', f'{args.limits} has no `constraints:` mapping')
+    return BuildLimits.from_mapping(section, f'{args.limits}: constraints')
+
+
 def _optimize(args: argparse.Namespace) -> int:
-    from rbla_ros.evaluation.optimize import optimize, Problem
+    from rbla_ros.evaluation.optimize import optimize, PAPER_WARNING, Problem
 
     _, material, vehicle = _design_from(args)
-    problem = Problem(load_cycle(args.cycle_file or None), vehicle, material, args.measure)
+    limits = _limits(args)
+    problem = Problem(load_cycle(args.cycle), vehicle, material, args.measure, limits=limits)
     table1 = problem.eta_obj(TABLE1)
-    print(f"differential evolution over Table 1's bounds: popsize {args.popsize} x 8, up to "
-          f'{args.maxiter} generations, seed {args.seed}, objective (31) by {args.measure}',
+    print(f"differential evolution over Table 1's bounds on the {cycle_label(args.cycle)}: "
+          f'popsize {args.popsize} x 8, up to {args.maxiter} generations, seed {args.seed}, '
+          f'objective (31) by {args.measure}, constraints: '
+          f'{"§5 only" if limits is None else "§5 and the builder" + chr(39) + "s"}',
           flush=True)
 
     def progress(generation: int, best: float, evaluations: int) -> None:
@@ -144,30 +202,68 @@ def _optimize(args: argparse.Namespace) -> int:
             print(f'  generation {generation:4d}/{args.maxiter}: best eta_obj {-best:8.4f} mpg, '
                   f'{evaluations} evaluations', flush=True)
 
-    out = optimize(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
-                   progress=progress)
+    def run(mapper: Mapper = map) -> Outcome:
+        return optimize(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
+                        mapper=mapper, progress=progress)
+
+    if args.scheduler or args.workers:
+        from rbla_ros.evaluation import cluster
+
+        with cluster.connect(args.scheduler, args.workers) as client:
+            print(f'  each generation on {cluster.worker_count(client)} Dask workers',
+                  flush=True)
+            out = run(cluster.mapper(client))
+    else:
+        out = run()
     best = problem.eta_obj(out.design)
     print(f'\n{"variable":12s} {"Table 1":>10s} {"optimum":>10s}  bounds')
     found = out.design.table_units()
-    for v in VARIABLES:
+    for v, (low, high) in zip(VARIABLES, problem.bounds, strict=True):
         print(f'{v.name + " [" + v.unit + "]":12s} {v.table1:10.4g} {found[v.name]:10.4g}  '
-              f'[{v.low:g}, {v.high:g}]')
+              f'[{low:g}, {high:g}]')
     for label, (paper, released) in (('Table 1', table1), ('optimum', best)):
-        print(f'{label:8s}: eta_obj {paper:.3f} mpg by (29), {released:.3f} mpg by the spring '
-              'energy released')
+        print(f'{label:8s}: eta_obj {paper:.3f} mpg by (29) as printed, {released:.3f} mpg '
+              f'physical (energy released, wire mass); eta0 {vehicle.eta0_mpg:g} mpg')
+    r = evaluate(out.design, problem.cycle, vehicle, material)
+    net = (best[0] if args.measure == 'paper' else best[1]) / vehicle.eta0_mpg - 1.0
+    print(f'the optimum: {100 * (r.released_gain if args.measure == "released" else r.gain):+.2f}'
+          f'% before the mass penalty, {100 * net:+.2f}% net against no RBLA'
+          + ('' if net > 0 else ': under these constraints no RBLA pays for its mass here'))
+    print('constraints at the optimum:')
+    print('\n'.join(_constraint_lines(out.constraints,
+                                      len(paper_constraints(out.design, material)))))
+    active = [c.name for c in out.active] + out.at_bounds
+    print('active at the optimum: '
+          + ('; '.join(active) if active else 'none (an interior optimum)'))
     print(f'{out.evaluations} evaluations in {out.wall_s:.1f} s')
+    if args.measure == 'paper':
+        print(f'WARNING: {PAPER_WARNING}')
     if args.png:
         from rbla_ros.evaluation.plots import convergence
 
         reference = table1[0 if args.measure == 'paper' else 1]
         print(f'plot: {convergence([-b for b in out.history], reference, Path(args.png))}')
+    if not out.feasible:
+        print('rbla_design: no design found that meets every constraint; the best above '
+              'breaks the ones marked BROKEN', file=sys.stderr)
+        return 1
     return 0
 
 
 def _report(args: argparse.Namespace) -> int:
-    from rbla_ros.evaluation.reproduction import markdown, rows
+    from rbla_ros.evaluation.optimize import optimize, Problem
+    from rbla_ros.evaluation.reproduction import markdown, rows, urban_claim
 
-    table = rows(load_cycle(args.cycle_file or None))
+    vehicle = Vehicle()
+    table = rows(load_cycle(args.cycle))
+    per_cycle = {}
+    for name in ('udds', 'hwfet'):
+        cycle = load_cycle(name)
+        print(f'optimizing for the {name} (physical objective, builder constraints, '
+              f'{args.maxiter} generations) ...', flush=True)
+        out = optimize(Problem(cycle, vehicle), maxiter=args.maxiter, seed=1)
+        per_cycle[name] = (evaluate(TABLE1, cycle, vehicle), evaluate(out.design, cycle, vehicle))
+    table.append(urban_claim(per_cycle))
     for row in table:
         print(f'* {row.item}\n    paper: {row.paper}\n    here:  {row.ours}\n'
               f'    diff:  {row.difference}\n    why:   {row.reason}')
@@ -177,15 +273,58 @@ def _report(args: argparse.Namespace) -> int:
     if args.png:
         from rbla_ros.evaluation.plots import economy_bars
 
-        vehicle = Vehicle()
-        r = evaluate(TABLE1, load_cycle(args.cycle_file or None), vehicle)
+        r = evaluate(TABLE1, load_cycle(args.cycle), vehicle)
         released = r.eta0_mpg * (1.0 + r.spring_released_j / r.e_j)
         bars = [('paper, Table 1 (+5.1%)', 28.8), ('(30) with E_L by (29)', r.eta_mpg),
                 ('(30) with the energy released', released),
                 ('(31) with (29), mass counted', r.eta_obj_mpg),
-                ('(31) with the energy released', released - r.epsilon_mpg_per_kg * r.m_d_kg)]
+                ('(31) physical: released, wire mass', r.eta_released_mpg)]
         print(f'plot: {economy_bars(bars, r.eta0_mpg, Path(args.png))}')
     return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from rbla_ros.evaluation import cluster
+    from rbla_ros.evaluation.sweep import describe, load_sweep, pareto, run_point, write_table
+
+    sweep = load_sweep(args.sweep)
+    points = sweep.points
+    out_dir = Path(args.out)
+    start = time.perf_counter()
+    with cluster.connect(args.scheduler, args.workers) as client:
+        where = args.scheduler or 'local processes'
+        print(f'{len(points)} points ({sweep.mode}, {sweep.measure}) on '
+              f'{cluster.worker_count(client)} Dask workers ({where}), '
+              f'parallel over {args.parallel}', flush=True)
+
+        def progress(done: int, point: Point, row: dict[str, Any]) -> None:
+            print(f'  [{done:3d}/{len(points)}] {describe(point)}: eta_obj '
+                  f'{row["eta_obj_mpg"]:.3f} mpg ({row["net_gain_pct"]:+.2f}% net, '
+                  f'{row["gain_pct"]:+.2f}% before the mass), {row["added_mass_kg"]:.1f} kg'
+                  f'{"" if row["feasible"] else ", INFEASIBLE"}, {row["wall_s"]:.1f} s',
+                  flush=True)
+
+        if args.parallel == 'points':
+            table = cluster.run_points(client, points, progress)
+        else:
+            table = []
+            mapped = cluster.mapper(client)
+            for done, point in enumerate(points, start=1):
+                table.append(run_point(point, mapped))
+                progress(done, point, table[-1])
+    written = write_table(table, out_dir)
+    front = pareto(table)
+    from rbla_ros.evaluation.plots import pareto_front
+
+    written.append(pareto_front(table, front, out_dir / 'pareto.png'))
+    print(f'Pareto front (gain before the mass penalty against added mass), '
+          f'{len(front)} of {len(table)} points:')
+    for r in front:
+        print(f'  {r["added_mass_kg"]:7.1f} kg  {r["gain_pct"]:+6.2f}%  (net '
+              f'{r["net_gain_pct"]:+.2f}%)  {r["mass_kg"]:g} kg car, {r["cycle"]}, '
+              f'{r["material"]}, {r["bounds"]}')
+    print(f'wrote {", ".join(str(p) for p in written)} in {time.perf_counter() - start:.1f} s')
+    return 0 if any(r['feasible'] for r in table) else 1
 
 
 def parser() -> argparse.ArgumentParser:
@@ -214,25 +353,51 @@ def parser() -> argparse.ArgumentParser:
     cyc = sub.add_parser('cycle', help='the EPA city-cycle evaluation (19)-(31)')
     cyc.add_argument('design', help='design file, e.g. config/table1.yaml')
     cyc.add_argument('--material', choices=sorted(MATERIALS), help="override the file's")
-    cyc.add_argument('--cycle-file', default='', help="time_s,speed_mph CSV ('' = the UDDS)")
+    _cycle_argument(cyc)
     cyc.add_argument('--rb-attributed', choices=('hold', 'zero'), default='hold',
                      help='x_c (28) during RB, which §5 leaves open (default: %(default)s)')
     cyc.add_argument('--png', help='write the Fig. 7 plot to this PNG')
     opt = sub.add_parser('optimize', help="the eight variables under Table 1's bounds (§5)")
     opt.add_argument('--material', choices=sorted(MATERIALS), default='A228')
-    opt.add_argument('--cycle-file', default='', help="time_s,speed_mph CSV ('' = the UDDS)")
-    opt.add_argument('--measure', choices=('paper', 'released'), default='paper',
-                     help='E_L in (30)-(31): (29) as printed, or the spring energy released')
+    _cycle_argument(opt)
+    opt.add_argument('--measure', choices=('released', 'paper'), default='released',
+                     help='E_L in (30)-(31): the spring energy released, with the wire mass '
+                          "(default), or (29) as printed, with the paper's mass formula")
+    opt.add_argument('--constraints', choices=('builder', 'paper'),
+                     help="§5's and the builder's (the default with released), or §5's only "
+                          '(the default with paper)')
+    opt.add_argument('--limits', help='YAML with a `constraints:` mapping of build limits')
+    opt.add_argument('--scheduler', help='evaluate each generation on this Dask scheduler, '
+                                         'tcp://HOST:PORT')
+    opt.add_argument('--workers', type=int,
+                     help='evaluate each generation on N local Dask worker processes')
     opt.add_argument('--maxiter', type=int, default=200, help='generations (default: %(default)s)')
     opt.add_argument('--popsize', type=int, default=15, help='population per variable')
     opt.add_argument('--seed', type=int, default=1)
     opt.add_argument('--every', type=int, default=10, help='progress every N generations')
     opt.add_argument('--png', help='write the convergence plot to this PNG')
     rep = sub.add_parser('report', help="the paper's figures against this project's")
-    rep.add_argument('--cycle-file', default='', help="time_s,speed_mph CSV ('' = the UDDS)")
+    _cycle_argument(rep)
+    rep.add_argument('--maxiter', type=int, default=100,
+                     help="generations of each cycle's own optimization (default: %(default)s)")
     rep.add_argument('--markdown', help='also write the table as Markdown to this file')
     rep.add_argument('--png', help="write the Table 1 fuel economies, the paper's and these")
+    sw = sub.add_parser('sweep', help='evaluate or optimize over a grid, on Dask workers')
+    sw.add_argument('sweep', help='sweep file, e.g. config/sweeps/vehicle_classes.yaml')
+    sw.add_argument('--out', default='out/sweep', help='folder for the table and the plot')
+    sw.add_argument('--scheduler', help='a Dask scheduler, tcp://HOST:PORT (default: a local '
+                                        'cluster of worker processes)')
+    sw.add_argument('--workers', type=int, help='local worker processes (default: one per CPU)')
+    sw.add_argument('--parallel', choices=('points', 'population'), default='points',
+                    help="a task per grid point (default), or each optimization's generations "
+                         'spread over the workers')
     return p
+
+
+def _cycle_argument(sub: argparse.ArgumentParser) -> None:
+    sub.add_argument('--cycle', '--cycle-file', dest='cycle', default='udds',
+                     help='udds (the city, default), hwfet (the highway), or a '
+                          'time_s,speed_mph CSV')
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -240,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return {'launch': _launch, 'spring': _spring, 'cycle': _cycle,
-                'optimize': _optimize, 'report': _report}[args.command](args)
+                'optimize': _optimize, 'report': _report, 'sweep': _sweep}[args.command](args)
     except ConfigError as err:
         print(f'rbla_design: {err}', file=sys.stderr)
         return 2

@@ -243,39 +243,6 @@ def gear_masses(design: Design, vehicle: Vehicle) -> dict[str, float]:
     return {k: inp.density * inp.width * math.pi * d * d / 4.0 for k, d in diameters.items()}
 
 
-def check_design(design: Design, material: Material = A228) -> None:
-    """Table 1's bounds and §5's constraints.
-
-    Raises:
-        ConfigError: naming the variable out of its bounds, or the broken constraint:
-            R_BL < R_A < R_BB, sigma <= the material's limit, 4 <= C <= 12.
-
-    """
-    for v, value in zip(VARIABLES, design.table_units().values(), strict=True):
-        if not math.isfinite(value) or not v.low <= value <= v.high:
-            raise ConfigError(v.name, f"{value:g} {v.unit} is outside Table 1's bounds "
-                                      f'[{v.low:g}, {v.high:g}]')
-    violated = constraint_violations(design, material)
-    if violated:
-        name, text = violated[0]
-        raise ConfigError(name, text)
-
-
-def constraint_violations(design: Design, material: Material = A228) -> list[tuple[str, str]]:
-    """Each broken §5 constraint as (name, reason); empty when the design is feasible."""
-    out = []
-    if not design.rb_l < design.ra < design.rb_b:
-        out.append(('R_BL < R_A < R_BB', f'{design.rb_l:g} < {design.ra:g} < {design.rb_b:g} '
-                                         'does not hold'))
-    c = spring_index(design.d_s, design.d_coil)
-    if not 4.0 <= c <= 12.0:
-        out.append(('4 <= C <= 12', f'C = D_s/d_s = {c:.3f}'))
-    elif (sigma := size_spring(design, material).stress_pa) > material.stress_limit_pa:
-        out.append(('sigma <= limit', f'sigma = {sigma / 1e6:.1f} MPa at theta_smax exceeds '
-                                      f'{material.stress_limit_pa / 1e6:g} MPa'))
-    return out
-
-
 def paper_policy(theta_smax: float) -> ModePolicy:
     """The core policy with §5's rule: no margins, hysteresis, dwell or demand matching.
 
@@ -301,6 +268,7 @@ class CycleResult:
     m_d_kg: float
     epsilon_mpg_per_kg: float
     eta_obj_mpg: float  # (31), as a fuel economy (the objective is its negative)
+    m_build_kg: float  # m_d with the spring's true wire mass (the paper's formula is 4/pi more)
     theta: FloatArray
     mode_codes: npt.NDArray[np.int8]  # rbla_ros.control.policy.MODES by index
     x_c_dot: FloatArray
@@ -320,8 +288,15 @@ class CycleResult:
 
     @property
     def eta_released_mpg(self) -> float:
-        """Eq. (31) with E_L the spring energy released, mass penalty included [mpg]."""
-        return self.eta0_mpg * (1.0 + self.released_gain) - self.epsilon_mpg_per_kg * self.m_d_kg
+        """The physical Eq. (31): E_L the spring energy released, m_d the true mass [mpg]."""
+        return (self.eta0_mpg * (1.0 + self.released_gain)
+                - self.epsilon_mpg_per_kg * self.m_build_kg)
+
+    def launch_angles(self) -> FloatArray:
+        """The spring angle at the start of each launch episode [rad]: its load cycles."""
+        codes = self.mode_codes
+        starts = np.flatnonzero((codes[1:] == LAUNCH) & (codes[:-1] != LAUNCH)) + 1
+        return self.theta[starts - 1]
 
     @property
     def mode(self) -> list[str]:
@@ -436,6 +411,7 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
     return CycleResult(e_j=e, e_l_j=e_l, spring_released_j=released,
                        spring_absorbed_j=absorbed, eta0_mpg=vehicle.eta0_mpg, eta_mpg=eta,
                        m_d_kg=m_d, epsilon_mpg_per_kg=eps, eta_obj_mpg=eta - eps * m_d,
+                       m_build_kg=m_d - spring.mass_paper_kg + spring.mass_wire_kg,
                        theta=theta, mode_codes=modes, x_c_dot=xc, spring=spring,
                        masses=masses, releases=releases)
 
@@ -476,6 +452,8 @@ def load_design(path: str) -> tuple[Design, Material, Vehicle]:
         raise ConfigError('material', f'{material_name!r} is not one of {", ".join(MATERIALS)}')
     material = MATERIALS[material_name]
     design = Design.from_table_units(values)
+    from rbla_ros.evaluation.constraints import check_design
+
     check_design(design, material)
     car = doc.get('vehicle') or {}
     allowed = {'mass_kg', 'wheel_radius_m', 'eta0_mpg', 'epsilon_mpg_per_kg'}

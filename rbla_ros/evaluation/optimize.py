@@ -1,68 +1,97 @@
-"""The §5 design optimization: the eight variables under Table 1's bounds and §5's constraints.
+"""The design optimization: the eight variables of §5 under bounds and constraints.
 
 Pure core (numpy, scipy).  The objective is Eq. (31), eta_obj = -(eta0 (1 + E_L/E) - eps m_d),
-from :func:`~.epa.evaluate`.  It is piecewise in the design (the policy's mode changes
-step by step), so the search is global: scipy's differential evolution, by default seeded
-with Table 1's design so that it can only improve on it.  A broken constraint (R_BL < R_A < R_BB,
-sigma <= limit, 4 <= C <= 12) is a penalty above every feasible value, graded by how far it is
-broken, so the search is led back into the feasible set.
+from :func:`~.epa.evaluate`, by default with E_L the spring energy actually released (the
+physical measure); ``measure='paper'`` takes (29) as printed, which the search exploits
+(:data:`PAPER_WARNING`).  The objective is piecewise in the design (the policy's mode changes
+step by step), so the search is global: scipy's differential evolution, by default with
+Table 1's design in its first population.  A broken constraint (§5's and, by default, the
+builder's: :mod:`.constraints`) is a penalty above every feasible value, graded by how far it
+is broken, so the search is led back into the feasible set.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+import math
 import time
+from typing import Any
 
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
 from rbla_ros.errors import ConfigError
+from rbla_ros.evaluation.constraints import (
+    builder_constraints,
+    BuildLimits,
+    Constraint,
+    fatigue_constraint,
+    life_damage,
+    paper_constraints,
+    violation,
+)
 from rbla_ros.evaluation.epa import (
     A228,
-    constraint_violations,
+    CycleResult,
     Design,
     evaluate,
     Material,
     NAMES,
-    size_spring,
     TABLE1,
     VARIABLES,
     Vehicle,
 )
 from rbla_ros.model.cycle import DriveCycle
-from rbla_ros.model.design import spring_index
 
-MEASURES = ('paper', 'released')
+MEASURES = ('released', 'paper')
 #: Objective value of an infeasible design, plus how far it is broken (feasible values are
 #: -eta_obj, a few tens of mpg at most).
 PENALTY = 1e3
+#: Mapping of the printed paper's (29) flaw, shown beside every result optimized on it.
+PAPER_WARNING = ('(29) is not an energy: it credits the spring with speed it did not give '
+                 '(it divides the angle change by R_s (R_A - R_BL), so ratios near 1 make a '
+                 'tiny spring look strong); this optimum reproduces §5 as printed and does '
+                 'nothing on a car')
+#: The fraction of a variable's range within which it counts as at its bound.
+AT_BOUND = 0.01
+
+Mapper = Callable[[Callable[[Any], float], Iterable[Any]], Iterable[float]]
 
 
 @dataclass
 class Problem:
     """The optimization for one vehicle, cycle and material.
 
-    ``measure`` is the E_L of (30)-(31): 'paper', Eq. (29); 'released', the spring energy
-    actually released.  ``fixed`` holds some variables at given values (Table 1 names and
-    units), so that the search runs over the others only: a reduced problem.
+    ``measure`` is the E_L of (30)-(31): 'released' (the default), the spring energy actually
+    released; 'paper', Eq. (29) as printed.  ``limits`` adds the builder's constraints to §5's
+    (:mod:`.constraints`); None keeps §5's only.  ``fixed`` holds some variables at given
+    values (Table 1 names and units), so that the search runs over the others only: a reduced
+    problem.  ``bounds`` replaces Table 1's bounds of some variables (Table 1 units).
     """
 
     cycle: DriveCycle
     vehicle: Vehicle = field(default_factory=Vehicle)
     material: Material = A228
-    measure: str = 'paper'
+    measure: str = 'released'
     fixed: dict[str, float] = field(default_factory=dict)
-    evaluations: int = 0
+    limits: BuildLimits | None = field(default_factory=BuildLimits)
+    bounds_override: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        """Raises: ConfigError naming ``measure`` or a ``fixed`` name that is unknown."""
+        """Raises: ConfigError naming ``measure``, or a ``fixed`` or bounds name or range."""
         if self.measure not in MEASURES:
             raise ConfigError('measure', f'{self.measure!r} is not one of {", ".join(MEASURES)}')
-        unknown = sorted(set(self.fixed) - set(NAMES))
-        if unknown:
-            raise ConfigError('fixed', f'{unknown[0]} is not a design variable '
-                              f'({", ".join(NAMES)})')
+        for what, names in (('fixed', self.fixed), ('bounds', self.bounds_override)):
+            unknown = sorted(set(names) - set(NAMES))
+            if unknown:
+                raise ConfigError(what, f'{unknown[0]} is not a design variable '
+                                  f'({", ".join(NAMES)})')
+        for name, pair in self.bounds_override.items():
+            low, high = (float(x) for x in pair)
+            if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low < high):
+                raise ConfigError(f'bounds.{name}', f'[{low:g}, {high:g}] must be 0 < low < high')
+        self._distance_m = self.cycle.distance_m()
 
     @property
     def free(self) -> tuple[str, ...]:
@@ -71,8 +100,13 @@ class Problem:
 
     @property
     def bounds(self) -> list[tuple[float, float]]:
-        """Table 1's bounds of the free variables, in Table 1 units."""
-        return [(v.low, v.high) for v in VARIABLES if v.name not in self.fixed]
+        """The bounds of the free variables, in Table 1 units (Table 1's unless replaced)."""
+        out = []
+        for v in VARIABLES:
+            if v.name not in self.fixed:
+                low, high = self.bounds_override.get(v.name, (v.low, v.high))
+                out.append((float(low), float(high)))
+        return out
 
     def design(self, x: np.ndarray) -> Design:
         """The design of a point (the free variables, in Table 1 units)."""
@@ -80,40 +114,39 @@ class Problem:
         return Design.from_table_units(values)
 
     def start(self, design: Design) -> np.ndarray:
-        """The point of ``design``'s free variables."""
+        """The point of ``design``'s free variables, clipped into the bounds."""
         units = design.table_units()
-        return np.array([units[n] for n in self.free])
+        return np.array([min(max(units[n], lo), hi)
+                         for n, (lo, hi) in zip(self.free, self.bounds, strict=True)])
 
     def eta_obj(self, design: Design) -> tuple[float, float]:
         """(eta_obj by (29), eta_obj by the spring energy released) [mpg]."""
         r = evaluate(design, self.cycle, self.vehicle, self.material)
-        penalty = r.epsilon_mpg_per_kg * r.m_d_kg
-        released = r.eta0_mpg * (1.0 + r.spring_released_j / r.e_j) - penalty
-        return r.eta_obj_mpg, released
+        return r.eta_obj_mpg, r.eta_released_mpg
+
+    def constraints(self, design: Design,
+                    result: CycleResult | None = None) -> list[Constraint]:
+        """Every constraint of this problem at ``design`` (fatigue only with a ``result``)."""
+        out = paper_constraints(design, self.material)
+        if self.limits is not None:
+            out += builder_constraints(design, self.material, self.limits)
+            if result is not None:
+                out.append(fatigue_constraint(design, self.material, self.limits, result,
+                                              self._distance_m))
+        return out
 
     def __call__(self, x: np.ndarray) -> float:
         """The objective: -eta_obj of ``measure``, or the penalty of an infeasible point."""
-        self.evaluations += 1
         design = self.design(x)
-        broken = violation(design, self.material)
+        broken = violation(self.constraints(design))
         if broken > 0.0:
             return PENALTY + broken
-        paper, released = self.eta_obj(design)
-        return -(paper if self.measure == 'paper' else released)
-
-
-def violation(design: Design, material: Material) -> float:
-    """How far ``design`` breaks §5's constraints (0 when feasible), in comparable units."""
-    if not constraint_violations(design, material):
-        return 0.0
-    gap = max(0.0, design.rb_l - design.ra) + max(0.0, design.ra - design.rb_b)
-    if design.rb_l >= design.ra or design.ra >= design.rb_b:
-        gap += 1e-3
-    c = spring_index(design.d_s, design.d_coil)
-    gap += max(0.0, 4.0 - c) + max(0.0, c - 12.0)
-    if 4.0 <= c <= 12.0:
-        gap += max(0.0, size_spring(design, material).stress_pa / material.stress_limit_pa - 1)
-    return gap + 1e-6
+        r = evaluate(design, self.cycle, self.vehicle, self.material)
+        if self.limits is not None:
+            damage = life_damage(r, design, self.material, self.limits, self._distance_m)[0]
+            if damage > 1.0:
+                return PENALTY + damage - 1.0 + 1e-6
+        return -(r.eta_released_mpg if self.measure == 'released' else r.eta_obj_mpg)
 
 
 @dataclass
@@ -125,33 +158,65 @@ class Outcome:
     evaluations: int
     wall_s: float
     history: list[float]  # best objective per generation (or iteration)
+    constraints: list[Constraint] = field(default_factory=list)
+    at_bounds: list[str] = field(default_factory=list)  # e.g. 'd_s at its low bound 3'
+
+    @property
+    def feasible(self) -> bool:
+        """True if every constraint holds at the optimum."""
+        return all(c.ok for c in self.constraints)
+
+    @property
+    def active(self) -> list[Constraint]:
+        """The constraints within 1 % of their limits: what the optimum leans on."""
+        return [c for c in self.constraints if c.active]
+
+
+def finish(problem: Problem, x: np.ndarray, objective: float, evaluations: int, start: float,
+           history: list[float]) -> Outcome:
+    """The :class:`Outcome` of point ``x``: its constraints and the bounds it sits at."""
+    design = problem.design(x)
+    result = evaluate(design, problem.cycle, problem.vehicle, problem.material)
+    at_bounds = []
+    for name, value, (low, high) in zip(problem.free, x, problem.bounds, strict=True):
+        for side, limit in (('low', low), ('high', high)):
+            if abs(float(value) - limit) <= AT_BOUND * (high - low):
+                at_bounds.append(f'{name} at its {side} bound {limit:g}')
+    return Outcome(design, objective, evaluations, time.perf_counter() - start, history,
+                   problem.constraints(design, result), at_bounds)
 
 
 def optimize(problem: Problem, *, maxiter: int = 200, popsize: int = 15, seed: int = 1,
-             from_table1: bool = True,
+             from_table1: bool = True, mapper: Mapper = map,
              progress: Callable[[int, float, int], None] | None = None) -> Outcome:
-    """Differential evolution over Table 1's bounds.
+    """Differential evolution over the problem's bounds.
 
-    With ``from_table1``, Table 1's design is in the first population (the search can then only
-    improve on it); without, the population is random.  ``progress(generation, best objective,
-    evaluations)`` is called after each generation.
+    With ``from_table1``, Table 1's design is in the first population; without, the
+    population is random.  ``mapper`` evaluates a generation (scipy's ``workers=``): the
+    builtin ``map`` in this process, or a Dask client's (:mod:`.sweep`); either gives the same
+    result.  ``progress(generation, best objective, evaluations)`` is called after each
+    generation.
     """
     history: list[float] = []
     start = time.perf_counter()
-    problem.evaluations = 0
+    count = [0]
+
+    def counted(func: Callable[[Any], float], points: Iterable[Any]) -> Iterable[float]:
+        batch = list(points)
+        count[0] += len(batch)
+        return list(mapper(func, batch))
 
     def callback(intermediate_result: object) -> None:
         best = float(intermediate_result.fun)  # type: ignore[attr-defined]
         history.append(best)
         if progress is not None:
-            progress(len(history), best, problem.evaluations)
+            progress(len(history), best, count[0])
 
     x0 = problem.start(TABLE1) if from_table1 else None
     result = differential_evolution(problem, problem.bounds, maxiter=maxiter, popsize=popsize,
                                     seed=seed, x0=x0, polish=False, tol=0.0, atol=0.0,
-                                    callback=callback, updating='deferred')
-    return Outcome(problem.design(result.x), float(result.fun), problem.evaluations,
-                   time.perf_counter() - start, history)
+                                    callback=callback, updating='deferred', workers=counted)
+    return finish(problem, result.x, float(result.fun), count[0], start, history)
 
 
 def local_baseline(problem: Problem, *, maxiter: int = 2000) -> Outcome:
@@ -161,9 +226,14 @@ def local_baseline(problem: Problem, *, maxiter: int = 2000) -> Outcome:
     """
     history: list[float] = []
     start = time.perf_counter()
-    problem.evaluations = 0
-    result = minimize(problem, problem.start(TABLE1), method='Nelder-Mead', bounds=problem.bounds,
+    count = [0]
+
+    def counted(x: np.ndarray) -> float:
+        count[0] += 1
+        return problem(x)
+
+    result = minimize(counted, problem.start(TABLE1), method='Nelder-Mead',
+                      bounds=problem.bounds,
                       options={'maxiter': maxiter, 'xatol': 1e-6, 'fatol': 1e-9},
                       callback=lambda xk: history.append(float(problem(xk))))
-    return Outcome(problem.design(result.x), float(result.fun), problem.evaluations,
-                   time.perf_counter() - start, history)
+    return finish(problem, result.x, float(result.fun), count[0], start, history)

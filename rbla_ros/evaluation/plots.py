@@ -148,3 +148,33 @@ def _activity(t: Any, speed_kmh: Any, theta: Any, modes: Any, title: str, path: 
     for ax in axes:
         ax.grid(True, alpha=0.3)
     return _save(fig, path)
+
+
+def pareto_front(rows: Sequence[dict[str, Any]], front: Sequence[dict[str, Any]],
+                 path: Path) -> Path:
+    """Fuel-economy gain against added mass: every sweep point, and the Pareto front.
+
+    Points are marked by cycle (colour) and material (shape); infeasible ones are hollow.
+    """
+    fig, ax = plt.subplots(figsize=(7.5, 4.8), dpi=110)
+    cycles = sorted({r['cycle'] for r in rows})
+    materials = sorted({r['material'] for r in rows})
+    shapes = dict(zip(materials, 'osD^v<>', strict=False))
+    colours = dict(zip(cycles, plt.rcParams['axes.prop_cycle'].by_key()['color'], strict=False))
+    for r in rows:
+        colour = colours[r['cycle']]
+        ax.scatter(r['added_mass_kg'], r['gain_pct'], marker=shapes[r['material']], s=36,
+                   facecolors=colour if r['feasible'] else 'none', edgecolors=colour)
+    if front:
+        ax.plot([r['added_mass_kg'] for r in front], [r['gain_pct'] for r in front],
+                color='black', lw=1.0, ls='--', label='Pareto front (feasible)')
+    for c in cycles:
+        ax.scatter([], [], color=colours[c], marker='o', label=c)
+    for m in materials:
+        ax.scatter([], [], color='grey', marker=shapes[m], label=m)
+    ax.set_xlabel('added mass m_d [kg]')
+    ax.set_ylabel('fuel-economy gain before the mass penalty [%]')
+    ax.set_title('Design sweep: gain against added mass (hollow: a constraint broken)')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

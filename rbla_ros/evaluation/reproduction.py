@@ -173,6 +173,35 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
     return out
 
 
+def urban_claim(per_cycle: dict[str, tuple[CycleResult, CycleResult]]) -> Row:
+    """§5's claim that the RBLA matters most in urban driving, in numbers.
+
+    ``per_cycle`` maps each cycle ('udds', 'hwfet') to (Table 1's result, the result of that
+    cycle's own optimum, physical objective and builder constraints).  The gain is the spring
+    energy released over E (Eq. (30) before the mass); the net one is the physical (31).
+    """
+    def pct(x: float) -> str:
+        return f'{100 * x:+.2f}%'
+
+    parts = []
+    for name, (t1, best) in per_cycle.items():
+        parts.append(f'{name}: Table 1 {pct(t1.released_gain)} ((29): {pct(t1.gain)}), '
+                     f'{t1.releases} launches; its own optimum {pct(best.released_gain)} '
+                     f'before the mass, {pct(best.eta_released_mpg / best.eta0_mpg - 1)} net '
+                     f'({best.m_build_kg:.1f} kg)')
+    city, highway = per_cycle['udds'], per_cycle['hwfet']
+    ratio = (city[0].released_gain / highway[0].released_gain
+             if highway[0].released_gain > 0 else math.inf)
+    holds = city[0].released_gain > highway[0].released_gain and (
+        city[1].released_gain > highway[1].released_gain)
+    return Row("§5's urban claim: the gain on the city (UDDS) against the highway (HWFET)",
+               'the RBLA matters most in urban driving (no figure)', '; '.join(parts),
+               f'Table 1 gains {ratio:.1f}x more in the city',
+               ('holds: ' if holds else 'does not hold: ')
+               + 'the highway cycle has few stops, so the spring charges and releases less '
+                 'often, and E (19) is spent mostly at speed')
+
+
 def markdown(table: list[Row]) -> str:
     """The rows as a Markdown table."""
     lines = ['| item | paper | this project | difference | reason |', '|---|---|---|---|---|']

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from rbla_ros.errors import ConfigError
+from rbla_ros.evaluation.constraints import check_design
 from rbla_ros.evaluation.epa import (
-    check_design,
     Design,
     evaluate,
     load_design,
@@ -146,7 +146,7 @@ def test_the_optimizer_finds_table1s_level_without_being_shown_it() -> None:
     """
     from rbla_ros.evaluation.optimize import optimize, Problem
 
-    problem = Problem(load_cycle())
+    problem = Problem(load_cycle(), measure='paper', limits=None)  # §5 as printed
     table1 = problem.eta_obj(TABLE1)[0]
     out = optimize(problem, maxiter=5, popsize=5, seed=1, from_table1=False)
     assert -out.history[0] < table1  # the start is worse than the paper's design
@@ -189,11 +189,15 @@ def test_rbla_design_command_line(tmp_path: Path) -> None:
     done = run('spring', '--material', 'CNT', '--png', str(tmp_path / 's.png'))
     assert done.returncode == 0 and 'carbon nanotube' in done.stdout
     assert (tmp_path / 's.png').is_file()
-    done = run('optimize', '--maxiter', '2', '--popsize', '3', '--png', str(tmp_path / 'c.png'))
+    done = run('optimize', '--measure', 'paper', '--maxiter', '2', '--popsize', '3', '--png',
+               str(tmp_path / 'c.png'))
     assert done.returncode == 0 and 'generation    2/2' in done.stdout, done.stdout
+    assert 'WARNING: (29) is not an energy' in done.stdout  # §5 as printed, with the warning
     assert (tmp_path / 'c.png').is_file()
-    done = run('report', '--markdown', str(tmp_path / 'r.md'), '--png', str(tmp_path / 'r.png'))
+    done = run('report', '--maxiter', '10', '--markdown', str(tmp_path / 'r.md'), '--png',
+               str(tmp_path / 'r.png'))
     assert done.returncode == 0 and '82.0 kg' in done.stdout
+    assert "§5's urban claim" in done.stdout
     assert (tmp_path / 'r.png').is_file()
     assert (tmp_path / 'r.md').read_text(encoding='utf-8').startswith('| item | paper |')
     bad = tmp_path / 'bad.yaml'

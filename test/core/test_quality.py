@@ -19,7 +19,8 @@ ROS_LAYERS = {'nodes', 'apps'}
 #: sent by python-can, plots (of the design tools and the scenario runs) are matplotlib's, and a
 #: ROS install's share directory is found by ament_index_python.
 LAYER_IMPORTS = {'': {'numba'}, 'bag': {'mcap', 'zstandard'}, 'can': {'cantools', 'can'},
-                 'evaluation': {'matplotlib'}, 'params': {'ament_index_python'},
+                 'evaluation': {'matplotlib', 'pyarrow', 'distributed'},
+                 'params': {'ament_index_python'},
                  'scenario': {'matplotlib'}}
 
 
