@@ -25,6 +25,7 @@ setup(
          sorted(p for p in glob('config/*') if os.path.isfile(p))),
         (os.path.join('share', PACKAGE, 'config', 'scenarios'),
          sorted(glob('config/scenarios/*.yaml'))),
+        (os.path.join('share', PACKAGE, 'config', 'sweeps'), sorted(glob('config/sweeps/*.yaml'))),
     ],
     install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
                       'cantools', 'python-can', 'scipy', 'numba', 'distributed', 'pyarrow'],

@@ -263,6 +263,7 @@ class CycleResult:
     e_l_j: float  # (29)
     spring_released_j: float  # sum of 1/2 k (theta_i-1^2 - theta_i^2) over LA steps
     spring_absorbed_j: float
+    spring_delivered_j: float  # released, capped each step at the KE the vehicle gains
     eta0_mpg: float
     eta_mpg: float  # (30)
     m_d_kg: float
@@ -283,12 +284,16 @@ class CycleResult:
 
     @property
     def released_gain(self) -> float:
-        """Eq. (30)'s gain with E_L the spring energy released: released / E."""
-        return self.spring_released_j / self.e_j if self.e_j > 0 else 0.0
+        """Eq. (30)'s gain with E_L the spring energy delivered to the car: delivered / E.
+
+        Delivered is the released energy, capped in each step at the kinetic energy the
+        vehicle gains; for Table 1's steel spring on the UDDS the two agree to 1e-8.
+        """
+        return self.spring_delivered_j / self.e_j if self.e_j > 0 else 0.0
 
     @property
     def eta_released_mpg(self) -> float:
-        """The physical Eq. (31): E_L the spring energy released, m_d the true mass [mpg]."""
+        """The physical Eq. (31): E_L the spring energy delivered, m_d the true mass [mpg]."""
         return (self.eta0_mpg * (1.0 + self.released_gain)
                 - self.epsilon_mpg_per_kg * self.m_build_kg)
 
@@ -307,15 +312,18 @@ class CycleResult:
 def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b: float,
                 gain_l: float, acc_b: float, acc_l: float, theta_smax: float, m: float,
                 k: float, zero_rb: bool, theta: Any, xc: Any,
-                modes: Any) -> tuple[float, float, float, float, int]:
+                modes: Any) -> tuple[float, float, float, float, float, int]:
     """Steps (20)-(29) over the trace ``t``, ``v``, with ``decide`` for the mode.
 
     ``decide`` is :func:`rbla_ros.control.policy.decide_step` (compiled or not), with its
     ``cfg`` and state ``st``; ``theta``, ``xc`` and ``modes`` are filled in, one entry per
     sample.  Written on plain numbers so that :mod:`rbla_ros.jit` can compile it.  Returns
-    (E, E_L, released, absorbed, launch episodes).
+    (E, E_L, released, absorbed, delivered, launch episodes); delivered is the released
+    energy capped, step by step, at the kinetic energy the vehicle gains (a spring cannot do
+    more work on the car than the trace takes; (27) can drop its angle further in one step).
     """
     e = 0.0
+    delivered = 0.0
     e_l = 0.0
     released = 0.0
     absorbed = 0.0
@@ -352,14 +360,16 @@ def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b
                 th = min(th0, a_r / acc_l)  # (27), read as (24) is
             th = max(th, 0.0)
             x = (th0 - th) / (gain_l * dt)  # (28)
-            released += 0.5 * k * (th0 * th0 - th * th)
+            step = 0.5 * k * (th0 * th0 - th * th)
+            released += step
+            delivered += min(step, max(0.0, 0.5 * m * (v[i] * v[i] - v[i - 1] * v[i - 1])))
         if v[i] > v[i - 1]:
             e += 0.5 * m * (v[i] * v[i] - v[i - 1] * v[i - 1])  # (19)
             e_l += 0.5 * m * (x * x - x0 * x0)  # (29)
         theta[i] = th
         xc[i] = x
         modes[i] = mode
-    return e, e_l, released, absorbed, releases
+    return e, e_l, released, absorbed, delivered, releases
 
 
 def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
@@ -399,17 +409,19 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
         t, v = cycle.t_s, cycle.v_m_s
     else:  # interpreted: Python lists index faster than numpy arrays
         cfg, st, t, v = policy.kernel, policy.state, cycle.t_s.tolist(), cycle.v_m_s.tolist()
-    e, e_l, released, absorbed, releases = jit.compiled(cycle_steps)(
+    e, e_l, released, absorbed, delivered, releases = jit.compiled(cycle_steps)(
         jit.compiled(decide_step), cfg, st, t, v, r, gain_b, gain_l, acc_b, acc_l,
         design.theta_smax, m, k, rb_attributed == 'zero', theta, xc, modes)
     policy.state = [int(x) for x in st]
     e, e_l, released, absorbed = float(e), float(e_l), float(released), float(absorbed)
+    delivered = float(delivered)
     eta = vehicle.eta0_mpg * (1.0 + e_l / e) if e > 0 else vehicle.eta0_mpg  # (30)
     masses = gear_masses(design, vehicle) | {'spring': spring.mass_paper_kg}
     m_d = sum(masses.values())
     eps = vehicle.epsilon
     return CycleResult(e_j=e, e_l_j=e_l, spring_released_j=released,
-                       spring_absorbed_j=absorbed, eta0_mpg=vehicle.eta0_mpg, eta_mpg=eta,
+                       spring_absorbed_j=absorbed, spring_delivered_j=delivered,
+                       eta0_mpg=vehicle.eta0_mpg, eta_mpg=eta,
                        m_d_kg=m_d, epsilon_mpg_per_kg=eps, eta_obj_mpg=eta - eps * m_d,
                        m_build_kg=m_d - spring.mass_paper_kg + spring.mass_wire_kg,
                        theta=theta, mode_codes=modes, x_c_dot=xc, spring=spring,

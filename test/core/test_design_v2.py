@@ -175,7 +175,7 @@ def test_hwfet_energy_from_the_trace_and_the_urban_claim() -> None:
     assert rel_city / e_city > rel_hw / e  # urban claim, from the reference loop
     city = evaluate(TABLE1, load_cycle('udds'))
     assert city.released_gain > hw.released_gain
-    assert city.released_gain == pytest.approx(rel_city / e_city, rel=1e-9)
+    assert city.spring_released_j / city.e_j == pytest.approx(rel_city / e_city, rel=1e-9)
 
 
 def test_the_packaged_hwfet_is_the_shared_trace() -> None:
