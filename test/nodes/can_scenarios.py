@@ -224,9 +224,13 @@ def hil() -> dict[str, object]:
             **k, 'wait_for_controller': True, 'start_subscribers': 2})
         procs = [controller, bridge, plant]
         try:
+            # The counts before the kill are the baseline: wait until one has arrived (the
+            # monitor can match the controller's /diagnostics writer seconds after its gear
+            # writer when discovery traffic is lost on a busy host).
             spin_until(executor, context, procs, monitor,
                        lambda: bool(monitor.gear_commands) and monitor.gear_commands[-1][1] == 0
-                       and monitor.rows[-1][0] - monitor.rows[0][0] > 3.0,
+                       and monitor.rows[-1][0] - monitor.rows[0][0] > 3.0
+                       and 'stale_streams' in statuses.get('rbla_ros: /mode_controller', {}),
                        startup_timeout_s=30.0, timeout_s=60)
             before = dict(statuses.get('rbla_ros: /mode_controller', {}))
             killed_at = time.time()
