@@ -150,7 +150,7 @@ def _cycle(args: argparse.Namespace) -> int:
             ('epsilon (0.7 L/100 km per 100 kg at eta0)', f'{r.epsilon_mpg_per_kg:.5f} mpg/kg'),
             ('eta_obj (31), as printed: (29), paper mass', f'{r.eta_obj_mpg:.2f} mpg '
              f'({100 * (r.eta_obj_mpg / r.eta0_mpg - 1):+.2f}%)'),
-            ('eta_obj (31), physical: released, wire mass', f'{r.eta_released_mpg:.2f} mpg '
+            ('eta_obj (31), physical: delivered, wire mass', f'{r.eta_released_mpg:.2f} mpg '
              f'({100 * (r.eta_released_mpg / r.eta0_mpg - 1):+.2f}%)'))
     for name, value in rows:
         print(f'  {name:52s} {value}')
@@ -223,7 +223,7 @@ def _optimize(args: argparse.Namespace) -> int:
               f'[{low:g}, {high:g}]')
     for label, (paper, released) in (('Table 1', table1), ('optimum', best)):
         print(f'{label:8s}: eta_obj {paper:.3f} mpg by (29) as printed, {released:.3f} mpg '
-              f'physical (energy released, wire mass); eta0 {vehicle.eta0_mpg:g} mpg')
+              f'physical (energy delivered, wire mass); eta0 {vehicle.eta0_mpg:g} mpg')
     r = evaluate(out.design, problem.cycle, vehicle, material)
     net = (best[0] if args.measure == 'paper' else best[1]) / vehicle.eta0_mpg - 1.0
     print(f'the optimum: {100 * (r.released_gain if args.measure == "released" else r.gain):+.2f}'
@@ -262,7 +262,8 @@ def _report(args: argparse.Namespace) -> int:
         print(f'optimizing for the {name} (physical objective, builder constraints, '
               f'{args.maxiter} generations) ...', flush=True)
         out = optimize(Problem(cycle, vehicle), maxiter=args.maxiter, seed=1)
-        per_cycle[name] = (evaluate(TABLE1, cycle, vehicle), evaluate(out.design, cycle, vehicle))
+        per_cycle[name] = (evaluate(TABLE1, cycle, vehicle), evaluate(out.design, cycle, vehicle),
+                           cycle.distance_m())
     table.append(urban_claim(per_cycle))
     for row in table:
         print(f'* {row.item}\n    paper: {row.paper}\n    here:  {row.ours}\n'
@@ -278,7 +279,7 @@ def _report(args: argparse.Namespace) -> int:
         bars = [('paper, Table 1 (+5.1%)', 28.8), ('(30) with E_L by (29)', r.eta_mpg),
                 ('(30) with the energy released', released),
                 ('(31) with (29), mass counted', r.eta_obj_mpg),
-                ('(31) physical: released, wire mass', r.eta_released_mpg)]
+                ('(31) physical: delivered, wire mass', r.eta_released_mpg)]
         print(f'plot: {economy_bars(bars, r.eta0_mpg, Path(args.png))}')
     return 0
 
@@ -378,7 +379,7 @@ def parser() -> argparse.ArgumentParser:
     opt.add_argument('--png', help='write the convergence plot to this PNG')
     rep = sub.add_parser('report', help="the paper's figures against this project's")
     _cycle_argument(rep)
-    rep.add_argument('--maxiter', type=int, default=100,
+    rep.add_argument('--maxiter', type=int, default=200,
                      help="generations of each cycle's own optimization (default: %(default)s)")
     rep.add_argument('--markdown', help='also write the table as Markdown to this file')
     rep.add_argument('--png', help="write the Table 1 fuel economies, the paper's and these")

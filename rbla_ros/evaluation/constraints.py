@@ -82,7 +82,8 @@ class Constraint:
     def __str__(self) -> str:
         """E.g. ``wire diameter 3.02 >= 3 mm (margin +0.7%)``."""
         sign = '<=' if self.upper else '>='
-        return (f'{self.name} {self.value:.4g} {sign} {self.limit:.4g} {self.unit} '
+        unit = '' if self.unit == '-' else f' {self.unit}'
+        return (f'{self.name} {self.value:.4g} {sign} {self.limit:.4g}{unit} '
                 f'(margin {100 * self.margin:+.1f}%)')
 
 

@@ -173,33 +173,53 @@ def rows(cycle: DriveCycle, vehicle: Vehicle | None = None,
     return out
 
 
-def urban_claim(per_cycle: dict[str, tuple[CycleResult, CycleResult]]) -> Row:
+def urban_claim(per_cycle: dict[str, tuple[CycleResult, CycleResult, float]]) -> Row:
     """§5's claim that the RBLA matters most in urban driving, in numbers.
 
     ``per_cycle`` maps each cycle ('udds', 'hwfet') to (Table 1's result, the result of that
-    cycle's own optimum, physical objective and builder constraints).  The gain is the spring
-    energy released over E (Eq. (30) before the mass); the net one is the physical (31).
+    cycle's own optimum, physical objective and builder constraints, the cycle's distance
+    [m]).  The gain is the spring energy delivered over E (Eq. (30) before the mass); the
+    net one is the physical (31).  The reason is worked from the numbers: how often each
+    cycle charges the spring, and the load cycles that set the builder's fatigue limit.
     """
+    from rbla_ros.evaluation.constraints import BuildLimits, METRES_PER_MILE
+
+    limits = BuildLimits()
+    life_m = limits.annual_miles * limits.life_years * METRES_PER_MILE
+
     def pct(x: float) -> str:
         return f'{100 * x:+.2f}%'
 
-    parts = []
-    for name, (t1, best) in per_cycle.items():
+    parts, per_km, life = [], {}, {}
+    for name, (t1, best, distance) in per_cycle.items():
+        per_km[name] = t1.releases / (distance / 1e3)
+        life[name] = best.releases * life_m / distance
         parts.append(f'{name}: Table 1 {pct(t1.released_gain)} ((29): {pct(t1.gain)}), '
-                     f'{t1.releases} launches; its own optimum {pct(best.released_gain)} '
-                     f'before the mass, {pct(best.eta_released_mpg / best.eta0_mpg - 1)} net '
-                     f'({best.m_build_kg:.1f} kg)')
-    city, highway = per_cycle['udds'], per_cycle['hwfet']
-    ratio = (city[0].released_gain / highway[0].released_gain
-             if highway[0].released_gain > 0 else math.inf)
-    holds = city[0].released_gain > highway[0].released_gain and (
-        city[1].released_gain > highway[1].released_gain)
+                     f'{per_km[name]:.1f} launches a km; its own optimum '
+                     f'{pct(best.released_gain)} before the mass, '
+                     f'{pct(best.eta_released_mpg / best.eta0_mpg - 1)} net '
+                     f'({best.m_build_kg:.1f} kg, {life[name]:.2g} load cycles in a life)')
+    (c1, c_opt, _), (h1, h_opt, _) = per_cycle['udds'], per_cycle['hwfet']
+    ratio = c1.released_gain / h1.released_gain if h1.released_gain > 0 else math.inf
+    table1_holds = c1.released_gain > h1.released_gain
+    optima_hold = c_opt.released_gain > h_opt.released_gain
+    why = [f"Table 1's spring, the same on both, gains {ratio:.2f}x as much in the city: the "
+           f"UDDS charges it {per_km['udds']:.1f} times a km against the HWFET's "
+           f"{per_km['hwfet']:.1f}" + ('' if table1_holds else ', yet gains less')]
+    if optima_hold:
+        why.append("and each cycle's own optimum gains more in the city too")
+    else:
+        why.append("but the builder's optima gain more on the highway: the fatigue margin "
+                   "limits the spring's stress, and the city spring takes "
+                   f"{life['udds']:.2g} load cycles in a life against the highway's "
+                   f"{life['hwfet']:.2g}, so the highway spring runs higher on the S-N line "
+                   '(fewer than 10^6 cycles) and store more')
+    verdict = ('holds' if table1_holds and optima_hold else
+               'holds for Table 1 only' if table1_holds else 'does not hold')
     return Row("§5's urban claim: the gain on the city (UDDS) against the highway (HWFET)",
                'the RBLA matters most in urban driving (no figure)', '; '.join(parts),
-               f'Table 1 gains {ratio:.1f}x more in the city',
-               ('holds: ' if holds else 'does not hold: ')
-               + 'the highway cycle has few stops, so the spring charges and releases less '
-                 'often, and E (19) is spent mostly at speed')
+               f'{verdict}: Table 1 gains {ratio:.2f}x as much in the city',
+               '; '.join(why))
 
 
 def markdown(table: list[Row]) -> str:
