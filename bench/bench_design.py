@@ -11,6 +11,8 @@
 2. The default optimization (200 generations x 15 x 8, physical objective, builder's
    constraints), compiled against interpreted, and the optimization of revision REV (default:
    the last commit before the compiled kernel, e7aa6d2) run from a copy of that revision.
+3. The controller's cost per ModePolicy.decide, here and in revision REV (the kernel runs
+   interpreted in the node).
 """
 
 from __future__ import annotations
@@ -40,7 +42,22 @@ from rbla_ros.model.cycle import load_cycle
 
 T = TypeVar('T')
 BEFORE = 'e7aa6d2'
-OLD_RUN = """
+#: The controller's per-decision cost: ModePolicy.decide on the rig's thresholds, a stream of
+#: samples that brakes, holds and launches (run the same here and in revision REV).
+DECIDE = """
+import time
+from rbla_ros.control.policy import ModePolicy, PolicyConfig, PolicyInput
+policy = ModePolicy(PolicyConfig(spring_angle_max_rad=4.8, charge_lookahead_rad=0.25,
+                                 discharge_lookahead_rad=0.2, recovery_s=0.25))
+inputs = [PolicyInput(now_ns=i * 1_000_000, demand=(-2.0, 0.0, 2.0)[(i // 3000) % 3],
+                      spring_angle_rad=(i % 3000) * 0.0015, axle_speed_rad_s=12.0,
+                      sample_time_ns=i * 1_000_000) for i in range(60_000)]
+for x in inputs[:1000]: policy.decide(x)
+t = time.perf_counter()
+for x in inputs: policy.decide(x)
+print(f'ModePolicy.decide {1e6 * (time.perf_counter() - t) / len(inputs):.2f} us a decision')
+"""
+OLD_RUN = DECIDE + """
 import time
 from rbla_ros.evaluation.epa import evaluate, TABLE1
 from rbla_ros.evaluation.optimize import optimize, Problem
@@ -136,6 +153,9 @@ def main() -> int:
           f'{core / per_step:.4f}; target <= 1 ms: {"met" if core <= 1e-3 else "not met"}')
     print(f'  energies agree to 1e-9: E {r.e_j / 1e3:.3f} kJ, released '
           f'{r.spring_released_j / 1e3:.3f} kJ')
+    here = subprocess.run([sys.executable, '-c', DECIDE], cwd=ROOT, capture_output=True,
+                          text=True, check=True, env=os.environ | {'PYTHONPATH': str(ROOT)})
+    print(f'\nthe controller, per decision (the kernel interpreted): {here.stdout.strip()}')
     print(f'\noptimization, {generations} generations x 15 x 8, physical objective, builder '
           'constraints:')
     out = optimize(Problem(cycle), maxiter=generations)
@@ -155,7 +175,7 @@ def main() -> int:
                                                                     str(generations))],
                               cwd=tmp, env=os.environ | {'PYTHONPATH': tmp},
                               capture_output=True, text=True, check=True)
-        print(f'  revision {before} (before; its default objective, (29)):')
+        print(f'  revision {before} (before; its default objective, (29); and its controller):')
         for line in done.stdout.splitlines():
             print(f'    {line}')
     return 0
