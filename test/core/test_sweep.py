@@ -98,5 +98,11 @@ def test_bad_sweep_files_name_the_key(tmp_path: Path, text: str, key: str) -> No
     with pytest.raises(ConfigError) as err:
         load_sweep(spec)
     assert err.value.name == f'{spec}: {key}', str(err.value)
+
+
+def test_the_command_refuses_a_bad_sweep_file_with_exit_2(tmp_path: Path) -> None:
+    spec = tmp_path / 'bad.yaml'
+    spec.write_text(SWEEP.replace('[A228]', '[steel]'), encoding='utf-8')
     done = cli('sweep', str(spec), '--out', str(tmp_path / 'out'))
-    assert done.returncode == 2 and key in done.stderr, done.stderr
+    assert done.returncode == 2 and 'grid.material' in done.stderr, done.stderr
+    assert not (tmp_path / 'out').exists()  # refused before any work
