@@ -8,13 +8,14 @@ it) and its reception time (when the transport delivered it to this process).  T
   now had arrived while it was still fresh: the stamps stopped, so the plant or the bus is late.
 * ``OWN_OVERRUN``: a sample waited in this consumer's queue for longer than the timeout before
   it was taken: the data were there, the consumer was late.
-* ``HOST_STALL``: a stale stream that the hypervisor explains.  On a virtual machine the host
-  can deschedule a virtual CPU whatever the guest's priorities; the guest sees that time as
-  *steal*.  If the machine's steal counter rose over the silence by enough to bring the
-  silence within the timeout, neither the plant, the bus nor the consumer was late: the
-  machine was.  A stolen CPU accounts its steal only when it runs again, so an episode first
-  counted as a stale stream is counted again, as a host stall, if the counter has caught up by
-  the time the stream is back.
+* ``HOST_STALL``: a stale stream, or a queue wait, that the hypervisor explains.  On a virtual
+  machine the host can deschedule a virtual CPU whatever the guest's priorities; the guest
+  sees that time as *steal*.  If the machine's steal counter rose over the silence (or since
+  the consumer last ran, for a wait in its queue) by enough to bring it within the timeout,
+  neither the plant, the bus nor the consumer was late: the machine was.  A stolen CPU
+  accounts its steal only when it runs again, so an episode first counted as a stale stream
+  or an own overrun is counted again, as a host stall, if the counter has caught up by the
+  next evaluation after it.
 * ``FRESH``: neither.  A wake-up that took more than one queued sample without overrunning is a
   *drained backlog*; it is counted, and the newest sample is the one acted on.
 
@@ -68,6 +69,9 @@ class StalenessWatchdog:
         self.own_overruns = 0
         self.host_stalls = 0
         self._steal_at_newest_ns = 0
+        self._steal_at_last_ns: int | None = None  # the counter at the previous evaluation
+        self._overrun_wait_ns = 0  # the longest wait of the overrun being judged
+        self._steal_before_overrun_ns = 0
         self.backlogs = 0
         self.backlog_samples = 0
         self.worst_queue_wait_ns = 0
@@ -88,8 +92,10 @@ class StalenessWatchdog:
             steal_ns: the machine's steal counter now [ns] (0 where there is none).
 
         """
-        overrun = False
+        longest_wait = 0
         before_ns, steal_before_ns = self.newest_stamp_ns, self._steal_at_newest_ns
+        steal_last = steal_ns if self._steal_at_last_ns is None else self._steal_at_last_ns
+        self._steal_at_last_ns = steal_ns
         for sample in taken:
             if self.newest_stamp_ns is None or sample.stamp_ns > self.newest_stamp_ns:
                 self.newest_stamp_ns = sample.stamp_ns
@@ -97,9 +103,17 @@ class StalenessWatchdog:
             if sample.received_ns:
                 wait = wall_now_ns - sample.received_ns
                 self.worst_queue_wait_ns = max(self.worst_queue_wait_ns, wait)
-                overrun = overrun or wait > self.timeout_ns
-        if overrun:
-            verdict = Staleness.OWN_OVERRUN
+                longest_wait = max(longest_wait, wait)
+        if longest_wait > self.timeout_ns:
+            # The data were here and waited: the consumer was late, unless the host took its
+            # CPU for long enough since it last ran to explain the wait.
+            stolen = steal_ns - steal_last
+            if stolen > 0 and longest_wait - stolen <= self.timeout_ns:
+                verdict = Staleness.HOST_STALL
+            else:
+                verdict = Staleness.OWN_OVERRUN
+                self._overrun_wait_ns = longest_wait
+                self._steal_before_overrun_ns = steal_last
         elif (self.newest_stamp_ns is not None
               and now_ns - self.newest_stamp_ns > self.timeout_ns):
             silence = now_ns - self.newest_stamp_ns
@@ -118,6 +132,12 @@ class StalenessWatchdog:
             stolen = steal_ns - steal_before_ns
             if stolen > 0 and now_ns - before_ns - stolen <= self.timeout_ns:
                 self.stale_streams -= 1
+                self.host_stalls += 1
+        if self.verdict is Staleness.OWN_OVERRUN and verdict is not Staleness.OWN_OVERRUN:
+            # The same late accounting for a wait in the queue.
+            stolen = steal_ns - self._steal_before_overrun_ns
+            if stolen > 0 and self._overrun_wait_ns - stolen <= self.timeout_ns:
+                self.own_overruns -= 1
                 self.host_stalls += 1
         if verdict is not self.verdict:
             if verdict is Staleness.STALE_STREAM:

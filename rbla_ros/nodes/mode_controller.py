@@ -256,7 +256,8 @@ class ModeController(Node):
         now_ns = self.get_clock().now().nanoseconds
         verdict = self._staleness.evaluate(now_ns, time.time_ns(), taken,
                                            steal_ns=realtime.host_steal_ns())
-        self._overrun = verdict is Staleness.OWN_OVERRUN
+        # Late data mean idle whoever was late: the controller, or the host that took its CPU.
+        self._overrun = verdict in (Staleness.OWN_OVERRUN, Staleness.HOST_STALL)
         self._decide(now_ns)
 
     def _lockstep_sample(self, msg: JointState) -> None:

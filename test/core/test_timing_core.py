@@ -327,3 +327,40 @@ def test_a_stale_stream_is_recounted_when_the_steal_shows_up_late() -> None:
     assert (dog.stale_streams, dog.host_stalls) == (1, 0)
     assert dog.evaluate(125 * ms, 0, [Taken(125 * ms)], steal_ns=60 * ms) is Staleness.FRESH
     assert (dog.stale_streams, dog.host_stalls) == (0, 1)
+
+
+def test_a_queue_wait_the_host_explains_is_a_host_stall() -> None:
+    """15 ms timeout.  The consumer last ran at 100 ms; at 120 ms it takes a sample received at
+    101 ms: 19 ms in its queue.  With 10 ms of steal since it last ran, 9 ms are left, within
+    the timeout: the host took its CPU (a host stall, not its own overrun).  With no steal it
+    is its own overrun; a 45 ms wait with the same 10 ms of steal leaves 35 ms: its own.  If
+    the steal shows up only at the next evaluation (accounted when the stolen CPU runs
+    again), the overrun is recounted as a host stall then."""
+    from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+
+    ms = 1_000_000
+    dog = StalenessWatchdog(0.015)
+    assert dog.evaluate(100 * ms, 100 * ms, [Taken(100 * ms, 100 * ms)],
+                        steal_ns=50 * ms) is Staleness.FRESH
+    assert dog.evaluate(120 * ms, 120 * ms, [Taken(101 * ms, 101 * ms)],
+                        steal_ns=60 * ms) is Staleness.HOST_STALL
+    assert (dog.host_stalls, dog.own_overruns) == (1, 0)
+    assert dog.evaluate(125 * ms, 125 * ms, [Taken(125 * ms, 125 * ms)],
+                        steal_ns=60 * ms) is Staleness.FRESH
+    assert dog.evaluate(145 * ms, 145 * ms, [Taken(126 * ms, 126 * ms)],
+                        steal_ns=60 * ms) is Staleness.OWN_OVERRUN
+    assert dog.evaluate(150 * ms, 150 * ms, [Taken(150 * ms, 150 * ms)],
+                        steal_ns=60 * ms) is Staleness.FRESH
+    assert (dog.host_stalls, dog.own_overruns) == (1, 1)
+    assert dog.evaluate(200 * ms, 200 * ms, [Taken(155 * ms, 155 * ms)],
+                        steal_ns=70 * ms) is Staleness.OWN_OVERRUN
+    assert dog.evaluate(205 * ms, 205 * ms, [Taken(205 * ms, 205 * ms)],
+                        steal_ns=70 * ms) is Staleness.FRESH
+    assert (dog.host_stalls, dog.own_overruns) == (1, 2)
+    # Late accounting: the wait (19 ms) is judged with no steal yet, then 10 ms show up.
+    assert dog.evaluate(225 * ms, 225 * ms, [Taken(206 * ms, 206 * ms)],
+                        steal_ns=70 * ms) is Staleness.OWN_OVERRUN
+    assert (dog.host_stalls, dog.own_overruns) == (1, 3)
+    assert dog.evaluate(230 * ms, 230 * ms, [Taken(230 * ms, 230 * ms)],
+                        steal_ns=80 * ms) is Staleness.FRESH
+    assert (dog.host_stalls, dog.own_overruns) == (2, 2)
