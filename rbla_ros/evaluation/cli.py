@@ -206,7 +206,7 @@ def _optimize(args: argparse.Namespace) -> int:
         return optimize(problem, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
                         mapper=mapper, progress=progress)
 
-    if args.scheduler or args.workers:
+    if args.scheduler or args.workers is not None:
         from rbla_ros.evaluation import cluster
 
         with cluster.connect(args.scheduler, args.workers) as client:

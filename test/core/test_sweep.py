@@ -106,3 +106,22 @@ def test_the_command_refuses_a_bad_sweep_file_with_exit_2(tmp_path: Path) -> Non
     done = cli('sweep', str(spec), '--out', str(tmp_path / 'out'))
     assert done.returncode == 2 and 'grid.material' in done.stderr, done.stderr
     assert not (tmp_path / 'out').exists()  # refused before any work
+
+
+def test_an_evaluate_sweep_judges_table1_on_both_cycles(tmp_path: Path) -> None:
+    """Table 1 evaluated at 1150 kg on both cycles: its spring breaks the builder's fatigue
+    margin (n_f sigma = 1.25 x 1021 MPa = 1276 MPa, above the 1030 MPa endurance limit for a
+    life of more than 10^6 launches), so both rows are infeasible; the gain is the energy
+    delivered over E, larger in the city (test_design_v2 derives both from the trace)."""
+    spec = tmp_path / 'evaluate.yaml'
+    spec.write_text('mode: evaluate\ndesigns: [table1]\ngrid:\n  cycle: [udds, hwfet]\n',
+                    encoding='utf-8')
+    rows = [run_point(p) for p in load_sweep(spec).points]
+    assert [(r['cycle'], r['bounds'], r['feasible']) for r in rows] == [
+        ('udds', 'table1', False), ('hwfet', 'table1', False)]
+    assert rows[0]['gain_pct'] > rows[1]['gain_pct'] > 4.0
+    assert rows[0]['evaluations'] == 1
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('mode: evaluate\ngrid: {bounds: {a: {}}}\n', encoding='utf-8')
+    with pytest.raises(ConfigError, match='only an optimize sweep has bounds'):
+        load_sweep(bad)
