@@ -17,7 +17,8 @@ each sample against what the rest of the sample says, and names what it found:
   gear's spring rate times the axle rotation integrated from the axle speed,
   ``|dtheta_s - rate * int(omega dt)| > kinematic_tolerance_rad + kinematic_tolerance *
   |rate * int(omega dt)|`` (a frozen or sign-flipped axle speed, or spring angle, while the
-  spring moves).  Judged only on windows without a shift.
+  spring moves).  Judged only on windows without a shift, and without a gap in the samples of
+  more than ``stream_gap_s``: across a gap the axle's motion is not known.
 * ``derailleur no engage``: the engaged gear is not the commanded one ``engage_timeout_s``
   after the command *and* after ``engage_travel_rad`` of axle rotation (a shift needs the
   chain to run), whether or not it reports shifting.  After a gap in the samples of more
@@ -225,6 +226,12 @@ class Supervisor:
             return []
         rate = cfg.spring_rates[s.engaged]
         dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
+        if dt > cfg.stream_gap_s:
+            # Across a gap the axle's motion is unknown (a plant that skipped steps, a bus
+            # that was down): judge the next window from the first sample after it.
+            self._window = None
+            self._kinematic = []
+            return []
         if self._window is None:
             self._window = (prev.stamp_ns, prev.spring_angle_rad, 0.0)
         start, theta0, predicted = self._window

@@ -141,3 +141,17 @@ def test_a_detection_idles_the_policy_and_an_interlock_needs_recovery() -> None:
     assert decide(5, 'spring sensor: x') is Reason.DETECTED and policy.mode is Mode.IDLE
     assert decide(250) is Reason.RECOVERING
     assert decide(255) is Reason.BRAKE_DEMAND
+
+
+def test_a_gap_in_the_stream_is_not_a_kinematic_fault() -> None:
+    """The emulated rig stalled for 0.3 s and skipped the steps it could not catch up on: the
+    stamps jump by 300 ms while the spring moved as if 5 ms had passed.  Integrated across the
+    gap the axle speed would say 0.0625 x 4 pi x 0.3 = 0.236 rad, far past the 0.05 rad
+    tolerance; but across a gap (over stream_gap_s = 50 ms) the axle's motion is unknown, so
+    nothing is found.  A frozen axle speed without a gap is still caught (the test above)."""
+    sup = supervisor()
+    before = braking(40)
+    last = before[-1]
+    after = braking(60, t0=last.stamp_ns + 300 * MS,
+                    theta0=last.spring_angle_rad + RATES[0] * 4 * math.pi * 0.005)
+    assert all(d is None for d in run(sup, before + after))
