@@ -88,9 +88,13 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
     assert detected is not None and times
     # The trigger is the controller's ERROR arriving at the logger, after the detection.
     assert detected <= trigger <= detected + 1.0
-    # The window is [trigger - 1.5 s, trigger + 1.0 s] of log time, to within a 5 ms sample.
-    assert trigger - BEFORE_S <= min(times) <= trigger - BEFORE_S + 0.005
-    assert trigger + AFTER_S - 0.005 <= max(times) <= trigger + AFTER_S
+    # The window is [trigger - 1.5 s, trigger + 1.0 s] of log time, to within one sample: the
+    # first kept sample is the first after the cut, at most one arrival gap later (5 ms at
+    # 200 Hz, plus the delivery jitter of that gap: log time is when the logger received it).
+    gap = max(b - a for a, b in zip(times, times[1:], strict=False))
+    assert gap < 0.05, gap  # no hole in the window itself
+    assert trigger - BEFORE_S <= min(times) <= trigger - BEFORE_S + gap
+    assert trigger + AFTER_S - gap <= max(times) <= trigger + AFTER_S
     # 200 Hz joint_states: the 2.5 s window holds about 500 samples.
     assert len(times) == pytest.approx(200 * (BEFORE_S + AFTER_S), rel=0.05)
 
