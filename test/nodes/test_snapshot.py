@@ -75,11 +75,13 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
     from rosbags.highlevel import AnyReader
 
     snap = out / 'snapshot_000'
-    times, detected = [], None
+    times, stamps, detected = [], [], None
     with AnyReader([snap]) as reader:
         for conn, t, raw in reader.messages():
             if conn.topic == '/joint_states':
                 times.append(t * 1e-9)
+                stamp = reader.deserialize(raw, conn.msgtype).header.stamp
+                stamps.append(stamp.sec + stamp.nanosec * 1e-9)
             elif conn.topic == '/diagnostics' and detected is None:
                 for st in reader.deserialize(raw, conn.msgtype).status:
                     values = {kv.key: kv.value for kv in st.values}
@@ -92,9 +94,12 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
     # first kept sample is the first after the cut, at most one arrival gap later (5 ms at
     # 200 Hz, plus the delivery jitter of that gap: log time is when the logger received it).
     gap = max(b - a for a, b in zip(times, times[1:], strict=False))
-    assert gap < 0.05, gap  # no hole in the window itself
     assert trigger - BEFORE_S <= min(times) <= trigger - BEFORE_S + gap
     assert trigger + AFTER_S - gap <= max(times) <= trigger + AFTER_S
+    # Nothing in the window is lost: the plant's own stamps step 5 ms throughout (a late
+    # arrival moves a sample's log time, never its stamp).
+    steps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    assert max(steps) < 0.0075 and min(steps) > 0.0025, (min(steps), max(steps))
     # 200 Hz joint_states: the 2.5 s window holds about 500 samples.
     assert len(times) == pytest.approx(200 * (BEFORE_S + AFTER_S), rel=0.05)
 
