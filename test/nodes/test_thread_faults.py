@@ -15,6 +15,11 @@ import pytest
 from rbla_ros.apps.processes import node_command, NodeProcess
 
 RIG_YAML = str(ROOT / 'config' / 'rig.yaml')
+#: When the thread dies.  The test must see the node report before that, so this must outlast
+#: discovery: Fast DDS announces a new participant 5 times 0.1 s apart, then every 3 s, so an
+#: observer that misses the first announcements matches it up to 3 s later (seen once in CI
+#: with 1.0 s: only the ERROR arrived).
+FAIL_AFTER_S = 4.0
 
 
 @pytest.mark.parametrize(('executable', 'thread', 'params', 'overrides'), [
@@ -36,7 +41,7 @@ def test_a_dying_thread_reports_error_and_exits_non_zero(
         (s.level, s.message) for s in m.status if executable in s.name), 10)
     proc = NodeProcess(node_command(executable, params_file=params, overrides=overrides,
                                     scratch_dir=tmp_path), log_path=tmp_path / 'node.log',
-                       env={'RBLA_FAIL_THREAD': f'{thread}:1.0'})
+                       env={'RBLA_FAIL_THREAD': f'{thread}:{FAIL_AFTER_S}'})
     try:
         # The bridge alone on its bus is already in ERROR (nothing received): the test waits
         # for the ERROR that names the thread.
