@@ -95,16 +95,18 @@ def mapper(client: Any) -> Mapper:
 
     The objective is sent once, and each generation goes out in one chunk per worker.
     """
-    sent: dict[int, Any] = {}
+    # The objective last sent and its future.  It is held, and compared by identity: an id()
+    # alone can be reused by the next optimization's objective once this one is collected,
+    # which then ran on the previous problem (a sweep's seventh point did, in CI).
+    sent: list[Any] = [None, None]
 
     def mapped(func: Callable[[Any], float], points: Iterable[Any]) -> list[float]:
         xs = list(points)
-        if id(func) not in sent:
-            sent.clear()
-            sent[id(func)] = client.scatter(func, broadcast=True)
+        if sent[0] is not func:
+            sent[0], sent[1] = func, client.scatter(func, broadcast=True)
         n = max(1, min(worker_count(client), len(xs)))
         chunks = [xs[i::n] for i in range(n)]
-        parts = client.gather(client.map(_evaluate_chunk, [sent[id(func)]] * n, chunks,
+        parts = client.gather(client.map(_evaluate_chunk, [sent[1]] * n, chunks,
                                          pure=False))
         out: list[float] = [0.0] * len(xs)
         for i, part in enumerate(parts):

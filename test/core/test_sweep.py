@@ -59,6 +59,17 @@ def test_a_sweep_on_a_local_cluster_equals_the_run_in_this_process(tmp_path: Pat
         population = cli('sweep', str(spec), '--scheduler', cluster.scheduler_address,
                          '--parallel', 'population', '--out', str(tmp_path / 'population'))
         assert population.returncode == 0, population.stdout + population.stderr
+        # The generation map sends each objective once; a new objective must be sent again
+        # even where it takes the address of the last one, collected (CPython reuses it).
+        import functools
+
+        from rbla_ros.evaluation.cluster import mapper
+
+        with distributed.Client(cluster) as client:
+            mapped = mapper(client)
+            for floor in (1.0, 2.0, 3.0):
+                assert mapped(functools.partial(max, floor), [0.0, 2.5]) == [floor, max(
+                    floor, 2.5)]
     local = cli('sweep', str(spec), '--workers', '2', '--out', str(tmp_path / 'local'))
     assert local.returncode == 0, local.stdout + local.stderr
     assert 'local processes' in local.stdout
