@@ -362,8 +362,9 @@ def parser() -> argparse.ArgumentParser:
     opt.add_argument('--material', choices=sorted(MATERIALS), default='A228')
     _cycle_argument(opt)
     opt.add_argument('--measure', choices=('released', 'paper'), default='released',
-                     help='E_L in (30)-(31): the spring energy released, with the wire mass '
-                          "(default), or (29) as printed, with the paper's mass formula")
+                     help='E_L in (30)-(31): the spring energy delivered to the car (released, '
+                          'capped at the work done), with the wire mass (default); or (29) as '
+                          "printed, with the paper's mass formula")
     opt.add_argument('--constraints', choices=('builder', 'paper'),
                      help="§5's and the builder's (the default with released), or §5's only "
                           '(the default with paper)')
