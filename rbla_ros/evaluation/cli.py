@@ -185,7 +185,7 @@ def _limits(args: argparse.Namespace) -> BuildLimits | None:
 
 
 def _optimize(args: argparse.Namespace) -> int:
-    from rbla_ros.evaluation.optimize import optimize, PAPER_WARNING, Problem
+    from rbla_ros.evaluation.optimize import measured, optimize, PAPER_WARNING, Problem
 
     _, material, vehicle = _design_from(args)
     limits = _limits(args)
@@ -215,7 +215,8 @@ def _optimize(args: argparse.Namespace) -> int:
             out = run(cluster.mapper(client))
     else:
         out = run()
-    best = problem.eta_obj(out.design)
+    r = out.result
+    best = (r.eta_obj_mpg, r.eta_released_mpg)
     print(f'\n{"variable":12s} {"Table 1":>10s} {"optimum":>10s}  bounds')
     found = out.design.table_units()
     for v, (low, high) in zip(VARIABLES, problem.bounds, strict=True):
@@ -224,10 +225,10 @@ def _optimize(args: argparse.Namespace) -> int:
     for label, (paper, released) in (('Table 1', table1), ('optimum', best)):
         print(f'{label:8s}: eta_obj {paper:.3f} mpg by (29) as printed, {released:.3f} mpg '
               f'physical (energy delivered, wire mass); eta0 {vehicle.eta0_mpg:g} mpg')
-    r = evaluate(out.design, problem.cycle, vehicle, material)
-    net = (best[0] if args.measure == 'paper' else best[1]) / vehicle.eta0_mpg - 1.0
-    print(f'the optimum: {100 * (r.released_gain if args.measure == "released" else r.gain):+.2f}'
-          f'% before the mass penalty, {100 * net:+.2f}% net against no RBLA'
+    eta, gain, _ = measured(r, args.measure)
+    net = eta / vehicle.eta0_mpg - 1.0
+    print(f'the optimum: {100 * gain:+.2f}% before the mass penalty, {100 * net:+.2f}% net '
+          'against no RBLA'
           + ('' if net > 0 else ': under these constraints no RBLA pays for its mass here'))
     print('constraints at the optimum:')
     print('\n'.join(_constraint_lines(out.constraints,
@@ -262,8 +263,7 @@ def _report(args: argparse.Namespace) -> int:
         print(f'optimizing for the {name} (physical objective, builder constraints, '
               f'{args.maxiter} generations) ...', flush=True)
         out = optimize(Problem(cycle, vehicle), maxiter=args.maxiter, seed=1)
-        per_cycle[name] = (evaluate(TABLE1, cycle, vehicle), evaluate(out.design, cycle, vehicle),
-                           cycle.distance_m())
+        per_cycle[name] = (evaluate(TABLE1, cycle, vehicle), out.result, cycle.distance_m())
     table.append(urban_claim(per_cycle))
     for row in table:
         print(f'* {row.item}\n    paper: {row.paper}\n    here:  {row.ours}\n'

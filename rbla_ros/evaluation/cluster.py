@@ -71,18 +71,13 @@ def run_points(client: Any, points: list[Point],
     """Run each point as one task; rows in grid order.  ``progress(done, point, row)``."""
     from distributed import as_completed
 
-    by_key = {}
-    futures = []
-    for point in points:
-        future = client.submit(run_point, point, pure=False)
-        by_key[future.key] = point
-        futures.append(future)
+    point_of = {client.submit(run_point, point, pure=False): point for point in points}
     rows = []
-    for done, future in enumerate(as_completed(futures), start=1):  # type: ignore[no-untyped-call]
+    for done, future in enumerate(as_completed(point_of), start=1):  # type: ignore[no-untyped-call]
         row = future.result()
         rows.append(row)
         if progress is not None:
-            progress(done, by_key[future.key], row)
+            progress(done, point_of[future], row)
     return sorted(rows, key=lambda r: r['index'])
 
 

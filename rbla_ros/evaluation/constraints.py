@@ -140,6 +140,10 @@ class BuildLimits:
                 raise ConfigError(f'{where}.{key}', f'must be a number, got {value!r}')
         return cls(**{k: float(v) for k, v in values.items()})
 
+    def runs(self, cycle_distance_m: float) -> float:
+        """Runs of a cycle of this distance in the service life (annual miles x years)."""
+        return self.annual_miles * self.life_years * METRES_PER_MILE / cycle_distance_m
+
 
 #: Cycles at the endurance limit, and the S-N line's slope: log10 cycles per log10 stress.
 KNEE_CYCLES = 1e6
@@ -179,7 +183,7 @@ def life_damage(result: CycleResult, design: Design, material: Material, limits:
     Each launch is one load cycle, from the angle it starts at down to empty, at n_f times
     its stress; the runs of the cycle in a life are annual miles x years / its distance.
     """
-    runs = limits.annual_miles * limits.life_years * METRES_PER_MILE / cycle_distance_m
+    runs = limits.runs(cycle_distance_m)
     stresses = _launch_stresses(result, design, material, limits)
     return _damage(stresses, material.stress_limit_pa, runs), stresses.size * runs
 
@@ -239,7 +243,7 @@ def fatigue_constraint(design: Design, material: Material, limits: BuildLimits,
     (Damage itself jumps from 0 to well over 1 at the endurance limit, for a life of millions
     of cycles, so only a stress gives a margin that says how close the design is.)
     """
-    runs = limits.annual_miles * limits.life_years * METRES_PER_MILE / cycle_distance_m
+    runs = limits.runs(cycle_distance_m)
     stresses = _launch_stresses(result, design, material, limits)
     endurance = material.stress_limit_pa
     peak = float(stresses.max()) if stresses.size else 0.0

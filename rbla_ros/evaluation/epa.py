@@ -275,7 +275,6 @@ class CycleResult:
     x_c_dot: FloatArray
     spring: SpringSizing
     masses: dict[str, float]
-    releases: int  # launch episodes: the spring's load cycles on one run of the cycle
 
     @property
     def gain(self) -> float:
@@ -297,6 +296,11 @@ class CycleResult:
         return (self.eta0_mpg * (1.0 + self.released_gain)
                 - self.epsilon_mpg_per_kg * self.m_build_kg)
 
+    @property
+    def releases(self) -> int:
+        """Launch episodes: the spring's load cycles on one run of the cycle."""
+        return int(self.launch_angles().size)
+
     def launch_angles(self) -> FloatArray:
         """The spring angle at the start of each launch episode [rad]: its load cycles."""
         codes = self.mode_codes
@@ -312,13 +316,13 @@ class CycleResult:
 def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b: float,
                 gain_l: float, acc_b: float, acc_l: float, theta_smax: float, m: float,
                 k: float, zero_rb: bool, theta: Any, xc: Any,
-                modes: Any) -> tuple[float, float, float, float, float, int]:
+                modes: Any) -> tuple[float, float, float, float, float]:
     """Steps (20)-(29) over the trace ``t``, ``v``, with ``decide`` for the mode.
 
     ``decide`` is :func:`rbla_ros.control.policy.decide_step` (compiled or not), with its
     ``cfg`` and state ``st``; ``theta``, ``xc`` and ``modes`` are filled in, one entry per
     sample.  Written on plain numbers so that :mod:`rbla_ros.jit` can compile it.  Returns
-    (E, E_L, released, absorbed, delivered, launch episodes); delivered is the released
+    (E, E_L, released, absorbed, delivered); delivered is the released
     energy capped, step by step, at the kinetic energy the vehicle gains (a spring cannot do
     more work on the car than the trace takes; (27) can drop its angle further in one step).
     """
@@ -327,7 +331,6 @@ def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b
     e_l = 0.0
     released = 0.0
     absorbed = 0.0
-    releases = 0
     theta[0] = 0.0
     xc[0] = 0.0
     modes[0] = IDLE
@@ -335,6 +338,7 @@ def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b
         dt = t[i] - t[i - 1]
         a_r = (v[i] - v[i - 1]) / dt  # (20)
         dx = 0.5 * (v[i] + v[i - 1]) * dt  # (21)
+        ke = 0.5 * m * (v[i] * v[i] - v[i - 1] * v[i - 1])  # the step's change of 1/2 m v^2
         th0 = theta[i - 1]
         x0 = xc[i - 1]
         now = int(round(t[i - 1] * 1e9))
@@ -353,8 +357,6 @@ def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b
                 x = 0.0
             absorbed += 0.5 * k * (th * th - th0 * th0)
         elif mode == LAUNCH:
-            if modes[i - 1] != LAUNCH:
-                releases += 1
             th = th0 - gain_l * dx  # (25)
             if acc_l * th > a_r:  # (26): the spring alone launches harder
                 th = min(th0, a_r / acc_l)  # (27), read as (24) is
@@ -362,14 +364,14 @@ def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b
             x = (th0 - th) / (gain_l * dt)  # (28)
             step = 0.5 * k * (th0 * th0 - th * th)
             released += step
-            delivered += min(step, max(0.0, 0.5 * m * (v[i] * v[i] - v[i - 1] * v[i - 1])))
+            delivered += min(step, max(0.0, ke))
         if v[i] > v[i - 1]:
-            e += 0.5 * m * (v[i] * v[i] - v[i - 1] * v[i - 1])  # (19)
+            e += ke  # (19)
             e_l += 0.5 * m * (x * x - x0 * x0)  # (29)
         theta[i] = th
         xc[i] = x
         modes[i] = mode
-    return e, e_l, released, absorbed, delivered, releases
+    return e, e_l, released, absorbed, delivered
 
 
 def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
@@ -409,12 +411,10 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
         t, v = cycle.t_s, cycle.v_m_s
     else:  # interpreted: Python lists index faster than numpy arrays
         cfg, st, t, v = policy.kernel, policy.state, cycle.t_s.tolist(), cycle.v_m_s.tolist()
-    e, e_l, released, absorbed, delivered, releases = jit.compiled(cycle_steps)(
+    e, e_l, released, absorbed, delivered = (float(x) for x in jit.compiled(cycle_steps)(
         jit.compiled(decide_step), cfg, st, t, v, r, gain_b, gain_l, acc_b, acc_l,
-        design.theta_smax, m, k, rb_attributed == 'zero', theta, xc, modes)
+        design.theta_smax, m, k, rb_attributed == 'zero', theta, xc, modes))
     policy.state = [int(x) for x in st]
-    e, e_l, released, absorbed = float(e), float(e_l), float(released), float(absorbed)
-    delivered = float(delivered)
     eta = vehicle.eta0_mpg * (1.0 + e_l / e) if e > 0 else vehicle.eta0_mpg  # (30)
     masses = gear_masses(design, vehicle) | {'spring': spring.mass_paper_kg}
     m_d = sum(masses.values())
@@ -425,7 +425,7 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
                        m_d_kg=m_d, epsilon_mpg_per_kg=eps, eta_obj_mpg=eta - eps * m_d,
                        m_build_kg=m_d - spring.mass_paper_kg + spring.mass_wire_kg,
                        theta=theta, mode_codes=modes, x_c_dot=xc, spring=spring,
-                       masses=masses, releases=releases)
+                       masses=masses)
 
 
 def load_design(path: str) -> tuple[Design, Material, Vehicle]:

@@ -1,13 +1,13 @@
 """The design optimization: the eight variables of §5 under bounds and constraints.
 
-Pure core (numpy, scipy).  The objective is Eq. (31), eta_obj = -(eta0 (1 + E_L/E) - eps m_d),
-from :func:`~.epa.evaluate`, by default with E_L the spring energy actually released (the
-physical measure); ``measure='paper'`` takes (29) as printed, which the search exploits
-(:data:`PAPER_WARNING`).  The objective is piecewise in the design (the policy's mode changes
-step by step), so the search is global: scipy's differential evolution, by default with
-Table 1's design in its first population.  A broken constraint (§5's and, by default, the
-builder's: :mod:`.constraints`) is a penalty above every feasible value, graded by how far it
-is broken, so the search is led back into the feasible set.
+Pure core (numpy, scipy). The objective is Eq. (31), eta_obj = -(eta0 (1 + E_L/E) - eps m_d), from
+:func:`~.epa.evaluate`, by default with E_L the spring energy delivered to the car and m_d the
+wire's true mass (the physical measure, :func:`measured`); ``measure='paper'`` takes (29) as
+printed, which the search exploits (:data:`PAPER_WARNING`). The objective is piecewise in the
+design (the policy's mode changes step by step), so the search is global: scipy's differential
+evolution, by default with Table 1's design in its first population. A broken constraint (§5's and,
+by default, the builder's: :mod:`.constraints`) is a penalty above every feasible value, graded by
+how far it is broken, so the search is led back into the feasible set.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ MEASURES = ('released', 'paper')
 #: Objective value of an infeasible design, plus how far it is broken (feasible values are
 #: -eta_obj, a few tens of mpg at most).
 PENALTY = 1e3
-#: Mapping of the printed paper's (29) flaw, shown beside every result optimized on it.
+#: The printed paper's (29) flaw, shown beside every result optimized on it.
 PAPER_WARNING = ('(29) is not an energy: it credits the spring with speed it did not give '
                  '(it divides the angle change by R_s (R_A - R_BL), so ratios near 1 make a '
                  'tiny spring look strong); this optimum reproduces §5 as printed and does '
@@ -63,11 +63,11 @@ Mapper = Callable[[Callable[[Any], float], Iterable[Any]], Iterable[float]]
 class Problem:
     """The optimization for one vehicle, cycle and material.
 
-    ``measure`` is the E_L of (30)-(31): 'released' (the default), the spring energy actually
-    released; 'paper', Eq. (29) as printed.  ``limits`` adds the builder's constraints to §5's
-    (:mod:`.constraints`); None keeps §5's only.  ``fixed`` holds some variables at given
-    values (Table 1 names and units), so that the search runs over the others only: a reduced
-    problem.  ``bounds`` replaces Table 1's bounds of some variables (Table 1 units).
+    ``measure`` is the E_L of (30)-(31): 'released' (the default), the spring energy delivered to
+    the car; 'paper', Eq. (29) as printed (:func:`measured`). ``limits`` adds the builder's
+    constraints to §5's (:mod:`.constraints`); None keeps §5's only. ``fixed`` holds some variables
+    at given values (Table 1 names and units), so that the search runs over the others only: a
+    reduced problem. ``bounds`` replaces Table 1's bounds of some variables (Table 1 units).
     """
 
     cycle: DriveCycle
@@ -120,7 +120,7 @@ class Problem:
                          for n, (lo, hi) in zip(self.free, self.bounds, strict=True)])
 
     def eta_obj(self, design: Design) -> tuple[float, float]:
-        """(eta_obj by (29), eta_obj by the spring energy released) [mpg]."""
+        """(eta_obj by (29), the physical eta_obj) [mpg]."""
         r = evaluate(design, self.cycle, self.vehicle, self.material)
         return r.eta_obj_mpg, r.eta_released_mpg
 
@@ -146,7 +146,18 @@ class Problem:
             damage = life_damage(r, design, self.material, self.limits, self._distance_m)[0]
             if damage > 1.0:
                 return PENALTY + damage - 1.0 + 1e-6
-        return -(r.eta_released_mpg if self.measure == 'released' else r.eta_obj_mpg)
+        return -measured(r, self.measure)[0]
+
+
+def measured(result: CycleResult, measure: str) -> tuple[float, float, float]:
+    """(eta_obj [mpg], gain before the mass penalty [-], added mass [kg]) by ``measure``.
+
+    'released': the physical (31), the energy delivered and the wire's mass; 'paper': (29)
+    and the paper's mass formula.
+    """
+    if measure == 'released':
+        return result.eta_released_mpg, result.released_gain, result.m_build_kg
+    return result.eta_obj_mpg, result.gain, result.m_d_kg
 
 
 @dataclass
@@ -158,6 +169,7 @@ class Outcome:
     evaluations: int
     wall_s: float
     history: list[float]  # best objective per generation (or iteration)
+    result: CycleResult  # the optimum's evaluation
     constraints: list[Constraint] = field(default_factory=list)
     at_bounds: list[str] = field(default_factory=list)  # e.g. 'd_s at its low bound 3'
 
@@ -183,7 +195,7 @@ def finish(problem: Problem, x: np.ndarray, objective: float, evaluations: int, 
             if abs(float(value) - limit) <= AT_BOUND * (high - low):
                 at_bounds.append(f'{name} at its {side} bound {limit:g}')
     return Outcome(design, objective, evaluations, time.perf_counter() - start, history,
-                   problem.constraints(design, result), at_bounds)
+                   result, problem.constraints(design, result), at_bounds)
 
 
 def optimize(problem: Problem, *, maxiter: int = 200, popsize: int = 15, seed: int = 1,
@@ -191,11 +203,10 @@ def optimize(problem: Problem, *, maxiter: int = 200, popsize: int = 15, seed: i
              progress: Callable[[int, float, int], None] | None = None) -> Outcome:
     """Differential evolution over the problem's bounds.
 
-    With ``from_table1``, Table 1's design is in the first population; without, the
-    population is random.  ``mapper`` evaluates a generation (scipy's ``workers=``): the
-    builtin ``map`` in this process, or a Dask client's (:mod:`.sweep`); either gives the same
-    result.  ``progress(generation, best objective, evaluations)`` is called after each
-    generation.
+    With ``from_table1``, Table 1's design is in the first population; without, the population is
+    random. ``mapper`` evaluates a generation (scipy's ``workers=``): the builtin ``map`` in this
+    process, or a Dask client's (:func:`.cluster.mapper`); either gives the same result.
+    ``progress(generation, best objective, evaluations)`` is called after each generation.
     """
     history: list[float] = []
     start = time.perf_counter()

@@ -182,10 +182,9 @@ def urban_claim(per_cycle: dict[str, tuple[CycleResult, CycleResult, float]]) ->
     net one is the physical (31).  The reason is worked from the numbers: how often each
     cycle charges the spring, and the load cycles that set the builder's fatigue limit.
     """
-    from rbla_ros.evaluation.constraints import BuildLimits, METRES_PER_MILE
+    from rbla_ros.evaluation.constraints import BuildLimits
 
     limits = BuildLimits()
-    life_m = limits.annual_miles * limits.life_years * METRES_PER_MILE
 
     def pct(x: float) -> str:
         return f'{100 * x:+.2f}%'
@@ -193,7 +192,7 @@ def urban_claim(per_cycle: dict[str, tuple[CycleResult, CycleResult, float]]) ->
     parts, per_km, life = [], {}, {}
     for name, (t1, best, distance) in per_cycle.items():
         per_km[name] = t1.releases / (distance / 1e3)
-        life[name] = best.releases * life_m / distance
+        life[name] = best.releases * limits.runs(distance)
         parts.append(f'{name}: Table 1 {pct(t1.released_gain)} ((29): {pct(t1.gain)}), '
                      f'{per_km[name]:.1f} launches a km; its own optimum '
                      f'{pct(best.released_gain)} before the mass, '

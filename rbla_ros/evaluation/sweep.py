@@ -43,7 +43,7 @@ from rbla_ros.evaluation.epa import (
     TABLE1,
     Vehicle,
 )
-from rbla_ros.evaluation.optimize import Mapper, MEASURES, optimize, Problem
+from rbla_ros.evaluation.optimize import Mapper, measured, MEASURES, optimize, Problem
 from rbla_ros.model.cycle import cycle_label, load_cycle
 
 AXES = ('mass_kg', 'cycle', 'material', 'bounds')
@@ -209,17 +209,14 @@ def run_point(point: Point, mapper: Mapper = map) -> dict[str, Any]:
         out = optimize(problem, maxiter=point.optimizer['maxiter'],
                        popsize=point.optimizer['popsize'], seed=point.optimizer['seed'],
                        mapper=mapper)
-        design, evaluations = out.design, out.evaluations
-        constraints, feasible = out.constraints, out.feasible
+        design, evaluations, r, constraints = (out.design, out.evaluations, out.result,
+                                               out.constraints)
     else:
         design, evaluations = point.design, 1
-        r0 = evaluate(design, problem.cycle, vehicle, material)
-        constraints = problem.constraints(design, r0)
-        feasible = all(c.ok for c in constraints)
-    r = evaluate(design, problem.cycle, vehicle, material)
-    objective = r.eta_released_mpg if point.measure == 'released' else r.eta_obj_mpg
-    gain = r.released_gain if point.measure == 'released' else r.gain
-    added = r.m_build_kg if point.measure == 'released' else r.m_d_kg
+        r = evaluate(design, problem.cycle, vehicle, material)
+        constraints = problem.constraints(design, r)
+    feasible = all(c.ok for c in constraints)
+    objective, gain, added = measured(r, point.measure)
     row: dict[str, Any] = {
         'index': point.index, 'mass_kg': point.mass_kg, 'cycle': cycle_label(point.cycle),
         'material': point.material, 'bounds': point.bounds_name, 'measure': point.measure,
