@@ -194,9 +194,14 @@ class Supervisor:
             self._kinematic = []
             self._prev = None
             return found
+        # A gap in the stream (a bus that was down, a plant that skipped steps): the motion
+        # across it is unknown, and a command sent into it may only now have reached the rig.
+        gap = (self._last_ns is not None
+               and s.stamp_ns - self._last_ns > self.config.stream_gap_s * 1e9)
+        self._last_ns = s.stamp_ns
         found += self._torque_check(s)
-        found += self._kinematics(s)
-        found += self._derailleur(s)
+        found += self._kinematics(s, gap)
+        found += self._derailleur(s, gap)
         return found
 
     def _torque_check(self, s: Sample) -> list[tuple[str, str]]:
@@ -214,10 +219,10 @@ class Supervisor:
                                     f'N·m, the torque reads {tau:.3g} N·m')]
         return []
 
-    def _kinematics(self, s: Sample) -> list[tuple[str, str]]:
+    def _kinematics(self, s: Sample, gap: bool) -> list[tuple[str, str]]:
         cfg = self.config
         prev = self._prev
-        if (s.engaged is None or s.shifting or prev is None or prev.engaged != s.engaged
+        if (gap or s.engaged is None or s.shifting or prev is None or prev.engaged != s.engaged
                 or not math.isfinite(prev.axle_speed_rad_s)):
             self._window = None
             self._kinematic = []
@@ -226,12 +231,6 @@ class Supervisor:
             return []
         rate = cfg.spring_rates[s.engaged]
         dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
-        if dt > cfg.stream_gap_s:
-            # Across a gap the axle's motion is unknown (a plant that skipped steps, a bus
-            # that was down): judge the next window from the first sample after it.
-            self._window = None
-            self._kinematic = []
-            return []
         if self._window is None:
             self._window = (prev.stamp_ns, prev.spring_angle_rad, 0.0)
         start, theta0, predicted = self._window
@@ -249,7 +248,7 @@ class Supervisor:
                                             f'gear {s.engaged}')]
         return self._kinematic
 
-    def _derailleur(self, s: Sample) -> list[tuple[str, str]]:
+    def _derailleur(self, s: Sample, gap: bool) -> list[tuple[str, str]]:
         cfg = self.config
         engaged, commanded = s.engaged, self._commanded
         prev = self._prev
@@ -257,10 +256,9 @@ class Supervisor:
             dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
             self._travel += 0.5 * abs(prev.axle_speed_rad_s + s.axle_speed_rad_s) * dt
         found: list[tuple[str, str]] = []
-        if self._last_ns is not None and s.stamp_ns - self._last_ns > cfg.stream_gap_s * 1e9:
+        if gap:
             self._commanded_ns = s.stamp_ns
             self._travel = 0.0
-        self._last_ns = s.stamp_ns
         if engaged is None or commanded is None:
             self._engaged = engaged
             return found

@@ -107,8 +107,7 @@ class StalenessWatchdog:
         if longest_wait > self.timeout_ns:
             # The data were here and waited: the consumer was late, unless the host took its
             # CPU for long enough since it last ran to explain the wait.
-            stolen = steal_ns - steal_last
-            if stolen > 0 and longest_wait - stolen <= self.timeout_ns:
+            if self._explained(longest_wait, steal_ns - steal_last):
                 verdict = Staleness.HOST_STALL
             else:
                 verdict = Staleness.OWN_OVERRUN
@@ -116,9 +115,9 @@ class StalenessWatchdog:
                 self._steal_before_overrun_ns = steal_last
         elif (self.newest_stamp_ns is not None
               and now_ns - self.newest_stamp_ns > self.timeout_ns):
-            silence = now_ns - self.newest_stamp_ns
-            stolen = steal_ns - self._steal_at_newest_ns
-            verdict = (Staleness.HOST_STALL if stolen > 0 and silence - stolen <= self.timeout_ns
+            verdict = (Staleness.HOST_STALL
+                       if self._explained(now_ns - self.newest_stamp_ns,
+                                          steal_ns - self._steal_at_newest_ns)
                        else Staleness.STALE_STREAM)
         else:
             verdict = Staleness.FRESH
@@ -129,14 +128,12 @@ class StalenessWatchdog:
                 and before_ns is not None):
             # The stream is back.  A stolen virtual CPU accounts its steal only once it runs
             # again, so the counter may have caught up only now: judge the whole silence.
-            stolen = steal_ns - steal_before_ns
-            if stolen > 0 and now_ns - before_ns - stolen <= self.timeout_ns:
+            if self._explained(now_ns - before_ns, steal_ns - steal_before_ns):
                 self.stale_streams -= 1
                 self.host_stalls += 1
         if self.verdict is Staleness.OWN_OVERRUN and verdict is not Staleness.OWN_OVERRUN:
             # The same late accounting for a wait in the queue.
-            stolen = steal_ns - self._steal_before_overrun_ns
-            if stolen > 0 and self._overrun_wait_ns - stolen <= self.timeout_ns:
+            if self._explained(self._overrun_wait_ns, steal_ns - self._steal_before_overrun_ns):
                 self.own_overruns -= 1
                 self.host_stalls += 1
         if verdict is not self.verdict:
@@ -148,6 +145,14 @@ class StalenessWatchdog:
                 self.host_stalls += 1
         self.verdict = verdict
         return verdict
+
+    def _explained(self, late_ns: int, stolen_ns: int) -> bool:
+        """True if the host explains a silence or a wait of ``late_ns``.
+
+        That is, ``stolen_ns`` of steal brings it within the timeout: the host, not the
+        stream or the consumer, was late.
+        """
+        return stolen_ns > 0 and late_ns - stolen_ns <= self.timeout_ns
 
     def reset(self) -> None:
         """Forget the stream (a new run); the counts are kept."""
