@@ -19,7 +19,7 @@ import time
 from typing import Any
 
 import numpy as np
-from scipy.optimize import differential_evolution, minimize
+from scipy.optimize import differential_evolution
 
 from rbla_ros.errors import ConfigError
 from rbla_ros.evaluation.constraints import (
@@ -227,24 +227,4 @@ def optimize(problem: Problem, *, maxiter: int = 200, popsize: int = 15, seed: i
     result = differential_evolution(problem, problem.bounds, maxiter=maxiter, popsize=popsize,
                                     seed=seed, x0=x0, polish=False, tol=0.0, atol=0.0,
                                     callback=callback, updating='deferred', workers=counted)
-    return finish(problem, result.x, float(result.fun), count[0], start, history)
-
-
-def local_baseline(problem: Problem, *, maxiter: int = 2000) -> Outcome:
-    """A single-start local search on the same objective: the global search's baseline.
-
-    Nelder-Mead from Table 1's design, within the bounds.
-    """
-    history: list[float] = []
-    start = time.perf_counter()
-    count = [0]
-
-    def counted(x: np.ndarray) -> float:
-        count[0] += 1
-        return problem(x)
-
-    result = minimize(counted, problem.start(TABLE1), method='Nelder-Mead',
-                      bounds=problem.bounds,
-                      options={'maxiter': maxiter, 'xatol': 1e-6, 'fatol': 1e-9},
-                      callback=lambda xk: history.append(float(problem(xk))))
     return finish(problem, result.x, float(result.fun), count[0], start, history)
