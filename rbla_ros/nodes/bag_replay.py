@@ -45,6 +45,7 @@ from rbla_ros.nodes.common import (
     stamp_ns,
     STATE_QOS,
     step_demand,
+    stop_executor,
 )
 from rbla_ros.params import settings
 from rbla_ros.params.settings import ReplaySettings
@@ -390,7 +391,7 @@ def main(args: list[str] | None = None) -> int:
         # The spinning thread must be joined before the interpreter exits, or the C++ side
         # aborts.
         shutdown()
-        executor.shutdown(timeout_sec=2.0)
+        stop_executor(executor, timeout_sec=2.0)
         if spinner is not None:
             spinner.join(timeout=2.0)
         if node is not None:

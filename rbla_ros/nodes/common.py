@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 import importlib
 import os
+import signal
 import sys
 import threading
 import time
@@ -24,6 +25,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import uninstall_signal_handlers
 
 from rbla_ros import graph
 from rbla_ros.control import realtime
@@ -282,7 +284,26 @@ def spin(node: Node) -> None:
                     raise
                 Unconvertible.drop(node, err)
     finally:
-        executor.shutdown()
+        stop_executor(executor)
+
+
+def stop_executor(executor: Any, timeout_sec: float | None = None) -> None:
+    """Shut ``executor`` down once rclpy's signal thread can no longer touch it.
+
+    rclpy 7.1.6 wakes executors on SIGINT/SIGTERM from a thread of its own, which walks the list
+    of registered guard conditions without a lock.  The same signal interrupts the main thread
+    (KeyboardInterrupt), and ``executor.shutdown()`` there unregisters and destroys the
+    executor's guard condition and frees that list.  When the walk loses the race it reads the
+    freed list and the node dies of SIGSEGV in ``rcl_trigger_guard_condition`` on its way out
+    (about one stop in a thousand; ``bench/soak_signals.py`` shows it).  Uninstalling rclpy's
+    handlers joins that thread first.  From here on SIGINT and SIGTERM are ignored, as rclpy's
+    own handler would have them: the node is already stopping, and a repeated signal must not
+    cut short what it still has to write (a bag's summary).  SIGKILL still ends it.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    uninstall_signal_handlers()
+    executor.shutdown(timeout_sec=timeout_sec)
 
 
 @dataclass(frozen=True)
