@@ -131,6 +131,42 @@ def wait_until(deadline_ns: int, *, spin_margin_ns: int,
         now = now_ns()
     return now
 
+class BlockedCalls:
+    """Time a real-time loop lost inside calls into the middleware, and the stalls that explains.
+
+    rclpy keeps the GIL through ``Publisher.publish()``, so a publish that blocks inside Fast DDS
+    stops every Python thread of the process, the timing thread among them.  Fast DDS 2.14's
+    shared-memory transport does that: when it opens or regenerates a port whose listeners
+    have not answered, it sleeps a third of the port's 1 s health-check timeout while it holds
+    the participant's send lock (docs/timing.md has the trace).  Each call's duration goes to
+    :meth:`add`; :meth:`judge` then tells, at the next wake-up, whether its lateness is those
+    calls' doing.  An overrun they explain is a middleware stall, not the emulator's own.
+    """
+
+    def __init__(self, *, slack_ns: int) -> None:
+        self.slack_ns = slack_ns
+        self.stalls = 0
+        self.worst_ns = 0
+        self._since_ns = 0
+
+    def add(self, duration_ns: int) -> None:
+        """One call into the middleware took ``duration_ns``."""
+        self._since_ns += duration_ns
+        self.worst_ns = max(self.worst_ns, duration_ns)
+
+    def judge(self, late_ns: int, period_ns: int) -> bool:
+        """Whether a wake-up ``late_ns`` after its deadline is a stall the calls explain.
+
+        That is an overrun (at least a period late) that the calls since the last wake-up took
+        at least the lateness of, give or take ``slack_ns``.  It counts such stalls and starts
+        the next interval.
+        """
+        blocked, self._since_ns = self._since_ns, 0
+        stall = late_ns >= period_ns and late_ns <= blocked + self.slack_ns
+        self.stalls += stall
+        return stall
+
+
 class StampAnchor:
     """Keeps sample stamps on the wall clock while the steps follow monotonic deadlines.
 

@@ -8,7 +8,7 @@ import dataclasses
 import sys
 import threading
 import time
-from typing import TYPE_CHECKING
+from typing import Any, TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy._rclpy_pybind11 import RCLError
@@ -27,6 +27,7 @@ from rbla_ros.can.rig_port import RigCanPort
 from rbla_ros.control import realtime
 from rbla_ros.control.lockstep import StepSender
 from rbla_ros.control.timing import (
+    BlockedCalls,
     DeadlineSchedule,
     FollowClock,
     PeriodHistogram,
@@ -79,6 +80,9 @@ PR_SET_TIMERSLACK = 29
 WALL_THREAD = 'rbla_plant_rt'
 #: Largest |stamp - wall clock| before the stamps are re-anchored on the wall clock [ns].
 STAMP_SLACK_NS = 1_000_000
+#: A wall-loop overrun is a middleware stall if DDS publish calls since the last tick took at
+#: least its lateness less this [ns] (the tick's own work and the wake-up, well under a period).
+MIDDLEWARE_SLACK_NS = 1_000_000
 
 
 def joint_state(names: list[str]) -> JointState:
@@ -200,6 +204,8 @@ class PlantEmulator(ThreadGuard, Node):
         self._counts = {'overrun_ticks': 0, 'missed_deadlines': 0, 'skipped_steps': 0,
                         'gear_commands': 0, 'rejected_gear_commands': 0, 'published_states': 0}
         self._hist = PeriodHistogram()
+        #: Time lost inside DDS publish calls, and the wall loop's overruns that explains.
+        self._dds = BlockedCalls(slack_ns=MIDDLEWARE_SLACK_NS)
         self._schedule: DeadlineSchedule | None = None
         self._controller_seen = False
         self._last_engaged = -1
@@ -408,6 +414,7 @@ class PlantEmulator(ThreadGuard, Node):
         while self._running and self.context.ok():
             tick = schedule.due(wait_until(schedule.deadline_ns, spin_margin_ns=margin))
             check_injected(WALL_THREAD, started, self._fail_after_s)
+            self._dds.judge(tick.late_ns, tick_ns)
             if tick.skipped:
                 # The stamps follow the wall clock: the skipped steps are time that passed.
                 self._t0_ns = (self._t0_ns or 0) + tick.skipped * tick_ns
@@ -515,6 +522,12 @@ class PlantEmulator(ThreadGuard, Node):
 
     # -- outputs --------------------------------------------------------------------------
 
+    def _send(self, pub: Any, msg: Any) -> None:
+        """Publish ``msg``, timing the call: a DDS block inside it stops this whole process."""
+        start = time.monotonic_ns()
+        pub.publish(msg)
+        self._dds.add(time.monotonic_ns() - start)
+
     def _stamp_now(self) -> int:
         return (self._t0_ns or 0) + self._steps * self._dt_ns
 
@@ -549,7 +562,7 @@ class PlantEmulator(ThreadGuard, Node):
         if self._truth_pub is None:
             return
         self._fill(self._truth, stamp, self._plant.axle_speed_rad_s, self._plant.spring_angle_rad)
-        self._truth_pub.publish(self._truth)
+        self._send(self._truth_pub, self._truth)
 
     def _publish_faults(self) -> None:
         if self._faults_pub is None or self._faults is None:
@@ -565,27 +578,27 @@ class PlantEmulator(ThreadGuard, Node):
                     'kind': f.kind, 'class': f.fault_class, 'target': f.target,
                     'start_s': f'{f.start_s:g}', 'end_s': f'{f.end_s:g}',
                     'affected': state.affected, **{k: f'{v:g}' for k, v in f.params.items()}}))
-        self._faults_pub.publish(msg)
+        self._send(self._faults_pub, msg)
 
     def _publish_state(self) -> None:
         stamp = self._stamp_now()
         self._fill(self._js, stamp, *self._measured())
-        self._js_pub.publish(self._js)
+        self._send(self._js_pub, self._js)
         self._publish_truth(stamp)
         self._counts['published_states'] += 1
         plant = self._plant
         accounts = plant.energy_accounts() if self._energy_pub is not None else None
         if accounts is not None and self._energy_pub is not None:
             self._energy.data = array.array('d', accounts)
-            self._energy_pub.publish(self._energy)
+            self._send(self._energy_pub, self._energy)
 
     def _publish_demand(self) -> None:
         self._demand_msg.data = float(self._plant.demand)
-        self._demand_pub.publish(self._demand_msg)
+        self._send(self._demand_pub, self._demand_msg)
 
     def _publish_engaged(self) -> None:
         self._last_engaged = self._plant.engaged_gear
-        self._engaged_pub.publish(UInt8(data=self._last_engaged))
+        self._send(self._engaged_pub, UInt8(data=self._last_engaged))
 
     def period_errors_us(self) -> tuple[float, float, float, int]:
         """p50, p99 and max of |tick interval - tick period| of the wall loop [us], and count."""
@@ -619,6 +632,9 @@ class PlantEmulator(ThreadGuard, Node):
             message = 'no controller: running on the last gear'
         else:
             message = 'running' if not trouble else 'running with faults (see values)'
+        if self._dds.stalls:
+            message += (f'; DDS stalled the process {self._dds.stalls} time(s), a publish '
+                        f'blocked {self._dds.worst_ns / 1e6:.0f} ms (middleware_stalls)')
         p50, p99, worst, samples = self.period_errors_us()
         values: dict[str, object] = {
             'model_time_s': f'{plant.time_s:.3f}', 'steps': self._steps,
@@ -632,6 +648,8 @@ class PlantEmulator(ThreadGuard, Node):
             'limit_events': plant.limit_events,
             'tick_period_ms': f'{self._dt_s * self._steps_per_tick * 1e3:g}',
             'host_steal_ms': self._host_steal_ms(),
+            'middleware_stalls': self._dds.stalls,
+            'middleware_blocked_max_ms': f'{self._dds.worst_ns / 1e6:.1f}',
             'stamp_reanchors': self._anchor.reanchors,
             'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
@@ -647,7 +665,7 @@ class PlantEmulator(ThreadGuard, Node):
         if self._faults is not None:
             values['faults_active'] = ', '.join(
                 self._faults.schedule.active_labels(self.model_time_s)) or 'none'
-        self._diag_pub.publish(status(self, level, message, values))
+        self._send(self._diag_pub, status(self, level, message, values))
 
     def destroy_node(self) -> None:
         """Stop the timing thread before the node goes, and log the run's timing figures."""
@@ -661,6 +679,8 @@ class PlantEmulator(ThreadGuard, Node):
             'skipped_steps': self._counts['skipped_steps'],
             'period_error_p99_us': f'{p99:.1f}', 'period_error_max_us': f'{worst:.1f}',
             'host_steal_ms': self._host_steal_ms(),
+            'middleware_stalls': self._dds.stalls,
+            'middleware_blocked_max_ms': f'{self._dds.worst_ns / 1e6:.1f}',
             'scheduling': (self._thread_grant or self._grant).describe(),
             'gc_pauses': realtime.GC.describe(),
             'failure': str(self._failure) if self._failure else 'none'})

@@ -15,7 +15,7 @@ from rbla_ros.can.codec import CanCodec, RigState, split_turns, StateAssembler
 from rbla_ros.can.link import CanLink
 from rbla_ros.control.policy import Mode, ModePolicy, PolicyConfig, PolicyInput, Reason
 from rbla_ros.control.realtime import request
-from rbla_ros.control.timing import DeadlineSchedule, PeriodHistogram, wait_until
+from rbla_ros.control.timing import BlockedCalls, DeadlineSchedule, PeriodHistogram, wait_until
 from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
 
 MS = 1_000_000
@@ -39,6 +39,28 @@ def test_schedule_late_wake_up_catches_up_then_skips() -> None:
     assert (tick.run, tick.missed, tick.skipped) == (4, 7, 4)
     assert s.deadline_ns == 45 * MS
     assert (s.overrun_ticks, s.missed_deadlines, s.skipped_ticks) == (1, 7, 4)
+
+
+def test_an_overrun_a_blocked_publish_explains_is_a_middleware_stall() -> None:
+    """The 5 ms tick of the rig: its publishes took 50 us, then one blocked 330 ms.
+
+    The wake-up after the block is 325 ms late (330 ms less the 5 ms the tick had left), which
+    the 330.05 ms in calls explains; the same lateness with only the usual 50 us in calls is the
+    loop's own; a 0.4 ms late wake-up is no overrun at all, and each judgement starts afresh.
+    """
+    period, ms = 5_000_000, 1_000_000
+    calls = BlockedCalls(slack_ns=1 * ms)
+    calls.add(50_000)
+    assert not calls.judge(400_000, period)          # on time, give or take
+    calls.add(50_000)
+    calls.add(330 * ms)
+    assert calls.judge(325 * ms, period)             # the block explains the overrun
+    assert not calls.judge(325 * ms, period)         # nothing blocked since: the loop's own
+    calls.add(50_000)
+    assert not calls.judge(12 * ms, period)          # 12 ms late, 0.05 ms in calls
+    calls.add(11_500_000)
+    assert calls.judge(12 * ms, period)              # within the 1 ms slack
+    assert calls.stalls == 2 and calls.worst_ns == 330 * ms
 
 
 def test_histogram_quantiles() -> None:

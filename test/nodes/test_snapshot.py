@@ -9,6 +9,7 @@ controller's ~/clear_faults, are called by a plain std_srvs client.
 from __future__ import annotations
 
 from pathlib import Path
+import re
 
 from conftest import RIG_YAML, spin_until
 import pytest
@@ -96,12 +97,22 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
     gap = max(b - a for a, b in zip(times, times[1:], strict=False))
     assert trigger - BEFORE_S <= min(times) <= trigger - BEFORE_S + gap
     assert trigger + AFTER_S - gap <= max(times) <= trigger + AFTER_S
-    # Nothing in the window is lost: the plant's own stamps step 5 ms throughout (a late
-    # arrival moves a sample's log time, never its stamp).
-    steps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
-    assert max(steps) < 0.0075 and min(steps) > 0.0025, (min(steps), max(steps))
-    # 200 Hz joint_states: the 2.5 s window holds about 500 samples.
-    assert len(times) == pytest.approx(200 * (BEFORE_S + AFTER_S), rel=0.05)
+    # Nothing in the window is lost.  The plant's stamps step 5 ms (a late arrival moves a
+    # sample's log time, never its stamp), on its 5 ms grid, except where the plant itself
+    # skipped steps: a stall of its own timing thread (a DDS publish that blocked it, or the
+    # host), which it counts in its summary.  So the samples missing from the window are at
+    # most the skipped steps, 5 model steps (1 kHz) to a sample (200 Hz); with no skip, none.
+    period = 0.005
+    missing = 0
+    for a, b in zip(stamps, stamps[1:], strict=False):
+        samples = round((b - a) / period)
+        assert samples >= 1 and abs(b - a - samples * period) < period / 2, (a, b)
+        missing += samples - 1
+    summary = re.search(r'skipped_steps=(\d+)', plant.log())
+    assert summary is not None, plant.log()
+    assert 5 * missing <= int(summary.group(1)), (missing, plant.log())
+    # 200 Hz joint_states: the 2.5 s window holds about 500 samples, less those skipped.
+    assert len(times) == pytest.approx(200 * (BEFORE_S + AFTER_S) - missing, rel=0.05)
 
     from mcap_ros2.reader import read_ros2_messages
 
