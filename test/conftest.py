@@ -24,6 +24,14 @@ os.environ['PYTHONPATH'] = os.pathsep.join(
 sys.path.insert(0, str(ROOT))
 
 
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Start without the Fast DDS shared-memory files that earlier, killed processes left."""
+    from rbla_ros.apps.processes import clean_shared_memory
+
+    clean_shared_memory()
+
+
 #: Under ``CI=true`` a bus-level CAN test that cannot run fails the run instead of skipping,
 #: unless this variable names its kind (comma-separated: ``netns``, ``vcan0``).  A green CI run
 #: then never hides CAN tests that did not run.

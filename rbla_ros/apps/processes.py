@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -57,11 +58,33 @@ def new_bag_path(folder: Path, stem: str) -> Path:
     return path
 
 
+def clean_shared_memory() -> str | None:
+    """Remove the shared-memory files that Fast DDS participants of dead processes left behind.
+
+    A participant removes its /dev/shm segment and ports when it is destroyed.  A process that
+    dies without that (SIGKILL, a crash) leaves them, each with an exclusive-lock file no live
+    process holds, and later participants then stumble on them: with a day's 900 such files
+    here, 6 of 10 runs of the HIL-over-CAN test saw a stale stream, and 1 of 7 after a clean.  This
+    runs Fast DDS's own ``fastdds shm clean``, which removes only the files whose lock is free,
+    so it is safe while other nodes run.  Returns its report, or None if the tool is not
+    installed (it ships with the pip wheels in ``<venv>/bin``; a ROS install has it on PATH).
+    """
+    tool = Path(sys.prefix) / 'bin' / 'fastdds'
+    found = str(tool) if tool.exists() else shutil.which('fastdds')
+    if found is None:
+        return None
+    done = subprocess.run([found, 'shm', 'clean'], capture_output=True, text=True, timeout=30,
+                          check=False)
+    return done.stdout.strip()
+
+
 class NodeProcess:
     """A node in its own process; stdout and stderr go to ``log_path``.
 
     ``close()`` sends SIGINT, waits, and escalates to SIGKILL after ``timeout_s``; it is
-    idempotent.  The exit code is in ``returncode``.
+    idempotent.  The exit code is in ``returncode``.  A process that a signal ended (SIGKILL, a
+    crash) leaves Fast DDS shared-memory files behind, which ``close()`` then removes
+    (:func:`clean_shared_memory`).
     """
 
     def __init__(self, argv: list[str], *, log_path: Path, env: dict[str, str] | None = None,
@@ -98,6 +121,8 @@ class NodeProcess:
                 self.process.kill()
                 self.returncode = self.process.wait()
             self._log.close()
+            if self.returncode < 0:
+                clean_shared_memory()
         return self.returncode
 
     def cpu_seconds(self) -> float:

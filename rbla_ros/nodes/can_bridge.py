@@ -32,6 +32,7 @@ from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState, STATE_FRAMES
 from rbla_ros.can.link import CanLink, DROP_KINDS
 from rbla_ros.control import realtime
+from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.nodes.common import (
     check_injected,
     declare_all,
@@ -92,6 +93,8 @@ class CanBridge(ThreadGuard, Node):
         self._reported: dict[str, int] = {}
         self._last_sample_ns = 0  # monotonic time of the last sample bridged, either way
         self._max_gap_ns = 0
+        #: Time the receive thread lost inside DDS publish calls (see BlockedCalls).
+        self._dds = BlockedCalls(slack_ns=1_000_000)
         self._bus: can.BusABC | None = None
         self._bus_lock = threading.Lock()
         self._raw_log: can.Listener | None = None
@@ -268,12 +271,18 @@ class CanBridge(ThreadGuard, Node):
             engaged = int(values['EngagedGear'])
             if engaged != self._engaged:
                 self._engaged = engaged
-                self._engaged_pub.publish(UInt8(data=engaged))
+                self._publish(self._engaged_pub, UInt8(data=engaged))
         elif name == 'GearCommand':
             gear = int(values['GearIndex'])
             if gear != self._gear:
                 self._gear = gear
-                self._gear_pub.publish(UInt8(data=gear))
+                self._publish(self._gear_pub, UInt8(data=gear))
+
+    def _publish(self, pub: Any, msg: Any) -> None:
+        """Publish ``msg``, timing the call: a DDS block inside it stops this whole process."""
+        start = time.monotonic_ns()
+        pub.publish(msg)
+        self._dds.add(time.monotonic_ns() - start)
 
     def _sample_bridged(self) -> None:
         now = time.monotonic_ns()
@@ -291,12 +300,12 @@ class CanBridge(ThreadGuard, Node):
         js.position = [s.axle_angle, s.spring_angle, s.axle_angle, engaged]
         js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed, float(self._shifting)]
         js.effort = [s.axle_torque, s.spring_torque, s.handle_torque, 0.0]
-        self._js_pub.publish(js)
+        self._publish(self._js_pub, js)
         self._counts['published'] += 1
         self._sample_bridged()
         if s.demand != self._last_demand:
             self._last_demand = s.demand
-            self._demand_pub.publish(Float64(data=s.demand))
+            self._publish(self._demand_pub, Float64(data=s.demand))
 
     # -- topics -> frames ---------------------------------------------------------------------
 
@@ -399,6 +408,7 @@ class CanBridge(ThreadGuard, Node):
         values['peer_heartbeat'] = link.peer_description()
         values['peer_heartbeat_age_s'] = 'never' if peer_age is None else f'{peer_age:.3f}'
         values['max_sample_gap_ms'] = f'{self._max_gap_ns * 1e-6:.2f}'
+        values['middleware_blocked_max_ms'] = f'{self._dds.worst_ns * 1e-6:.1f}'
         values['scheduling'] = self._grant.describe()
         values['gc_pauses'] = realtime.GC.describe()
         if self._side == 'controller':
@@ -411,6 +421,7 @@ class CanBridge(ThreadGuard, Node):
         log_summary(self, {'dropped': self._link.dropped,
                            'rx_timeouts': self._link.counts['rx_timeouts'],
                            'max_sample_gap_ms': f'{self._max_gap_ns * 1e-6:.2f}',
+                           'middleware_blocked_max_ms': f'{self._dds.worst_ns * 1e-6:.1f}',
                            'scheduling': self._grant.describe(),
                            'failure': str(self._failure) if self._failure else 'none'})
         self._running = False
