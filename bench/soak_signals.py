@@ -32,7 +32,7 @@ for _ in range(stops):
     rclpy.init()
     executor = SingleThreadedExecutor()
     try:
-        os.kill(os.getpid(), signal.SIGINT)  # rclpy's handler chains to KeyboardInterrupt
+        signal.raise_signal(signal.SIGINT)  # to this thread; rclpy chains to KeyboardInterrupt
         time.monotonic()
     except KeyboardInterrupt:
         pass
@@ -62,16 +62,19 @@ def main() -> int:
     for i in range(processes):
         for way in died:
             start = time.monotonic()
-            rc = subprocess.run([sys.executable, '-c', CHILD, way.split('(')[0], str(stops)],
-                                env=env, cwd=ROOT, timeout=600, capture_output=True).returncode
+            done = subprocess.run([sys.executable, '-c', CHILD, way.split('(')[0], str(stops)],
+                                  env=env, cwd=ROOT, timeout=600, capture_output=True, text=True)
+            rc = done.returncode
             seconds[way] += time.monotonic() - start
             if rc != 0:
                 name = signal.Signals(-rc).name if rc < 0 else f'exit {rc}'
                 died[way] += 1
                 print(f'  process {i + 1}, {way}: died ({name})', flush=True)
+                if way == 'stop_executor':
+                    print('    ' + '\n    '.join(done.stderr.strip().splitlines()[-6:]))
     for way, count in died.items():
         print(f'{way:>20}: {count} of {processes} processes died '
-              f'({processes * stops} stops, {seconds[way]:.1f} s)')
+              f'(each asked for {stops} stops; {seconds[way]:.1f} s)')
     return 1 if died['stop_executor'] else 0
 
 

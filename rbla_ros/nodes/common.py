@@ -296,14 +296,20 @@ def stop_executor(executor: Any, timeout_sec: float | None = None) -> None:
     executor's guard condition and frees that list.  When the walk loses the race it reads the
     freed list and the node dies of SIGSEGV in ``rcl_trigger_guard_condition`` on its way out
     (about one stop in a thousand; ``bench/soak_signals.py`` shows it).  Uninstalling rclpy's
-    handlers joins that thread first.  From here on SIGINT and SIGTERM are ignored, as rclpy's
-    own handler would have them: the node is already stopping, and a repeated signal must not
-    cut short what it still has to write (a bag's summary).  SIGKILL still ends it.
+    handlers joins that thread first (and gives Python's back, which a handler set over rclpy's
+    would stop: rclpy then leaves itself marked installed).  From then on SIGINT and SIGTERM are
+    ignored, as rclpy's own handler would have them: the node is already stopping, and a
+    repeated signal must not cut short what it still has to write (a bag's summary).  SIGKILL
+    still ends it.
     """
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
-    uninstall_signal_handlers()
-    executor.shutdown(timeout_sec=timeout_sec)
+    try:
+        uninstall_signal_handlers()
+    finally:
+        try:  # a KeyboardInterrupt still on its way must not skip the shutdown
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        finally:
+            executor.shutdown(timeout_sec=timeout_sec)
 
 
 @dataclass(frozen=True)
