@@ -12,10 +12,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 import time
+from typing import TypeVar
 
 import numpy as np
 
 from rbla_ros.errors import ConfigError
+
+T = TypeVar('T')
 
 
 class PeriodHistogram:
@@ -153,6 +156,12 @@ class BlockedCalls:
         """One call into the middleware took ``duration_ns``."""
         self._since_ns += duration_ns
         self.worst_ns = max(self.worst_ns, duration_ns)
+
+    def call(self, fn: Callable[[T], object], arg: T) -> None:
+        """``fn(arg)`` (a publisher's ``publish`` and its message), timed."""
+        start = time.monotonic_ns()
+        fn(arg)
+        self.add(time.monotonic_ns() - start)
 
     def judge(self, late_ns: int, period_ns: int) -> bool:
         """Whether a wake-up ``late_ns`` after its deadline is a stall the calls explain.

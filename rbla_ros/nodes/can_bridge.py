@@ -271,18 +271,12 @@ class CanBridge(ThreadGuard, Node):
             engaged = int(values['EngagedGear'])
             if engaged != self._engaged:
                 self._engaged = engaged
-                self._publish(self._engaged_pub, UInt8(data=engaged))
+                self._dds.call(self._engaged_pub.publish, UInt8(data=engaged))
         elif name == 'GearCommand':
             gear = int(values['GearIndex'])
             if gear != self._gear:
                 self._gear = gear
-                self._publish(self._gear_pub, UInt8(data=gear))
-
-    def _publish(self, pub: Any, msg: Any) -> None:
-        """Publish ``msg``, timing the call: a DDS block inside it stops this whole process."""
-        start = time.monotonic_ns()
-        pub.publish(msg)
-        self._dds.add(time.monotonic_ns() - start)
+                self._dds.call(self._gear_pub.publish, UInt8(data=gear))
 
     def _sample_bridged(self) -> None:
         now = time.monotonic_ns()
@@ -300,12 +294,12 @@ class CanBridge(ThreadGuard, Node):
         js.position = [s.axle_angle, s.spring_angle, s.axle_angle, engaged]
         js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed, float(self._shifting)]
         js.effort = [s.axle_torque, s.spring_torque, s.handle_torque, 0.0]
-        self._publish(self._js_pub, js)
+        self._dds.call(self._js_pub.publish, js)
         self._counts['published'] += 1
         self._sample_bridged()
         if s.demand != self._last_demand:
             self._last_demand = s.demand
-            self._publish(self._demand_pub, Float64(data=s.demand))
+            self._dds.call(self._demand_pub.publish, Float64(data=s.demand))
 
     # -- topics -> frames ---------------------------------------------------------------------
 

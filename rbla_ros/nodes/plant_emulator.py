@@ -8,7 +8,7 @@ import dataclasses
 import sys
 import threading
 import time
-from typing import Any, TYPE_CHECKING
+from typing import TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy._rclpy_pybind11 import RCLError
@@ -522,12 +522,6 @@ class PlantEmulator(ThreadGuard, Node):
 
     # -- outputs --------------------------------------------------------------------------
 
-    def _send(self, pub: Any, msg: Any) -> None:
-        """Publish ``msg``, timing the call: a DDS block inside it stops this whole process."""
-        start = time.monotonic_ns()
-        pub.publish(msg)
-        self._dds.add(time.monotonic_ns() - start)
-
     def _stamp_now(self) -> int:
         return (self._t0_ns or 0) + self._steps * self._dt_ns
 
@@ -562,7 +556,7 @@ class PlantEmulator(ThreadGuard, Node):
         if self._truth_pub is None:
             return
         self._fill(self._truth, stamp, self._plant.axle_speed_rad_s, self._plant.spring_angle_rad)
-        self._send(self._truth_pub, self._truth)
+        self._dds.call(self._truth_pub.publish, self._truth)
 
     def _publish_faults(self) -> None:
         if self._faults_pub is None or self._faults is None:
@@ -578,27 +572,27 @@ class PlantEmulator(ThreadGuard, Node):
                     'kind': f.kind, 'class': f.fault_class, 'target': f.target,
                     'start_s': f'{f.start_s:g}', 'end_s': f'{f.end_s:g}',
                     'affected': state.affected, **{k: f'{v:g}' for k, v in f.params.items()}}))
-        self._send(self._faults_pub, msg)
+        self._dds.call(self._faults_pub.publish, msg)
 
     def _publish_state(self) -> None:
         stamp = self._stamp_now()
         self._fill(self._js, stamp, *self._measured())
-        self._send(self._js_pub, self._js)
+        self._dds.call(self._js_pub.publish, self._js)
         self._publish_truth(stamp)
         self._counts['published_states'] += 1
         plant = self._plant
         accounts = plant.energy_accounts() if self._energy_pub is not None else None
         if accounts is not None and self._energy_pub is not None:
             self._energy.data = array.array('d', accounts)
-            self._send(self._energy_pub, self._energy)
+            self._dds.call(self._energy_pub.publish, self._energy)
 
     def _publish_demand(self) -> None:
         self._demand_msg.data = float(self._plant.demand)
-        self._send(self._demand_pub, self._demand_msg)
+        self._dds.call(self._demand_pub.publish, self._demand_msg)
 
     def _publish_engaged(self) -> None:
         self._last_engaged = self._plant.engaged_gear
-        self._send(self._engaged_pub, UInt8(data=self._last_engaged))
+        self._dds.call(self._engaged_pub.publish, UInt8(data=self._last_engaged))
 
     def period_errors_us(self) -> tuple[float, float, float, int]:
         """p50, p99 and max of |tick interval - tick period| of the wall loop [us], and count."""
@@ -665,7 +659,7 @@ class PlantEmulator(ThreadGuard, Node):
         if self._faults is not None:
             values['faults_active'] = ', '.join(
                 self._faults.schedule.active_labels(self.model_time_s)) or 'none'
-        self._send(self._diag_pub, status(self, level, message, values))
+        self._dds.call(self._diag_pub.publish, status(self, level, message, values))
 
     def destroy_node(self) -> None:
         """Stop the timing thread before the node goes, and log the run's timing figures."""
