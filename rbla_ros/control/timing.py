@@ -134,6 +134,12 @@ def wait_until(deadline_ns: int, *, spin_margin_ns: int,
         now = now_ns()
     return now
 
+
+#: An overrun is a middleware stall if the calls since the last wake-up took at least its
+#: lateness less this [ns] (the tick's own work and the wake-up, well under a period).
+MIDDLEWARE_SLACK_NS = 1_000_000
+
+
 class BlockedCalls:
     """Time a real-time loop lost inside calls into the middleware, and the stalls that explains.
 
@@ -146,7 +152,7 @@ class BlockedCalls:
     calls' doing.  An overrun they explain is a middleware stall, not the emulator's own.
     """
 
-    def __init__(self, *, slack_ns: int) -> None:
+    def __init__(self, *, slack_ns: int = MIDDLEWARE_SLACK_NS) -> None:
         self.slack_ns = slack_ns
         self.stalls = 0
         self.worst_ns = 0

@@ -94,7 +94,7 @@ class CanBridge(ThreadGuard, Node):
         self._last_sample_ns = 0  # monotonic time of the last sample bridged, either way
         self._max_gap_ns = 0
         #: Time the receive thread lost inside DDS publish calls (see BlockedCalls).
-        self._dds = BlockedCalls(slack_ns=1_000_000)
+        self._dds = BlockedCalls()
         self._bus: can.BusABC | None = None
         self._bus_lock = threading.Lock()
         self._raw_log: can.Listener | None = None

@@ -80,9 +80,6 @@ PR_SET_TIMERSLACK = 29
 WALL_THREAD = 'rbla_plant_rt'
 #: Largest |stamp - wall clock| before the stamps are re-anchored on the wall clock [ns].
 STAMP_SLACK_NS = 1_000_000
-#: A wall-loop overrun is a middleware stall if DDS publish calls since the last tick took at
-#: least its lateness less this [ns] (the tick's own work and the wake-up, well under a period).
-MIDDLEWARE_SLACK_NS = 1_000_000
 
 
 def joint_state(names: list[str]) -> JointState:
@@ -205,7 +202,7 @@ class PlantEmulator(ThreadGuard, Node):
                         'gear_commands': 0, 'rejected_gear_commands': 0, 'published_states': 0}
         self._hist = PeriodHistogram()
         #: Time lost inside DDS publish calls, and the wall loop's overruns that explains.
-        self._dds = BlockedCalls(slack_ns=MIDDLEWARE_SLACK_NS)
+        self._dds = BlockedCalls()
         self._schedule: DeadlineSchedule | None = None
         self._controller_seen = False
         self._last_engaged = -1
