@@ -10,9 +10,12 @@ import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 os.environ['PYTHONPATH'] = str(ROOT)
+from rbla_ros.middleware import environment  # noqa: E402 (needs ROOT on sys.path)
+
+#: The DDS set-up of every process a bench starts: the UDPv4 loopback profile unless chosen.
+DDS = environment.prepare()
 
 
 def pinned(argv: list[str], cpu: int | None, log: Path) -> subprocess.Popen[bytes]:

@@ -48,8 +48,7 @@ def main() -> int:
     try:
         print(f'{mode} x {count}{" with a busy loop on every CPU" if hog else ""}', flush=True)
         for i in range(1, count + 1):
-            env = dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 7 * i) % 100),
-                       ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+            env = dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 7 * i) % 100))
             if mode == 'test':
                 argv = [str(ROOT / '.venv' / 'bin' / 'python'), '-m', 'pytest', '-q',
                         '-p', 'no:cacheprovider', *(extra or ['test'])]

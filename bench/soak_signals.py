@@ -22,6 +22,9 @@ import sys
 import time
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from rbla_ros.middleware import environment  # noqa: E402 (needs ROOT on sys.path)
+
 CHILD = r"""
 import os, signal, sys, time
 import rclpy
@@ -54,8 +57,8 @@ for _ in range(stops):
 def main() -> int:
     processes = int(sys.argv[1]) if len(sys.argv) > 1 else 8
     stops = int(sys.argv[2]) if len(sys.argv) > 2 else 200
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(1 + os.getpid() % 100))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(1 + os.getpid() % 100))
+    environment.prepare(env)
     died = {'executor.shutdown()': 0, 'stop_executor': 0}
     seconds = dict.fromkeys(died, 0.0)
     print(f'{processes} processes x {stops} SIGINT stops for each way', flush=True)

@@ -14,14 +14,22 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RIG_YAML = str(ROOT / 'config' / 'rig.yaml')
 
-# Every ROS process of the suite (this one and the nodes it starts) stays on loopback and in a
-# domain of its own, so parallel runs on one machine do not cross-talk.
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get(
-    'RBLA_TEST_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 os.environ['PYTHONPATH'] = os.pathsep.join(
     [str(ROOT)] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p])
 sys.path.insert(0, str(ROOT))
+
+# Every ROS process of the suite (this one and the nodes it starts) stays on loopback, on the
+# UDPv4 loopback profile unless the caller chose otherwise (RBLA_TEST_DISCOVERY_RANGE=LOCALHOST
+# runs it on Fast DDS's shared memory), and in a domain of its own, so that parallel runs on one
+# machine do not cross-talk.
+if os.environ.get('RBLA_TEST_DISCOVERY_RANGE'):
+    for _name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_LOCALHOST_ONLY'):
+        os.environ.pop(_name, None)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ['RBLA_TEST_DISCOVERY_RANGE']
+from rbla_ros.middleware import environment  # noqa: E402 (needs the source tree on sys.path)
+
+DDS = environment.prepare()
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 
 
 

@@ -12,6 +12,8 @@ import tempfile
 import time
 from types import TracebackType
 
+from rbla_ros.middleware import environment
+
 #: Executable name -> module, the same mapping as setup.py's console_scripts.
 EXECUTABLES = {
     'plant_emulator': 'rbla_ros.nodes.plant_emulator',
@@ -95,8 +97,8 @@ class NodeProcess:
         log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(log_path, 'wb')  # noqa: SIM115 - closed in close()
         full_env = dict(os.environ)
-        full_env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         full_env.update(env or {})
+        environment.prepare(full_env)  # DDS on loopback unless the caller chose (docs/running.md)
         self.process = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
                                         env=full_env)
         self.started_s = time.monotonic()
@@ -160,13 +162,21 @@ def summaries(log: str) -> dict[str, dict[str, str]]:
 
 #: Set in the environment of a command that ``netns_command`` wraps.
 NETNS_MARK = 'RBLA_IN_NETNS'
-#: Inside the new namespace: loopback up, with multicast (DDS and udp_multicast CAN need it).
-NETNS_SETUP = ('ip link set lo up && ip link set lo multicast on && '
-               'ip route add 239.0.0.0/8 dev lo && exec "$@"')
+#: The namespace's CAN link: one end of a veth pair that carries the udp_multicast bus alone.
+#: CAN has an interface of its own, as on a rig, so that a CAN outage (the link taken down) is
+#: not a DDS outage: DDS stays on ``lo``.
+CAN_LINK = 'rblacan0'
+#: Bring the CAN link (back) up with the multicast route (taking a link down drops its route).
+CAN_LINK_UP = (f'ip link set {CAN_LINK} up && ip link set {CAN_LINK}peer up && '
+               f'ip link set {CAN_LINK} multicast on && '
+               f'ip route replace 239.0.0.0/8 dev {CAN_LINK}')
+#: Inside the new namespace: loopback up for DDS, and the CAN link for udp_multicast.
+NETNS_SETUP = (f'ip link set lo up && ip link add {CAN_LINK} type veth peer name {CAN_LINK}peer'
+               f' && {CAN_LINK_UP} && exec "$@"')
 
 
 def netns_command(argv: list[str]) -> list[str]:
-    """``argv`` run in a network namespace of its own, with multicast on its loopback.
+    """``argv`` run in a network namespace of its own: ``lo`` for DDS, ``CAN_LINK`` for CAN.
 
     ROS-ON-PIP.md: CAN between processes (udp_multicast) goes only through a namespace that
     the caller makes, so that no frame reaches the machine's network.  ``unshare -n`` needs

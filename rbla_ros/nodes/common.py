@@ -30,6 +30,8 @@ from rclpy.signals import uninstall_signal_handlers
 from rbla_ros import graph
 from rbla_ros.control import realtime
 from rbla_ros.errors import ConfigError, InjectedFaultError
+from rbla_ros.middleware import environment, transports
+from rbla_ros.middleware.transports import Transports
 from rbla_ros.params.settings import RealtimeSettings
 from rbla_ros.params.specs import ParamSpec, ParamValue
 
@@ -79,18 +81,20 @@ NodeT = TypeVar('NodeT', bound=Node)
 def prepare_environment() -> None:
     """Apply the project's environment defaults before rclpy starts.
 
-    * ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to ``LOCALHOST`` so that an emulator run never
-      multicasts on the machine's network.  Set it yourself (e.g. ``SUBNET``) for a multi-host rig.
+    * DDS stays on loopback, over UDPv4 without shared memory, unless the user chose otherwise
+      (:mod:`rbla_ros.middleware.environment`): ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``
+      with the package's ``fastdds_loopback.xml``, or ``LOCALHOST`` if that cannot be found.  Set
+      the range or a profile yourself for a multi-host rig (docs/running.md).
     * In a pip venv nothing sets ``AMENT_PREFIX_PATH``; the venv prefix, where the interface
       packages and this package's share directory live, is appended so ``ament_index_python``
       finds them.
     """
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     index = os.path.join(sys.prefix, 'share', 'ament_index')
     prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
     if os.path.isdir(index) and sys.prefix not in prefixes:
         prefixes.append(sys.prefix)
         os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes)
+    environment.prepare()
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -169,12 +173,22 @@ def status_item(name: str, level: bytes, message: str,
 
 def status(node: Node, level: bytes, message: str,
            values: dict[str, object]) -> DiagnosticArray:
-    """A one-status DiagnosticArray named after the node, stamped with the node clock."""
+    """A one-status DiagnosticArray named after the node, stamped with the node clock.
+
+    The values end with the transports the process's participant uses, read from the process
+    (:mod:`rbla_ros.middleware.transports`): ``dds_transports``, ``dds_shm_segments``,
+    ``dds_udp_sockets`` and ``dds_udp_non_loopback``.
+    """
     msg = DiagnosticArray()
     msg.header.stamp = node.get_clock().now().to_msg()
     msg.status = [status_item(f'rbla_ros: {node.get_fully_qualified_name()}', level, message,
-                              values)]
+                              {**values, **dds_transports().values()})]
     return msg
+
+
+def dds_transports() -> Transports:
+    """What this process's DDS participant uses now (probed at most once a second)."""
+    return transports.PROCESS.get(time.monotonic_ns())
 
 
 def diagnostic_level(value: int | bytes) -> int:

@@ -29,6 +29,7 @@ from rbla_ros.bag.selection import subscription_qos, TopicSelection
 from rbla_ros.bag.snapshot import SnapshotRecorder
 from rbla_ros.errors import BagError, ConfigError
 from rbla_ros.nodes.common import (
+    dds_transports,
     declare_all,
     diagnostic_level,
     DIAGNOSTICS_QOS,
@@ -388,6 +389,8 @@ class McapLogger(Node):
             item.values.append(KeyValue(key=f'{topic} lost', value=str(self._lost[topic])))
         for topic, why in sorted(self._skipped.items()):
             item.values.append(KeyValue(key=f'{topic} skipped', value=why))
+        item.values += [KeyValue(key=k, value=str(v))
+                        for k, v in dds_transports().values().items()]
         msg.status = [item]
         self._diag_pub.publish(msg)
 

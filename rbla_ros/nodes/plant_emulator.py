@@ -43,6 +43,7 @@ from rbla_ros.model.rig import OperatedRig
 from rbla_ros.model.vehicle import ACCOUNT_LABELS, VehicleModel
 from rbla_ros.nodes.common import (
     check_injected,
+    dds_transports,
     declare_all,
     declare_model,
     DIAGNOSTICS_QOS,
@@ -605,8 +606,11 @@ class PlantEmulator(ThreadGuard, Node):
         if schedule is not None:
             self._counts['overrun_ticks'] = schedule.overrun_ticks
             self._counts['missed_deadlines'] = schedule.missed_deadlines
+        # Fast DDS's shared memory can block a publish 333 ms (docs/timing.md): a wall-time rig
+        # on it is a warning, whatever else holds.
+        shm = self._timing == 'wall' and dds_transports().shared_memory
         trouble = (self._counts['skipped_steps'] or self._counts['rejected_gear_commands']
-                   or plant.limit_events or lost
+                   or plant.limit_events or lost or shm
                    or self._sender.timeouts)
         level = DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK
         if self._failure is not None:
@@ -623,6 +627,9 @@ class PlantEmulator(ThreadGuard, Node):
             message = 'no controller: running on the last gear'
         else:
             message = 'running' if not trouble else 'running with faults (see values)'
+        if shm:
+            message += ('; DDS uses Fast DDS shared memory, which can block a publish 333 ms '
+                        '(use the UDPv4 loopback profile: docs/running.md)')
         if self._dds.stalls:
             message += (f'; DDS stalled the process {self._dds.stalls} time(s), a publish '
                         f'blocked {self._dds.worst_ns / 1e6:.0f} ms (middleware_stalls)')

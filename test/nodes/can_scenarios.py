@@ -1,7 +1,9 @@
 """CAN scenarios that must run inside a network namespace (udp_multicast between processes).
 
-    unshare -n bash -c 'ip link set lo up; ip link set lo multicast on; \
-        ip route add 239.0.0.0/8 dev lo; exec python test/nodes/can_scenarios.py SCENARIO OUT.json'
+    unshare -n bash -c "$NETNS_SETUP" bash python test/nodes/can_scenarios.py SCENARIO OUT.json
+
+(``rbla_ros.apps.processes.netns_command``: ``lo`` up for DDS, and the udp_multicast CAN bus on
+a veth link of its own, ``CAN_LINK``.)
 
 test/nodes/test_can_bridge.py makes the namespace and runs this; each scenario writes its findings
 as JSON for the test to assert on.
@@ -262,7 +264,8 @@ SCENARIOS['hil'] = hil
 
 def reconnect() -> dict[str, object]:
     """Two controller-side bridges: one on a SocketCAN interface that does not exist, one on
-    udp_multicast whose loopback is taken down for a second while samples flow, then brought up."""
+    udp_multicast whose CAN link is taken down for a second while samples flow, then brought up
+    (DDS, on ``lo``, carries on: the bridge's ERROR must reach this observer)."""
     import subprocess
     import threading
 
@@ -273,7 +276,7 @@ def reconnect() -> dict[str, object]:
     from sensor_msgs.msg import JointState
     import yaml
 
-    from rbla_ros.apps.processes import node_command, NodeProcess
+    from rbla_ros.apps.processes import CAN_LINK, CAN_LINK_UP, node_command, NodeProcess
     from rbla_ros.can.codec import CanCodec, encode_state, RigState
     from rbla_ros.nodes.common import STATE_QOS
 
@@ -333,11 +336,10 @@ def reconnect() -> dict[str, object]:
     feeder.start()
     spin(1.5)
     down_at = time.monotonic()
-    subprocess.run(['ip', 'link', 'set', 'lo', 'down'], check=True)
+    subprocess.run(['ip', 'link', 'set', CAN_LINK, 'down'], check=True)
     spin(1.0)
     up_at = time.monotonic()
-    subprocess.run('ip link set lo up && ip link set lo multicast on && '
-                   'ip route add 239.0.0.0/8 dev lo', shell=True, check=True)
+    subprocess.run(CAN_LINK_UP, shell=True, check=True)
     spin(2.5)
     running = False
     feeder.join()

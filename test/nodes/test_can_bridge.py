@@ -1,9 +1,10 @@
 """can_bridge over a real python-can bus between processes, in a network namespace of its own.
 
 ROS-ON-PIP.md: CAN between processes only through a namespace the test makes.  Each test runs
-test/nodes/can_scenarios.py inside ``unshare -n`` with loopback multicast set up, and asserts on
-the JSON it writes.  Where namespaces cannot be made, the tests skip and say why (under
-CI=true they fail instead, unless RBLA_ALLOW_CAN_SKIP allows it: see conftest.skip_bus_test).
+test/nodes/can_scenarios.py inside ``unshare -n`` (DDS on ``lo``, the CAN bus on a veth link of
+its own), and asserts on the JSON it writes.  Where namespaces cannot be made, the tests skip
+and say why (under CI=true they fail instead, unless RBLA_ALLOW_CAN_SKIP allows it: see
+conftest.skip_bus_test).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ def scenario(name: str, tmp_path: Path, timeout_s: float = 120) -> dict[str, obj
     out = tmp_path / f'{name}.json'
     script = ROOT / 'test' / 'nodes' / 'can_scenarios.py'
     command = netns_command([sys.executable, str(script), name, str(out)])
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', **{NETNS_MARK: '1'})
+    env = dict(os.environ, **{NETNS_MARK: '1'})
     done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s, env=env)
     assert done.returncode == 0, done.stdout + done.stderr
     return json.loads(out.read_text(encoding='utf-8'))  # type: ignore[no-any-return]
@@ -164,9 +165,10 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
 
 def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -> None:
     """A SocketCAN channel that does not exist: the bridge stays up, reports ERROR with the
-    reason and keeps retrying.  A bus that fails mid-run (the namespace's loopback taken down for
-    1 s while samples flow): nothing is published while it is down, the bridge reopens the bus
-    within the backoff (0.05 s doubling to 0.4 s) once it is back, and samples flow again."""
+    reason and keeps retrying.  A bus that fails mid-run (the namespace's CAN link taken down
+    for 1 s while samples flow, DDS unaffected on ``lo``): nothing is published while it is
+    down, the bridge reopens the bus within the backoff (0.05 s doubling to 0.4 s) once it is
+    back, and samples flow again."""
     result = scenario('reconnect', tmp_path)
     assert result['alive'] == [True, True] and result['codes'] == [0, 0], result['log']
     diag = result['diag']
