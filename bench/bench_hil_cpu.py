@@ -37,8 +37,8 @@ import sys
 import tempfile
 import time
 
+from common import DDS, dds_setup, DDS_SETUPS, ROOT
 from common import DiagnosticsReader as Diagnostics
-from common import ROOT
 
 GROUP = '239.74.163.11'
 SAMPLE_FRAMES = 4
@@ -261,6 +261,16 @@ def main() -> int:
     out = Path(tempfile.mkdtemp())
     print(f'HIL graph CPU, {seconds:g} s per configuration on {os.cpu_count()} CPUs '
           f'(ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}); logger and monitor included')
+    for setup in DDS_SETUPS:  # UDP's cost: the bare pair and the default graphs on both
+        with dds_setup(setup):
+            share, _ = rclpy_pair(200.0, out / setup.split()[0], seconds)
+            print(f'  [{setup}] baseline, bare rclpy pair at 200 Hz: {100 * share:5.1f}% of a '
+                  f'core ({1e6 * share / 200.0:6.1f} us/sample)')
+            for config in ('direct', 'can udp_multicast'):
+                print(f'\n[{setup}]', end='')
+                report(config, 200.0, graph(config, 200.0, out / setup.split()[0], seconds))
+                sys.stdout.flush()
+    print(f'\nThe rest on the default, {DDS.describe()}:')
     for rate in (200.0, 1000.0):
         share, _ = rclpy_pair(rate, out, seconds)
         print(f'  baseline, bare rclpy pair at {rate:g} Hz:            {100 * share:5.1f}% of a '

@@ -7,7 +7,9 @@ values) at 1 kHz
 and times each ``rbla/step_ack`` that comes back, which is the controller's gear for that state
 (mode_controller with lockstep:=true answers every sample).  The baseline, run the same way in
 the same invocation, is ``bench/echo_node.py``: a bare node that answers each joint_states with
-its stamp.  Both peers are separate processes over Fast DDS on loopback.
+its stamp.  Both peers are separate processes over Fast DDS on loopback, once on each DDS set-up
+(rmw's shared memory under LOCALHOST, and the project's UDPv4 profile), so that UDP's cost is a
+ratio of the same run.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import sys
 import tempfile
 import time
 
-from common import hog, ROOT  # sets the environment: loopback discovery, own domain, PYTHONPATH
+from common import dds_setup, DDS_SETUPS, hog, ROOT  # sets the environment too
 import numpy as np
 import rclpy
 from rclpy.context import Context
@@ -101,22 +103,29 @@ def main() -> None:
         burners = [hog(cpu) for cpu in sorted(os.sched_getaffinity(0))] if load != 'idle' else []
         try:
             results = {}
-            for name, argv in (('echo baseline', echo), ('mode_controller', controller)):
-                rtt, lost = measure(argv, seconds, out / f'{name.replace(" ", "_")}.log')
-                results[name] = rtt
-                p50, p99 = np.percentile(rtt, [50, 99])
-                print(f'[{load}] {name:16s}: {rtt.size} answers, {lost} unanswered, round trip '
-                      f'p50 {p50:7.1f} us, p99 {p99:7.1f} us, max {rtt.max():8.1f} us',
-                      flush=True)
-            ratio = np.percentile(results['mode_controller'], 99) / np.percentile(
-                results['echo baseline'], 99)
-            print(f'[{load}] controller p99 / echo p99 = {ratio:.2f}  (target: p99 <= 1000 us '
-                  'and <= 1.5x)', flush=True)
+            for setup in DDS_SETUPS:
+                with dds_setup(setup):
+                    for name, argv in (('echo baseline', echo), ('mode_controller', controller)):
+                        log = out / f'{setup.split()[0]}_{name.replace(" ", "_")}.log'
+                        rtt, lost = measure(argv, seconds, log)
+                        results[setup, name] = rtt
+                        p50, p99 = np.percentile(rtt, [50, 99])
+                        print(f'[{load}, {setup}] {name:16s}: {rtt.size} answers, {lost} '
+                              f'unanswered, round trip p50 {p50:7.1f} us, p99 {p99:7.1f} us, '
+                              f'max {rtt.max():8.1f} us', flush=True)
+                ratio = np.percentile(results[setup, 'mode_controller'], 99) / np.percentile(
+                    results[setup, 'echo baseline'], 99)
+                print(f'[{load}, {setup}] controller p99 / echo p99 = {ratio:.2f}  (target: p99 '
+                      '<= 1000 us and <= 1.5x)', flush=True)
+            for name in ('echo baseline', 'mode_controller'):
+                udp, shm = (np.percentile(results[s, name], [50, 99]) for s in
+                            ('UDPv4 profile', 'shared memory'))
+                print(f'[{load}] {name}: UDPv4 profile / shared memory = {udp[0] / shm[0]:.2f} '
+                      f'at p50, {udp[1] / shm[1]:.2f} at p99 (the cost of UDP)', flush=True)
         finally:
             for burner in burners:
                 burner.kill()
                 burner.wait()
-
 
 if __name__ == '__main__':
     main()

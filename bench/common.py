@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 import os
 from pathlib import Path
 import subprocess
@@ -16,6 +18,35 @@ from rbla_ros.middleware import environment  # noqa: E402 (needs ROOT on sys.pat
 
 #: The DDS set-up of every process a bench starts: the UDPv4 loopback profile unless chosen.
 DDS = environment.prepare()
+
+#: The two DDS set-ups a bench compares side by side: rmw_fastrtps's own shared-memory transport
+#: (under LOCALHOST), and the project's default (None: the variable is removed).
+DDS_SETUPS: dict[str, dict[str, str | None]] = {
+    'shared memory': {environment.RANGE: 'LOCALHOST', environment.PROFILE: None},
+    'UDPv4 profile': {environment.RANGE: 'SYSTEM_DEFAULT',
+                      environment.PROFILE: str(environment.config_file(environment.PROFILE_NAME))},
+}
+
+
+@contextmanager
+def dds_setup(name: str) -> Iterator[None]:
+    """Run the block (this process's new participants and the processes it starts) on the
+    DDS set-up ``name`` of :data:`DDS_SETUPS`; the environment is restored after."""
+    wanted = DDS_SETUPS[name]
+    saved = {k: os.environ.get(k) for k in wanted}
+    try:
+        for key, value in wanted.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def pinned(argv: list[str], cpu: int | None, log: Path) -> subprocess.Popen[bytes]:

@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
                         help='CAN channel (defaults: ' + ', '.join(
                             f'{m} {c}' for m, c in CAN_MODES.items()) + ')')
     args = parser.parse_args(argv)
-    prepare_environment()
+    dds = prepare_environment()
     if args.can == 'udp_multicast' and os.environ.get(NETNS_MARK) != '1':
         # udp_multicast between processes only inside a namespace of our own (ROS-ON-PIP.md).
         reason = netns_unavailable()
@@ -292,8 +292,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f'rig_demo: params {params_file}, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, '
-          f'discovery {os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
+    print(f'rig_demo: params {params_file}, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}; '
+          f'DDS: {dds.describe()}')
     if hop is not None:
         print(f'rig_demo: over CAN ({hop.mode}, channel {hop.channel}): plant on '
               f'ROS_DOMAIN_ID={hop.rig_domain}, no direct topic link to the controller')

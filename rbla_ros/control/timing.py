@@ -138,6 +138,9 @@ def wait_until(deadline_ns: int, *, spin_margin_ns: int,
 #: An overrun is a middleware stall if the calls since the last wake-up took at least its
 #: lateness less this [ns] (the tick's own work and the wake-up, well under a period).
 MIDDLEWARE_SLACK_NS = 1_000_000
+#: A call into the middleware longer than this is counted as slow [ns]: a whole 200 Hz sample
+#: period is 5 ms.
+SLOW_CALL_NS = 5_000_000
 
 
 class BlockedCalls:
@@ -152,16 +155,20 @@ class BlockedCalls:
     calls' doing.  An overrun they explain is a middleware stall, not the emulator's own.
     """
 
-    def __init__(self, *, slack_ns: int = MIDDLEWARE_SLACK_NS) -> None:
+    def __init__(self, *, slack_ns: int = MIDDLEWARE_SLACK_NS,
+                 slow_ns: int = SLOW_CALL_NS) -> None:
         self.slack_ns = slack_ns
+        self.slow_ns = slow_ns
         self.stalls = 0
+        self.slow_calls = 0
         self.worst_ns = 0
         self._since_ns = 0
 
     def add(self, duration_ns: int) -> None:
-        """One call into the middleware took ``duration_ns``."""
+        """One call into the middleware took ``duration_ns`` (over ``slow_ns``: a slow call)."""
         self._since_ns += duration_ns
         self.worst_ns = max(self.worst_ns, duration_ns)
+        self.slow_calls += duration_ns > self.slow_ns
 
     def call(self, fn: Callable[[T], object], arg: T) -> None:
         """``fn(arg)`` (a publisher's ``publish`` and its message), timed."""

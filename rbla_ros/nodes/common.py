@@ -78,13 +78,14 @@ def message_class(type_name: str) -> Any:
 NodeT = TypeVar('NodeT', bound=Node)
 
 
-def prepare_environment() -> None:
+def prepare_environment() -> environment.DdsChoice:
     """Apply the project's environment defaults before rclpy starts.
 
     * DDS stays on loopback, over UDPv4 without shared memory, unless the user chose otherwise
       (:mod:`rbla_ros.middleware.environment`): ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``
       with the package's ``fastdds_loopback.xml``, or ``LOCALHOST`` if that cannot be found.  Set
-      the range or a profile yourself for a multi-host rig (docs/running.md).
+      the range or a profile yourself for a multi-host rig (docs/running.md).  Returns that
+      choice.
     * In a pip venv nothing sets ``AMENT_PREFIX_PATH``; the venv prefix, where the interface
       packages and this package's share directory live, is appended so ``ament_index_python``
       finds them.
@@ -94,7 +95,7 @@ def prepare_environment() -> None:
     if os.path.isdir(index) and sys.prefix not in prefixes:
         prefixes.append(sys.prefix)
         os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes)
-    environment.prepare()
+    return environment.prepare()
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:

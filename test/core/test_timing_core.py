@@ -61,6 +61,10 @@ def test_an_overrun_a_blocked_publish_explains_is_a_middleware_stall() -> None:
     calls.add(11_500_000)
     assert calls.judge(12 * ms, period)              # within the 1 ms slack
     assert calls.stalls == 2 and calls.worst_ns == 330 * ms
+    # Slow: over 5 ms each, the 330 ms and the 11.5 ms calls; the 50 us ones are not.
+    assert calls.slow_calls == 2
+    calls.add(5 * ms)                                # exactly the threshold is not over it
+    assert calls.slow_calls == 2
     sent: list[str] = []
     calls.call(sent.append, 'sample')  # a publish, timed: it runs once, and counts
     assert sent == ['sample'] and calls.worst_ns == 330 * ms
