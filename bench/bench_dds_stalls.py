@@ -3,9 +3,9 @@
     python bench/bench_dds_stalls.py [STARTS=100] [SECONDS=6]
 
 Each start runs ``mode_controller``, ``mcap_logger`` (recording every topic) and a wall-time
-``plant_emulator`` on config/rig.yaml as processes, for SECONDS of model time
-(``run_for_s``, ``exit_when_finished``; the plant waits for the controller and two readers of
-joint_states, so the run starts on a matched graph).  The two DDS set-ups alternate start by
+``plant_emulator`` on config/rig.yaml as processes, for SECONDS after the plant starts (it
+waits for the controller and two readers of joint_states, so the run starts on a matched
+graph); the controller is stopped first, so that it does not see the plant stop.  The two DDS set-ups alternate start by
 start, and which goes first alternates too, so that the host's load falls on both alike:
 
 * ``shared memory``: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, where rmw_fastrtps adds its
@@ -43,14 +43,15 @@ def start(out: Path, seconds: float) -> dict[str, float]:
         NodeProcess(node_command('mcap_logger', overrides={'output': str(out / 'bag')},
                                  scratch_dir=out), log_path=out / 'logger.log'),
         NodeProcess(node_command('plant_emulator', params_file=rig_yaml, overrides={
-            'wait_for_controller': True, 'start_subscribers': 2, 'run_for_s': seconds,
-            'exit_when_finished': True}, scratch_dir=out), log_path=out / 'plant.log'),
+            'wait_for_controller': True, 'start_subscribers': 2}, scratch_dir=out),
+            log_path=out / 'plant.log'),
     ]
     plant = procs[2]
-    deadline = time.monotonic() + seconds + 60
-    while plant.alive() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    for p in reversed(procs):
+    deadline = time.monotonic() + 60
+    while 'starting:' not in plant.log() and plant.alive() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(seconds)
+    for p in procs:  # the controller first: it must not see the plant stop
         p.close()
     found: dict[str, dict[str, str]] = {}
     for p in procs:
