@@ -5,8 +5,9 @@
 Each start runs ``mode_controller``, ``mcap_logger`` (recording every topic) and a wall-time
 ``plant_emulator`` on config/rig.yaml as processes, for SECONDS after the plant starts (it
 waits for the controller and two readers of joint_states, so the run starts on a matched
-graph); the controller is stopped first, so that it does not see the plant stop.  The two DDS set-ups alternate start by
-start, and which goes first alternates too, so that the host's load falls on both alike:
+graph); the controller is stopped first, so that it does not see the plant stop.  The two DDS
+set-ups alternate start by start, and which goes first alternates too, so that the host's load
+falls on both alike:
 
 * ``shared memory``: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, where rmw_fastrtps adds its
   shared-memory transport (the 333 ms port health-check sleep under the send lock);

@@ -45,12 +45,10 @@ SAMPLE_FRAMES = 4
 
 
 def cpu_s(pid: int) -> float:
-    """utime + stime of ``pid`` [s]; 0 once it is gone."""
-    try:
-        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    except OSError:
-        return 0.0
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    """CPU of ``pid`` and its children [s] (the wall-time plant's rig is a child); 0 once gone."""
+    from rbla_ros.apps.processes import process_cpu_seconds
+
+    return process_cpu_seconds(pid)
 
 
 def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, object]:

@@ -60,9 +60,58 @@ def plant(seconds: float, out: Path, priority: int, rate_hz: float = 1000.0) -> 
             f"{d['period_samples']} (skipped steps {d['skipped_steps']})")
 
 
+def graph(seconds: float, out: Path, in_process: bool) -> str:
+    """The 1 kHz rig loop with the HIL graph around it; the plant's figures."""
+    from rbla_ros.apps.processes import NodeProcess
+
+    rig_yaml = str(ROOT / 'config' / 'rig.yaml')
+    tag = out / ('thread' if in_process else 'process')
+    procs = [NodeProcess(node_command('mode_controller', params_file=rig_yaml, scratch_dir=tag),
+                         log_path=tag / 'controller.log'),
+             NodeProcess(node_command('mcap_logger', overrides={'output': str(tag / 'bag')},
+                                      scratch_dir=tag), log_path=tag / 'logger.log'),
+             NodeProcess([sys.executable, str(ROOT / 'bench' / 'null_subscriber.py'),
+                          'joint_state', 'joint_states'], log_path=tag / 'monitor.log')]
+    reader = DiagnosticsReader()
+    plant_argv = node_command('plant_emulator', params_file=rig_yaml, overrides={
+        'diagnostics_period_s': 0.5, 'profile.loop': True, 'publish_rate_hz': 1000.0,
+        'wait_for_controller': True, 'start_subscribers': 3, 'rig_in_process': in_process},
+        scratch_dir=tag)
+    plant = pinned(plant_argv, None, tag / 'plant.log')
+    try:
+        reader.spin(seconds + 3.0)
+        d = reader.find('plant_emulator')
+    finally:
+        plant.send_signal(signal.SIGINT)
+        plant.wait(30)
+        for p in procs:
+            p.close()
+        reader.close()
+    return (f"p50 {float(d['period_error_p50_us']):7.1f} us  p99 "
+            f"{float(d['period_error_p99_us']):7.1f} us  max "
+            f"{float(d['period_error_max_us']):8.1f} us  missed {d['missed_deadlines']} of "
+            f"{d['period_samples']} (skipped steps {d['skipped_steps']}; "
+            f"{d.get('rig_process', '?')})")
+
+
 def main() -> None:
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1][0] != '-' else 60.0
     out = Path(tempfile.mkdtemp())
+    if '--graph' in sys.argv:
+        print(f'1 kHz rig loop with the HIL graph (controller, logger, monitor), {seconds:g} s '
+              'each; |interval - 1 ms|:')
+        for load in ('idle', 'hog on CPU 1'):
+            burner = hog(1) if load != 'idle' else None
+            try:
+                for in_process, name in ((True, 'in-process plant (thread)'),
+                                         (False, "rig's own process       ")):
+                    print(f'  [{load}] graph, {name}: {graph(seconds, out, in_process)}',
+                          flush=True)
+            finally:
+                if burner is not None:
+                    burner.kill()
+                    burner.wait()
+        return
     print(f'1 kHz loop, {seconds:g} s each, pinned to CPU 0; |interval - 1 ms|:')
     for load in ('idle', 'hog on CPU 1'):
         burner = hog(1) if load != 'idle' else None

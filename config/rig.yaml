@@ -39,6 +39,7 @@ plant_emulator:
     cpu_affinity: ''             # e.g. '1' to keep the plant on CPU 1 ('' = any)
     lock_memory: true            # mlockall where allowed (CAP_IPC_LOCK, memlock unlimited)
     can_interface: ''            # e.g. socketcan: the plant is the rig's firmware on the bus
+    rig_in_process: false        # true: the rig's loop in a thread of the node, not its own process
     can_channel: vcan0
     can_bitrate: 0
     dbc_file: ''                 # '' = the installed config/rbla_rig.dbc

@@ -51,6 +51,7 @@ plant_emulator:
     cpu_affinity: ''
     lock_memory: true
     can_interface: ''
+    rig_in_process: false
     can_channel: vcan0
     can_bitrate: 0
     dbc_file: ''

@@ -128,12 +128,12 @@ class NodeProcess:
         return self.returncode
 
     def cpu_seconds(self) -> float:
-        """User + system CPU time the process has used so far [s] (0 once it is gone)."""
-        try:
-            fields = Path(f'/proc/{self.process.pid}/stat').read_text().rsplit(')', 1)[1].split()
-        except OSError:
-            return 0.0
-        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+        """User + system CPU time the process and its children have used so far [s].
+
+        The children count too: the wall-time plant's rig runs in a process of its own.  0 once
+        the process is gone.
+        """
+        return process_cpu_seconds(self.process.pid)
 
     def log(self) -> str:
         """What the process printed so far."""
@@ -158,6 +158,22 @@ def summaries(log: str) -> dict[str, dict[str, str]]:
             name = head.rsplit('[', 1)[-1].rstrip(']')
             found[name] = dict(item.split('=', 1) for item in text.split('; ') if '=' in item)
     return found
+
+
+def process_cpu_seconds(pid: int) -> float:
+    """User + system CPU of ``pid``, its reaped children and its live ones (recursively) [s]."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return 0.0
+    ticks = sum(int(fields[i]) for i in (11, 12, 13, 14))  # utime stime cutime cstime
+    children: list[int] = []
+    for task in Path(f'/proc/{pid}/task').glob('*/children'):
+        try:
+            children += [int(c) for c in task.read_text().split()]
+        except OSError:
+            continue
+    return ticks / os.sysconf('SC_CLK_TCK') + sum(process_cpu_seconds(c) for c in children)
 
 
 #: Set in the environment of a command that ``netns_command`` wraps.

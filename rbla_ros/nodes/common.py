@@ -393,6 +393,17 @@ def injected_fault(name: str) -> float | None:
     return float(delay or 0.0)
 
 
+#: ``AT_S:DURATION_S``: the plant node's relay blocks DURATION_S in one publish, AT_S after the
+#: rig left t = 0 (a test of the rig process's independence from the node).
+STALL_ENV = 'RBLA_STALL_PUBLISH'
+
+
+def injected_stall() -> tuple[float, float] | None:
+    """When and for how long the plant node's relay must block once, or None."""
+    at, _, duration = os.environ.get(STALL_ENV, '').partition(':')
+    return (float(at), float(duration)) if at and duration else None
+
+
 def check_injected(name: str, started_s: float, delay_s: float | None) -> None:
     """Raise InjectedFaultError in thread ``name`` once ``delay_s`` passed since ``started_s``."""
     if delay_s is not None and time.monotonic() - started_s >= delay_s:

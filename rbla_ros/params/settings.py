@@ -111,6 +111,7 @@ class PlantSettings:
     spin_margin_us: float
     wait_for_controller: bool
     can_interface: str
+    rig_in_process: bool
     diagnostics_period_s: float
     fault_file: str
     run_for_s: float

@@ -191,11 +191,15 @@ PLANT_LOOP = (
     _spec('spin_margin_us', 100.0, 'us',
           'wall: spin on the clock for this long before each deadline instead of sleeping '
           '(costs about margin x rate of one core)', 0.0, 1e5),
-    *_realtime('plant', 80, lock=True, how='SCHED_FIFO for its wall timing thread and SCHED_RR '
-               'one below for the rest'),
+    *_realtime('plant', 80, lock=True, how="SCHED_FIFO for the rig's own process in wall time "
+               '(a thread of the node with a virtual CAN bus) and SCHED_RR one below for the '
+               'node'),
     _spec('can_interface', '', '-', "wall: put the rig's frames on this python-can interface "
           "itself, as the rig's firmware would (socketcan, udp_multicast, virtual); '' "
           'publishes joint_states and demand on ROS instead'),
+    _spec('rig_in_process', False, '-', "wall: run the rig's loop in a thread of this node "
+          'instead of a process of its own (the layout before 2026-12-18, kept for comparison; '
+          'always so with can_interface virtual)'),
     _spec('can_channel', 'vcan0', '-', 'python-can channel with can_interface'),
     _spec('can_bitrate', 0, 'bit/s', 'bitrate to ask for with can_interface (0: as set up)',
           0, 8_000_000),

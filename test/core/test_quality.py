@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -72,13 +73,22 @@ def test_core_never_imports_ros(path: Path) -> None:
             assert name.split('.')[0] in allowed, f'{path.relative_to(ROOT)} imports {name}'
 
 
+#: The node modules that are entry points (setup.py's console_scripts under rbla_ros.nodes).
+NODE_ENTRIES = {'rbla_ros.nodes.' + n for n in ('plant_emulator', 'mode_controller',
+                                                'mcap_logger', 'bag_replay', 'can_bridge')}
+
+
 def test_no_layer_imports_a_node() -> None:
-    """Nothing imports a node module except its own entry point: shared code lives elsewhere."""
+    """Nothing imports a node's entry module: shared code lives elsewhere (nodes/common.py,
+    or a node's own helper modules such as plant_outputs), and the apps start nodes by module.
+    """
+    setup = (ROOT / 'setup.py').read_text(encoding='utf-8')
+    assert NODE_ENTRIES == {m for m in re.findall(r'= (rbla_ros\.nodes\.\w+):main', setup)}
     for path in PACKAGE.rglob('*.py'):
-        if path.name == 'common.py' or layer(path) == 'apps':
+        if layer(path) == 'apps':
             continue
         for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
             if isinstance(node, ast.ImportFrom) and (node.module or '').startswith(
                     'rbla_ros.nodes.'):
-                assert node.module == 'rbla_ros.nodes.common', (
+                assert node.module not in NODE_ENTRIES, (
                     f'{path.relative_to(ROOT)} imports {node.module}')

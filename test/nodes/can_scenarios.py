@@ -353,6 +353,42 @@ def reconnect() -> dict[str, object]:
 
 SCENARIOS['reconnect'] = reconnect
 
+def stalled_node() -> dict[str, object]:
+    """Over CAN, the plant node's side stalls 300 ms in one publish, 3 s in (RBLA_STALL_PUBLISH):
+    the rig's own process keeps its deadlines and its frames, so the controller, on the far
+    side of the bus, sees no stale stream.  The summaries of all three nodes come back."""
+    import os
+
+    from rbla_ros.apps.processes import node_command, NodeProcess, summaries
+    from rbla_ros.apps.rig_demo import CanHop
+
+    rig_yaml = str(ROOT / 'config' / 'rig.yaml')
+    scratch = Path(tempfile.mkdtemp())
+    hop = CanHop.for_here('udp_multicast', GROUP)
+    os.environ['RBLA_STALL_PUBLISH'] = '3.0:0.3'  # read by the plant alone
+    controller = NodeProcess(node_command('mode_controller', params_file=rig_yaml,
+                                          scratch_dir=scratch), log_path=scratch / 'ctl.log')
+    bridge, plant = hop.processes(scratch, 'st', params_file=rig_yaml, plant_overrides={
+        'wait_for_controller': True, 'start_subscribers': 1})
+    procs = [controller, bridge, plant]
+    try:
+        deadline = time.monotonic() + 60
+        while 'starting:' not in plant.log() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(6.0)  # past the stall at 3 s, into the brake phase
+        alive = [p.alive() for p in procs]
+    finally:
+        for p in procs:  # the controller first: it must not see the rig stop
+            p.close()
+    found: dict[str, dict[str, str]] = {}
+    for p in procs:
+        found.update(summaries(p.log()))
+    return {'alive': alive, 'summaries': found, 'log': '\n'.join(p.log() for p in procs)}
+
+
+SCENARIOS['stalled_node'] = stalled_node
+
+
 if __name__ == '__main__':
     result = SCENARIOS[sys.argv[1]]()
     Path(sys.argv[2]).write_text(json.dumps(result), encoding='utf-8')

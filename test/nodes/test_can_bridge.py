@@ -191,6 +191,21 @@ def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -
     assert int(last['reconnects']) >= 1 and udp[-1][1] == 0, udp[-1]
 
 
+def test_a_stalled_plant_node_cannot_stall_the_rig_on_the_bus(tmp_path: Path) -> None:
+    """The plant node's side blocks 300 ms in one publish (RBLA_STALL_PUBLISH): the rig's own
+    process misses no deadline and skips no step, and the controller across the bus counts no
+    stale trip of any kind."""
+    result = scenario('stalled_node', tmp_path)
+    assert result['alive'] == [True, True, True], result['log']
+    found = result['summaries']
+    assert isinstance(found, dict)
+    plant, control = found['plant_emulator'], found['mode_controller']
+    assert float(plant['middleware_blocked_max_ms']) >= 300.0, plant  # the stall happened
+    assert (plant['missed_deadlines'], plant['skipped_steps']) == ('0', '0'), plant
+    assert (control['stale_streams'], control['own_overruns'], control['host_stalls']) == (
+        '0', '0', '0'), control
+
+
 def _vcan_reason() -> str | None:
     if not Path('/sys/class/net/vcan0').exists():
         return ('no vcan0 here (create it with: modprobe vcan; ip link add dev vcan0 type vcan; '

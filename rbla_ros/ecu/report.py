@@ -1,0 +1,52 @@
+"""What the plant says on /diagnostics: its level and message from its status values.
+
+Pure, one rule for every timing mode.  ``status`` holds the rig's figures (the rig process's
+status line, or the in-process runner's and timing's) and the node adds what only it knows:
+its own failure, what it is waiting for, whether the controller is gone, whether Fast DDS's
+shared memory is in use, and its slow publishes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+#: /diagnostics levels (diagnostic_msgs/DiagnosticStatus).
+OK, WARN, ERROR = 0, 1, 2
+
+
+def count(status: Mapping[str, object], key: str) -> int:
+    """``status[key]`` as a count (0 if absent)."""
+    value = status.get(key, 0)
+    return int(value) if isinstance(value, (int, float, str, bool)) else 0
+
+
+def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str, lost: bool,
+                shared_memory: bool, slow_publishes: int, blocked_max_ms: float,
+                lockstep_timeouts: int = 0) -> tuple[int, str]:
+    """The level and the message.
+
+    WARN for skipped steps, refused gear commands, limit events, a lost controller, lock-step
+    time-outs, rows the ring dropped, or a wall-time plant on Fast DDS's shared memory (which
+    can block a publish 333 ms); ERROR for a failure (the rig's loop or a node thread died).
+    """
+    trouble = any(count(status, k) for k in ('skipped_steps', 'rejected_gear_commands',
+                                               'limit_events', 'ring_overflows')) or lost \
+        or shared_memory or lockstep_timeouts
+    level = WARN if trouble else OK
+    if failure:
+        return ERROR, failure
+    if waiting_for:
+        message = waiting_for
+    elif status.get('finished'):
+        message = 'cycle complete'
+    elif lost:
+        message = 'no controller: running on the last gear'
+    else:
+        message = 'running' if not trouble else 'running with faults (see values)'
+    if shared_memory:
+        message += ('; DDS uses Fast DDS shared memory, which can block a publish 333 ms '
+                    '(use the UDPv4 loopback profile: docs/running.md)')
+    if slow_publishes:
+        message += (f'; {slow_publishes} DDS publish(es) blocked over one sample period, the '
+                    f'longest {blocked_max_ms:.0f} ms (middleware_stalls)')
+    return level, message

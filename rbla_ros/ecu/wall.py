@@ -1,0 +1,141 @@
+"""The wall-time loop of the emulated rig: one tick per sensor period, on absolute deadlines.
+
+Pure logic over an injected clock, so that it is tested with a fake one.  Each tick the loop
+takes its inputs (gear commands from the node, or the rig's CAN port polling the bus), runs the
+steps that fell due (at most ``max_catchup`` ticks' worth: the rest are skipped and the stamps
+skip with them, see :class:`~rbla_ros.control.timing.DeadlineSchedule`), writes the due samples
+to its sink and, over CAN, sends the tick's frames.  Before the run starts the loop holds at
+t = 0, polling its inputs, until :attr:`WallLoop.held` says go.  The t = 0 sample goes out before
+the first deadline: the stream starts with the initial state, and the one-off work of the first
+send is not a late tick.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import time
+
+from rbla_ros.control.timing import (
+    DeadlineSchedule,
+    PeriodHistogram,
+    StampAnchor,
+    Tick,
+    wait_until,
+)
+from rbla_ros.ecu import record as rec
+from rbla_ros.ecu.runner import PlantRunner, Sink
+
+#: Largest |stamp - wall clock| before the stamps are re-anchored on the wall clock [ns].
+STAMP_SLACK_NS = 1_000_000
+#: How often a held loop polls its inputs [s].
+HOLD_POLL_S = 0.005
+
+
+class WallLoop:
+    """The rig's deadline loop; see the module docstring.
+
+    ``inputs(now_s)`` takes what arrived (and may release the hold); ``outputs(now_s)`` sends
+    the tick's frames (over CAN); ``on_tick(now_ns)`` runs after the t = 0 sample and after
+    every tick (status, and the faults' report when ``fault_edges`` moved).
+    """
+
+    def __init__(self, runner: PlantRunner, sink: Sink, *, steps_per_tick: int,
+                 max_catchup_steps: int, spin_margin_ns: int,
+                 inputs: Callable[[float], None], outputs: Callable[[float], None] | None = None,
+                 on_tick: Callable[[int], None] | None = None, truth_per_tick: bool = False,
+                 wall_stamps: bool = True, now_ns: Callable[[], int] = time.monotonic_ns,
+                 wall_ns: Callable[[], int] = time.time_ns,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        self.runner = runner
+        self.sink = sink
+        self.steps_per_tick = steps_per_tick
+        self.tick_ns = runner.dt_ns * steps_per_tick
+        self.max_catchup = max(max_catchup_steps // steps_per_tick, 1)
+        self.spin_margin_ns = spin_margin_ns
+        self.inputs, self.outputs, self.on_tick = inputs, outputs, on_tick
+        self.truth_per_tick = truth_per_tick
+        self.wall_stamps = wall_stamps
+        self._now_ns, self._wall_ns, self._sleep = now_ns, wall_ns, sleep
+        self.anchor = StampAnchor(slack_ns=STAMP_SLACK_NS, wall_ns=wall_ns, monotonic_ns=now_ns)
+        self.histogram = PeriodHistogram()
+        self.schedule: DeadlineSchedule | None = None
+        self.held = True
+        self.running = True
+        self.skipped_steps = 0
+        self.fault_edges = 0
+
+    def stop(self) -> None:
+        """End the loop after the tick in progress."""
+        self.running = False
+
+    def hold(self) -> None:
+        """Wait at t = 0, polling the inputs, until released (or stopped)."""
+        while self.running and self.held:
+            now = self._now_ns()
+            self.inputs(now * 1e-9)
+            if self.held:
+                if self.on_tick is not None:
+                    self.on_tick(now)  # the status goes on while held
+                self._sleep(HOLD_POLL_S)
+
+    def run(self) -> None:
+        """Hold, send the t = 0 sample, then tick until stopped."""
+        self.hold()
+        if not self.running:
+            return
+        runner = self.runner
+        runner.t0_ns = self._wall_ns() if self.wall_stamps else 0
+        start_ns = self._now_ns()
+        if self.wall_stamps:
+            self.anchor.correction_ns()  # the clocks' offset now: later moves are measured from it
+        now_s = start_ns * 1e-9
+        if self.outputs is not None:
+            self.outputs(now_s)
+        first = (rec.STATE | rec.DEMAND_DUE) if runner.streaming else 0
+        if runner.faults is not None and (first or self.truth_per_tick):
+            first |= rec.TRUTH
+            runner.faults.changed(0.0)
+        if first:
+            runner.emit(self.sink, first)
+        if runner.faults is not None:
+            self.fault_edges += 1  # every fault's state is reported at t = 0
+        if self.on_tick is not None:
+            self.on_tick(start_ns)
+        schedule = DeadlineSchedule(self.tick_ns, max_catchup=self.max_catchup,
+                                    start_ns=start_ns, histogram=self.histogram)
+        self.schedule = schedule
+        while self.running:
+            now = wait_until(schedule.deadline_ns, spin_margin_ns=self.spin_margin_ns,
+                             now_ns=self._now_ns, sleep=self._sleep)
+            self.tick(schedule.due(now), now)
+
+    def tick(self, tick: Tick, now_ns: int) -> None:
+        """One wake-up: inputs, the due steps, outputs."""
+        runner = self.runner
+        if tick.skipped:
+            runner.skip(tick.skipped * self.steps_per_tick)
+            self.skipped_steps += tick.skipped * self.steps_per_tick
+        now_s = now_ns * 1e-9
+        self.inputs(now_s)
+        if runner.advance(tick.run * self.steps_per_tick, self.sink):
+            self.fault_edges += 1
+        if self.outputs is not None:
+            self.outputs(now_s)
+        if self.truth_per_tick and runner.faults is not None:
+            runner.emit(self.sink, rec.TRUTH)
+        if self.wall_stamps:
+            runner.t0_ns += self.anchor.correction_ns()
+        if self.on_tick is not None:
+            self.on_tick(now_ns)
+
+    def timing(self) -> dict[str, object]:
+        """The loop's timing figures for /diagnostics and the summary."""
+        p50, p99, worst, samples = self.histogram.summary()
+        s = self.schedule
+        return {'overrun_ticks': s.overrun_ticks if s else 0,
+                'missed_deadlines': s.missed_deadlines if s else 0,
+                'skipped_steps': self.skipped_steps,
+                'period_error_p50_us': f'{p50:.1f}', 'period_error_p99_us': f'{p99:.1f}',
+                'period_error_max_us': f'{worst:.1f}', 'period_samples': samples,
+                'tick_period_ms': f'{self.tick_ns * 1e-6:g}',
+                'stamp_reanchors': self.anchor.reanchors}

@@ -1,0 +1,263 @@
+"""The rig as an ECU: the shared-memory ring, the runner's rows, the wall loop on a fake clock,
+and the rig's own process (it never imports rclpy)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import time
+
+from conftest import RIG_YAML
+import numpy as np
+import pytest
+
+from rbla_ros.control.timing import Tick
+from rbla_ros.ecu import record as rec
+from rbla_ros.ecu.ring import clean_stale, PREFIX, ShmRing
+from rbla_ros.ecu.runner import OneRow, PlantRunner
+from rbla_ros.ecu.wall import WallLoop
+from rbla_ros.params.specs import load_params_file, plant_specs
+
+MS = 1_000_000
+
+
+def rig_values(**changes: object) -> dict[str, object]:
+    values = load_params_file(RIG_YAML, 'plant_emulator', plant_specs('rig'))
+    values.update(changes)
+    return dict(values)
+
+
+# -- the ring -----------------------------------------------------------------------------
+
+def test_the_ring_hands_rows_over_in_order_and_drops_when_full() -> None:
+    ring = ShmRing.create('test_order', 3, capacity=4)
+    producer = ShmRing.attach(ring.name)
+    try:
+        for i in range(3):
+            assert producer.push(1_000 + i, [i, 2 * i, 3 * i])
+        got = list(ring.drain())
+        assert [s for s, _ in got] == [1_000, 1_001, 1_002]
+        assert [list(r) for _, r in got] == [[0, 0, 0], [1, 2, 3], [2, 4, 6]]
+        # Capacity 4: the fifth unread row is dropped and counted; the producer never waits.
+        results = [producer.push(2_000 + i, [i, i, i]) for i in range(6)]
+        assert results == [True] * 4 + [False] * 2 and ring.overflows == 2
+        assert [s for s, _ in ring.drain(limit=3)] == [2_000, 2_001, 2_002]
+        assert producer.push(3_000, [9, 9, 9])  # room again once the reader moved on
+        assert [s for s, _ in ring.drain()] == [2_003, 3_000]
+        assert ring.pending() == 0
+    finally:
+        producer.close()
+        ring.close()
+    assert not Path('/dev/shm', ring.name.lstrip('/')).exists()  # the creator unlinked it
+
+
+def test_an_attached_side_never_unlinks_the_ring() -> None:
+    ring = ShmRing.create('test_attach', 2, capacity=8)
+    other = ShmRing.attach(ring.name)
+    other.close()
+    assert Path('/dev/shm', ring.name.lstrip('/')).exists()
+    again = ShmRing.attach(ring.name)  # still there for a second attach
+    again.close()
+    ring.close()
+
+
+def test_stale_rings_of_dead_creators_are_removed(tmp_path: Path) -> None:
+    dead = tmp_path / f'{PREFIX}999999999_samples'
+    live = tmp_path / f'{PREFIX}{os.getpid()}_samples'
+    dead.write_bytes(b'x')
+    live.write_bytes(b'x')
+    assert clean_stale(tmp_path) == [dead.name]
+    assert live.exists() and not dead.exists()
+
+
+# -- the runner's rows --------------------------------------------------------------------
+
+def test_rows_follow_the_dividers_and_the_engaged_gear() -> None:
+    """rig.yaml: 1000 Hz steps, joint_states at 200 Hz (every 5th step), demand at 100 Hz (every
+    10th).  Over 20 steps: STATE at steps 5, 10, 15, 20 and DEMAND at 10 and 20; the stamps are
+    t0 + n x 1 ms."""
+    runner = PlantRunner(rig_values())
+    runner.t0_ns = 7 * MS
+    rows: list[tuple[int, int]] = []
+    sink = OneRow(lambda ns, row: rows.append((ns, int(row[rec.FLAGS]))))
+    runner.advance(20, sink)
+    wanted = rec.STATE | rec.DEMAND_DUE
+    due = [(ns, f & wanted) for ns, f in rows if f & wanted]
+    assert due == [(12 * MS, rec.STATE), (17 * MS, rec.STATE | rec.DEMAND_DUE),
+                   (22 * MS, rec.STATE), (27 * MS, rec.STATE | rec.DEMAND_DUE)]
+    assert runner.command(7) is not None and runner.counts['rejected_gear_commands'] == 1
+    brake = runner.plant.derailleur.gear_count - 3  # gears 0 brake, 1 idle, 2 launch
+    assert runner.command(brake) is None
+    changed = []
+    sink = OneRow(lambda ns, row: changed.append(int(row[rec.ENGAGED]))
+                  if int(row[rec.FLAGS]) & rec.ENGAGED_CHANGED else None)
+    runner.advance(2000, sink)  # the chain takes half an axle turn to move
+    assert changed == [brake]
+
+
+# -- the wall loop on a fake clock --------------------------------------------------------
+
+class FakeClock:
+    """Monotonic and wall time that move only when the loop sleeps or spins."""
+
+    def __init__(self) -> None:
+        self.ns = 1_000 * MS
+        self.offset = 1_700_000_000 * 1_000 * MS  # wall minus monotonic
+
+    def now(self) -> int:
+        self.ns += 1_000  # each read costs 1 us, so a spin ends
+        return self.ns
+
+    def wall(self) -> int:
+        return self.ns + self.offset
+
+    def sleep(self, seconds: float) -> None:
+        self.ns += int(seconds * 1e9)
+
+
+def test_the_wall_loop_holds_then_ticks_and_skips_what_it_cannot_catch_up() -> None:
+    """5 ms ticks of five 1 ms steps, catch-up 100 steps (20 ticks).  One wake-up 330 ms late:
+    66 ticks fell due, 20 run, 46 (230 steps) are skipped, and the stamps after it are where the
+    wall clock is, not 230 ms behind it."""
+    clock = FakeClock()
+    runner = PlantRunner(rig_values())
+    stamps: list[int] = []
+    sink = OneRow(lambda ns, row: stamps.append(ns) if int(row[rec.FLAGS]) & rec.STATE else None)
+    polls = []
+
+    def inputs(now_s: float) -> None:
+        polls.append(now_s)
+        if len(polls) == 3:
+            loop.held = False
+
+    loop = WallLoop(runner, sink, steps_per_tick=5, max_catchup_steps=100, spin_margin_ns=0,
+                    inputs=inputs, now_ns=clock.now, wall_ns=clock.wall, sleep=clock.sleep)
+    loop.hold()
+    assert len(polls) == 3 and not loop.held  # held for two 5 ms polls
+    runner.t0_ns = clock.wall()
+    start = clock.now()
+    t0 = runner.t0_ns
+    loop.tick(Tick(run=1, missed=0, skipped=0, late_ns=0), start + 5 * MS)
+    assert stamps == [t0 + 5 * MS]
+    loop.tick(Tick(run=20, missed=65, skipped=46, late_ns=325 * MS), start + 335 * MS)
+    assert loop.skipped_steps == 230 and runner.steps == 105
+    # 20 more samples, the last stamped at the wake-up: 5 + 330 ms after the start.
+    assert len(stamps) == 21 and stamps[-1] == t0 + 335 * MS
+
+
+def test_the_wall_loop_runs_on_absolute_deadlines() -> None:
+    """Run the real loop on the fake clock for 50 ticks: every deadline met, the period error
+    is the fake clock's 1 us read cost at most, and the samples are 5 ms apart."""
+    clock = FakeClock()
+    runner = PlantRunner(rig_values())
+    stamps: list[int] = []
+    sink = OneRow(lambda ns, row: stamps.append(ns) if int(row[rec.FLAGS]) & rec.STATE else None)
+    loop: WallLoop
+
+    def on_tick(now_ns: int) -> None:
+        if runner.steps >= 250:
+            loop.stop()
+
+    loop = WallLoop(runner, sink, steps_per_tick=5, max_catchup_steps=100,
+                    spin_margin_ns=100_000, inputs=lambda now_s: setattr(loop, 'held', False),
+                    on_tick=on_tick, now_ns=clock.now, wall_ns=clock.wall, sleep=clock.sleep)
+    loop.run()
+    timing = loop.timing()
+    assert timing['missed_deadlines'] == 0 and timing['skipped_steps'] == 0
+    assert float(timing['period_error_max_us']) <= 3.0
+    assert len(stamps) == 51 and set(np.diff(stamps)) == {5 * MS}  # t = 0, then 50 ticks
+
+
+# -- the rig's own process ----------------------------------------------------------------
+
+def test_the_rig_process_runs_without_rclpy_and_streams_every_sample() -> None:
+    """300 samples (1.5 s) of the rig in its own process: every 5 ms with no gap, the process never
+    imports rclpy (its own word and its memory map), and it stops when told."""
+    from rbla_ros.ecu.link import EcuLink
+
+    link = EcuLink(rig_values(wait_for_controller=False), priority=80, cpus=None,
+                   lock_memory=False, wall_stamps=True)
+    link.start()
+    stamps: list[int] = []
+    status: dict[str, object] = {}
+    maps = ''
+    try:
+        end = time.monotonic() + 20
+        while time.monotonic() < end and len(stamps) < 300:
+            rows, lines = link.wait(0.05)
+            stamps += [ns for ns, row in rows if int(row[rec.FLAGS]) & rec.STATE]
+            for line in lines:
+                status = line if line['type'] == 'status' else status
+            if not maps and status.get('pid'):
+                maps = Path(f'/proc/{status["pid"]}/maps').read_text()
+    finally:
+        code = link.close()
+    assert code == 0, link.final
+    assert status['rclpy_imported'] is False and 'librcl' not in maps and maps
+    final = link.final
+    assert final is not None and final['failure'] == ''
+    # Every gap beyond the 5 ms period is time the loop skipped and counted (1 ms steps).  At
+    # SCHED_FIFO (root here, as in CI) there is none.
+    gaps = np.diff(stamps)
+    assert len(stamps) >= 300 and np.all(gaps % (5 * MS) == 0)
+    assert int(np.sum(gaps - 5 * MS)) <= int(final['skipped_steps']) * MS  # type: ignore[call-overload]
+    if 'SCHED_FIFO 80' in str(final['scheduling']):
+        assert set(gaps) == {5 * MS} and final['skipped_steps'] == 0, final['scheduling']
+    assert not list(Path('/dev/shm').glob(f'{PREFIX}{os.getpid()}_*'))  # rings removed
+
+
+@pytest.mark.parametrize('bad', [{'rate_hz': 1000.0, 'publish_rate_hz': 300.0}])
+def test_the_runner_refuses_bad_values_by_name(bad: dict[str, object]) -> None:
+    from rbla_ros.errors import ConfigError
+
+    with pytest.raises(ConfigError, match='publish_rate_hz'):
+        PlantRunner(rig_values(**bad))
+
+
+# -- lock-step and follow on a fake clock -------------------------------------------------
+
+def test_lockstep_steps_one_control_period_per_answer() -> None:
+    """sedan.yaml: 1 kHz steps, a 0.1 s control period: 100 steps per answer.  The first send
+    waits for the controller's READY and the matched writers; an answer to another stamp is
+    stray and steps nothing; no answer within the 0.5 s timeout re-sends."""
+    from conftest import ROOT
+
+    from rbla_ros.ecu.stepping import LockstepStepper
+
+    values = dict(load_params_file(str(ROOT / 'config' / 'sedan.yaml'), 'plant_emulator',
+                                   plant_specs('sedan')))
+    runner = PlantRunner(values)
+    step = LockstepStepper(runner, timeout_ns=500 * MS, control_steps=100)
+    rows: list[int] = []
+    sink = OneRow(lambda ns, row: rows.append(ns))
+    assert step.poll(0, matched=True) is None           # no READY yet
+    step.sender.on_ready(matched=True)
+    assert step.poll(1 * MS, matched=False) is None      # writers not matched
+    assert step.poll(2 * MS, matched=True) == 'start'
+    assert step.sent(2 * MS) == 0                         # lock-step stamps start at 0
+    assert step.answer(5, 1, sink) == (False, None, False)  # stray: not the pending stamp
+    assert step.status()['stray_acks'] == 1 and runner.steps == 0
+    assert step.poll(400 * MS, matched=True) is None
+    assert step.poll(503 * MS, matched=True) == 'resend'   # 501 ms without an answer
+    send, why, _ = step.answer(0, 1, sink)
+    assert send and why is None and runner.steps == 100
+    assert step.sent(600 * MS) == 100 * MS and step.status()['lockstep_timeouts'] == 1
+    assert step.answer(100 * MS, 9, sink)[1] is not None  # a refused gear is named
+
+
+def test_follow_holds_then_steps_with_the_clock_and_skips_a_jump() -> None:
+    """1 ms steps, catch-up 100: held, the origin moves with the clock; started, 5 ms of clock
+    run 5 steps; a 1 s jump runs 100 and skips 900, and the stamps stay on the clock."""
+    from rbla_ros.ecu.stepping import FollowStepper
+
+    runner = PlantRunner(rig_values())
+    follow = FollowStepper(runner, max_catchup=100)
+    sink = OneRow(lambda ns, row: None)
+    follow.tick(10 * MS, sink, started=False)
+    follow.tick(50 * MS, sink, started=False)
+    assert runner.steps == 0 and runner.stamp_ns() == 50 * MS
+    follow.tick(55 * MS, sink, started=True)
+    assert runner.steps == 5 and runner.stamp_ns() == 55 * MS
+    follow.tick(1055 * MS, sink, started=True)
+    assert runner.steps == 105 and follow.status()['skipped_steps'] == 900
+    assert runner.stamp_ns() == 1055 * MS
