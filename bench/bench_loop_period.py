@@ -60,12 +60,12 @@ def plant(seconds: float, out: Path, priority: int, rate_hz: float = 1000.0) -> 
             f"{d['period_samples']} (skipped steps {d['skipped_steps']})")
 
 
-def graph(seconds: float, out: Path, in_process: bool) -> str:
-    """The 1 kHz rig loop with the HIL graph around it; the plant's figures."""
+def graph(seconds: float, out: Path, in_process: bool, rate_hz: float) -> str:
+    """The rig loop with the HIL graph around it, sensing at ``rate_hz``; the plant's figures."""
     from rbla_ros.apps.processes import NodeProcess
 
     rig_yaml = str(ROOT / 'config' / 'rig.yaml')
-    tag = out / ('thread' if in_process else 'process')
+    tag = out / f"{'thread' if in_process else 'process'}_{rate_hz:g}_{time.monotonic_ns()}"
     procs = [NodeProcess(node_command('mode_controller', params_file=rig_yaml, scratch_dir=tag),
                          log_path=tag / 'controller.log'),
              NodeProcess(node_command('mcap_logger', overrides={'output': str(tag / 'bag')},
@@ -74,7 +74,7 @@ def graph(seconds: float, out: Path, in_process: bool) -> str:
                           'joint_state', 'joint_states'], log_path=tag / 'monitor.log')]
     reader = DiagnosticsReader()
     plant_argv = node_command('plant_emulator', params_file=rig_yaml, overrides={
-        'diagnostics_period_s': 0.5, 'profile.loop': True, 'publish_rate_hz': 1000.0,
+        'diagnostics_period_s': 0.5, 'profile.loop': True, 'publish_rate_hz': rate_hz,
         'wait_for_controller': True, 'start_subscribers': 3, 'rig_in_process': in_process},
         scratch_dir=tag)
     plant = pinned(plant_argv, None, tag / 'plant.log')
@@ -98,15 +98,16 @@ def main() -> None:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1][0] != '-' else 60.0
     out = Path(tempfile.mkdtemp())
     if '--graph' in sys.argv:
-        print(f'1 kHz rig loop with the HIL graph (controller, logger, monitor), {seconds:g} s '
-              'each; |interval - 1 ms|:')
+        print(f'The rig loop (1 kHz steps) with the HIL graph (controller, logger, monitor), '
+              f'{seconds:g} s each; |interval - tick period|:')
         for load in ('idle', 'hog on CPU 1'):
             burner = hog(1) if load != 'idle' else None
             try:
-                for in_process, name in ((True, 'in-process plant (thread)'),
-                                         (False, "rig's own process       ")):
-                    print(f'  [{load}] graph, {name}: {graph(seconds, out, in_process)}',
-                          flush=True)
+                for rate in (200.0, 1000.0):
+                    for in_process, name in ((True, 'in-process plant (thread)'),
+                                             (False, "rig's own process       ")):
+                        print(f'  [{load}] graph at {rate:4.0f} Hz, {name}: '
+                              f'{graph(seconds, out, in_process, rate)}', flush=True)
             finally:
                 if burner is not None:
                     burner.kill()

@@ -51,6 +51,9 @@ class EcuLink:
                  'priority': priority, 'cpus': cpus or [], 'lock_memory': lock_memory,
                  'wall_stamps': wall_stamps, 'fail_after_s': fail_after_s}
         self.final: dict[str, object] | None = None
+        self._closed = False
+        #: The command ring has one producer: the node's threads take turns through this.
+        self._command_lock = threading.Lock()
         self.thread: threading.Thread | None = None
         self.process: subprocess.Popen[bytes] | _ThreadProcess
         if in_process:
@@ -63,14 +66,12 @@ class EcuLink:
         assert self.process.stdin is not None
         self.process.stdin.write(json.dumps(setup).encode() + b'\n')
         self.process.stdin.flush()
-        self._closed = False
-        #: The command ring has one producer: the node's threads take turns through this.
-        self._command_lock = threading.Lock()
 
     def _start_thread(self, setup: dict[str, object], fds: tuple[int, int]) -> None:
         from rbla_ros.ecu.process import Ecu
 
-        ecu = Ecu({**setup, 'in_process': True})
+        ecu = Ecu({**setup, 'in_process': True,
+                   'rings': (self.samples.other_side(), self.commands.other_side())})
         result: list[int] = []
 
         def body() -> None:

@@ -86,8 +86,9 @@ class Ecu:
         self.runner.streaming = self.port is None
         if self.port is not None and self.runner.faults is not None:
             self.port.attach_faults(self.runner.faults)
-        self.samples = ShmRing.attach(setup['samples'])
-        self.commands = ShmRing.attach(setup['commands'])
+        rings = setup.get('rings')  # in a thread of the node: its own rings, seen from here
+        self.samples: ShmRing = rings[0] if rings else ShmRing.attach(setup['samples'])
+        self.commands: ShmRing = rings[1] if rings else ShmRing.attach(setup['commands'])
         self.notify_fd, self.status_fd = int(setup['notify_fd']), int(setup['status_fd'])
         os.set_blocking(self.notify_fd, False)
         os.set_blocking(self.status_fd, False)

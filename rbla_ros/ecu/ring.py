@@ -38,9 +38,11 @@ WRITE, READ, OVERFLOWS, CAPACITY, WIDTH = range(HEADER)
 class ShmRing:
     """The ring; :meth:`create` on the consumer's side, :meth:`attach` on the producer's."""
 
-    def __init__(self, shm: shared_memory.SharedMemory, *, owner: bool) -> None:
+    def __init__(self, shm: shared_memory.SharedMemory, *, owner: bool,
+                 view: bool = False) -> None:
         self.shm = shm
         self.owner = owner
+        self.view = view
         self.header = np.ndarray((HEADER,), dtype=np.int64, buffer=shm.buf)
         capacity, width = int(self.header[CAPACITY]), int(self.header[WIDTH])
         self.capacity, self.width = capacity, width
@@ -78,6 +80,13 @@ class ShmRing:
         except (AttributeError, KeyError, ValueError):  # pragma: no cover - tracker absent
             pass
         return cls(shm, owner=False)
+
+    def other_side(self) -> ShmRing:
+        """The other side's ring in this same process (the rig in a thread of the node).
+
+        The same mapping, with cursors of its own; it never closes the mapping.
+        """
+        return ShmRing(self.shm, owner=False, view=True)
 
     @property
     def name(self) -> str:
@@ -133,9 +142,11 @@ class ShmRing:
 
     def close(self) -> None:
         """Detach; the creator also unlinks the segment.  Idempotent."""
-        if self.shm.buf is None:
+        if self.shm.buf is None or not hasattr(self, 'header'):
             return
         del self.header, self.stamps, self.rows
+        if self.view:
+            return  # the mapping is the creator's to close
         self.shm.close()
         if self.owner:
             try:
