@@ -32,21 +32,20 @@ DDS_SETUPS: dict[str, dict[str, str | None]] = {
 def dds_setup(name: str) -> Iterator[None]:
     """Run the block (this process's new participants and the processes it starts) on the
     DDS set-up ``name`` of :data:`DDS_SETUPS`; the environment is restored after."""
+    def put(values: dict[str, str | None]) -> None:
+        for key, value in values.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
     wanted = DDS_SETUPS[name]
     saved = {k: os.environ.get(k) for k in wanted}
     try:
-        for key, value in wanted.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+        put(wanted)
         yield
     finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+        put(saved)
 
 
 def pinned(argv: list[str], cpu: int | None, log: Path) -> subprocess.Popen[bytes]:
