@@ -236,7 +236,8 @@ def print_health(run: SpringRun) -> None:
     nodes = {name: values for *_, found in run.processes for name, values in found.items()}
     plant = nodes.get('plant_emulator', {})
     control = nodes.get('mode_controller', {})
-    print(f'  plant timing:   {plant.get("missed_deadlines", "?")} missed deadlines, '
+    print(f'  plant timing:   {plant.get("missed_deadlines", "?")} missed deadlines '
+          f'({plant.get("host_missed_deadlines", "?")} the host\'s), '
           f'{plant.get("skipped_steps", "?")} skipped steps, period error p99 '
           f'{plant.get("period_error_p99_us", "?")} us '
           f'(max {plant.get("period_error_max_us", "?")}); host steal '

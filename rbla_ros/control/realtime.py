@@ -188,3 +188,43 @@ def host_steal_ns() -> int:
     if len(fields) < 9 or fields[0] != 'cpu':
         return 0
     return int(fields[8]) * 1_000_000_000 // os.sysconf('SC_CLK_TCK')
+
+
+def steal_by_cpu(stat: str = '/proc/stat') -> dict[int, int]:
+    """Steal of each CPU since boot [ns]; {} where there is none.
+
+    From the ``cpuN`` lines of /proc/stat (the 8th field, in clock ticks).  Per CPU, not the
+    aggregate ``cpu`` line: steal on another CPU explains nothing of a thread's silence on this.
+    """
+    found: dict[int, int] = {}
+    tick_ns = 1_000_000_000 // os.sysconf('SC_CLK_TCK')
+    try:
+        with open(stat, encoding='ascii') as f:
+            for line in f:
+                if not line.startswith('cpu'):
+                    break
+                fields = line.split()
+                if fields[0] != 'cpu' and len(fields) > 8:
+                    found[int(fields[0][3:])] = int(fields[8]) * tick_ns
+    except (OSError, ValueError):
+        return {}
+    return found
+
+
+def current_cpu(stat: str = '/proc/thread-self/stat') -> int:
+    """The CPU the calling thread last ran on (field 39 of its stat), -1 if unknown."""
+    try:
+        with open(stat, encoding='ascii') as f:
+            return int(f.read().rsplit(')', 1)[1].split()[36])
+    except (OSError, ValueError, IndexError):
+        return -1
+
+
+def steal_explains(late_ns: int, period_ns: int, stolen_ns: int) -> bool:
+    """Whether ``stolen_ns`` of steal on the thread's CPU explains a wake-up ``late_ns`` late.
+
+    The part beyond one period is what made it a miss; the steal counter moves in whole clock
+    ticks (10 ms), so a steal of at least that part, capped at the lateness itself (a steal can
+    explain no more than the time that passed), explains it.
+    """
+    return late_ns >= period_ns and min(stolen_ns, late_ns) >= late_ns - period_ns

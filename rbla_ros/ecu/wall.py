@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 import time
 
+from rbla_ros.control import realtime
 from rbla_ros.control.timing import (
     DeadlineSchedule,
     PeriodHistogram,
@@ -29,6 +30,8 @@ from rbla_ros.ecu.runner import PlantRunner, Sink
 STAMP_SLACK_NS = 1_000_000
 #: How often a held loop polls its inputs [s].
 HOLD_POLL_S = 0.005
+#: The per-CPU steal baseline is read again after this many ticks (100 ms at 200 Hz).
+STEAL_EVERY_TICKS = 20
 
 
 class WallLoop:
@@ -45,7 +48,9 @@ class WallLoop:
                  on_tick: Callable[[int], None] | None = None, truth_per_tick: bool = False,
                  wall_stamps: bool = True, now_ns: Callable[[], int] = time.monotonic_ns,
                  wall_ns: Callable[[], int] = time.time_ns,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep,
+                 steal: Callable[[], dict[int, int]] = realtime.steal_by_cpu,
+                 cpu: Callable[[], int] = realtime.current_cpu) -> None:
         self.runner = runner
         self.sink = sink
         self.steps_per_tick = steps_per_tick
@@ -63,6 +68,11 @@ class WallLoop:
         self.running = True
         self.skipped_steps = 0
         self.fault_edges = 0
+        #: Missed deadlines the host's steal on the loop's CPU explains (see steal_explains).
+        self.host_missed = 0
+        self._steal, self._cpu = steal, cpu
+        self._steal_base: dict[int, int] = {}
+        self._ticks = 0
 
     def stop(self) -> None:
         """End the loop after the tick in progress."""
@@ -101,6 +111,7 @@ class WallLoop:
             self.fault_edges += 1  # every fault's state is reported at t = 0
         if self.on_tick is not None:
             self.on_tick(start_ns)
+        self._steal_base = self._steal()
         schedule = DeadlineSchedule(self.tick_ns, max_catchup=self.max_catchup,
                                     start_ns=start_ns, histogram=self.histogram)
         self.schedule = schedule
@@ -112,6 +123,13 @@ class WallLoop:
     def tick(self, tick: Tick, now_ns: int) -> None:
         """One wake-up: inputs, the due steps, outputs."""
         runner = self.runner
+        if tick.missed:
+            cpu = self._cpu()
+            stolen = self._steal().get(cpu, 0) - self._steal_base.get(cpu, 0)
+            self.host_missed += realtime.steal_explains(tick.late_ns, self.tick_ns, stolen)
+        self._ticks += 1
+        if self._ticks % STEAL_EVERY_TICKS == 0:
+            self._steal_base = self._steal()
         if tick.skipped:
             runner.skip(tick.skipped * self.steps_per_tick)
             self.skipped_steps += tick.skipped * self.steps_per_tick
@@ -134,7 +152,7 @@ class WallLoop:
         s = self.schedule
         return {'overrun_ticks': s.overrun_ticks if s else 0,
                 'missed_deadlines': s.missed_deadlines if s else 0,
-                'skipped_steps': self.skipped_steps,
+                'skipped_steps': self.skipped_steps, 'host_missed_deadlines': self.host_missed,
                 'period_error_p50_us': f'{p50:.1f}', 'period_error_p99_us': f'{p99:.1f}',
                 'period_error_max_us': f'{worst:.1f}', 'period_samples': samples,
                 'tick_period_ms': f'{self.tick_ns * 1e-6:g}',

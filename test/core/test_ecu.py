@@ -261,3 +261,34 @@ def test_follow_holds_then_steps_with_the_clock_and_skips_a_jump() -> None:
     follow.tick(1055 * MS, sink, started=True)
     assert runner.steps == 105 and follow.status()['skipped_steps'] == 900
     assert runner.stamp_ns() == 1055 * MS
+
+
+def test_a_miss_is_the_hosts_only_if_this_cpus_steal_explains_it(tmp_path: Path) -> None:
+    """A fake /proc/stat (fields: user nice system idle iowait irq softirq steal; CLK_TCK 100
+    here, so 1 tick = 10 ms): CPU 1 stole 3 ticks = 30 ms, CPU 0 none.  A tick 12 ms late on
+    a 5 ms period is a miss whose 7 ms beyond the period a 10 ms steal explains, and 2 ms of
+    steal does not; steal on the other CPU never does; steal larger than the lateness is capped
+    at it."""
+    from rbla_ros.control import realtime
+
+    stat = tmp_path / 'stat'
+    stat.write_text('cpu  10 0 10 100 0 0 0 3 0 0\ncpu0 5 0 5 50 0 0 0 0 0 0\n'
+                    'cpu1 5 0 5 50 0 0 0 3 0 0\nintr 12345 0 0\n')
+    tick = 1_000_000_000 // os.sysconf('SC_CLK_TCK')
+    assert realtime.steal_by_cpu(str(stat)) == {0: 0, 1: 3 * tick}
+    assert realtime.current_cpu() in range(os.cpu_count() or 1)
+    assert realtime.steal_explains(12 * MS, 5 * MS, 10 * MS)
+    assert not realtime.steal_explains(12 * MS, 5 * MS, 2 * MS)
+    assert not realtime.steal_explains(4 * MS, 5 * MS, 10 * MS)  # on time: not a miss at all
+    assert realtime.steal_explains(6 * MS, 5 * MS, 1_000 * MS)   # capped, still explains 1 ms
+
+    # The loop: steal on CPU 1 while the loop runs on CPU 0 explains nothing; on CPU 0 it does.
+    for cpu, expected in ((0, 0), (1, 1)):
+        steal = {0: 0, 1: 0}
+        runner = PlantRunner(rig_values())
+        loop = WallLoop(runner, OneRow(lambda ns, row: None), steps_per_tick=5,
+                        max_catchup_steps=100, spin_margin_ns=0, inputs=lambda now_s: None,
+                        steal=lambda s=steal: dict(s), cpu=lambda c=cpu: c)
+        steal[1] = 20 * MS  # 20 ms stolen on CPU 1 after the baseline
+        loop.tick(Tick(run=3, missed=2, skipped=0, late_ns=12 * MS), 12 * MS)
+        assert loop.host_missed == expected, cpu

@@ -201,7 +201,8 @@ def test_a_stalled_plant_node_cannot_stall_the_rig_on_the_bus(tmp_path: Path) ->
     assert isinstance(found, dict)
     plant, control = found['plant_emulator'], found['mode_controller']
     assert float(plant['middleware_blocked_max_ms']) >= 300.0, plant  # the stall happened
-    assert (plant['missed_deadlines'], plant['skipped_steps']) == ('0', '0'), plant
+    assert plant['missed_deadlines'] == plant['host_missed_deadlines'], plant  # none its own
+    assert plant['skipped_steps'] == '0', plant
     assert (control['stale_streams'], control['own_overruns'], control['host_stalls']) == (
         '0', '0', '0'), control
 

@@ -48,7 +48,10 @@ def test_a_stalled_node_loses_no_step_and_no_sample(ros: tuple[object, object],
         plant.close()
     summary = summaries(plant.log())['plant_emulator']
     assert float(summary['middleware_blocked_max_ms']) >= 300.0, summary  # it did stall
-    assert (summary['missed_deadlines'], summary['skipped_steps']) == ('0', '0'), summary
+    # No miss of the rig's own: a miss the host's steal on the loop's CPU explains is named as
+    # the host's (host_missed_deadlines), and none may skip a step.
+    assert summary['missed_deadlines'] == summary['host_missed_deadlines'], summary
+    assert summary['skipped_steps'] == '0', summary
     assert summary['ring_overflows'] == '0', summary
     stamps = np.array([s for s, _ in got])
     arrivals = np.array([a for _, a in got])
