@@ -78,8 +78,12 @@ def _diagnostics(env: dict[str, str] | None, tmp_path: Path, seconds: float
                          log_path=tmp_path / 'controller.log', env=env) as ctl, \
                 NodeProcess(node_command('plant_emulator', params_file=RIG_YAML),
                             log_path=tmp_path / 'plant.log', env=env) as plant:
-            end = time.monotonic() + seconds
-            while time.monotonic() < end:
+            # At least ``seconds``, and until both nodes have reported (a reader can match a
+            # new participant's writers up to 3 s late: Fast DDS re-announces every 3 s).
+            start = time.monotonic()
+            while time.monotonic() - start < 30 and (
+                    time.monotonic() - start < seconds
+                    or not {'plant_emulator', 'mode_controller'} <= set(values)):
                 executor.spin_once(timeout_sec=0.05)
             sockets = {'plant_emulator': udp_sockets(plant.process.pid),
                        'mode_controller': udp_sockets(ctl.process.pid)}
@@ -146,8 +150,11 @@ def _inside() -> dict[str, object]:
                              LATCHED_QOS)
     with NodeProcess(node_command('mode_controller', params_file=RIG_YAML),
                      log_path=scratch / 'controller.log') as ctl, \
-            NodeProcess(node_command('plant_emulator', params_file=RIG_YAML),
-                        log_path=scratch / 'plant.log') as plant:
+            NodeProcess(node_command('plant_emulator', params_file=RIG_YAML, overrides={
+                'wait_for_controller': True, 'start_subscribers': 2}, scratch_dir=scratch),
+                log_path=scratch / 'plant.log') as plant:
+        # The plant waits for this probe too: it sees the run from t = 0 (a probe that matched
+        # late saw one sample, in a fresh-clone repeat).
         end = time.monotonic() + 25
         while time.monotonic() < end and BRAKE not in engaged:
             rclpy.spin_once(node, timeout_sec=0.05)
