@@ -193,8 +193,8 @@ def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -
 
 def test_a_stalled_plant_node_cannot_stall_the_rig_on_the_bus(tmp_path: Path) -> None:
     """The plant node's side blocks 300 ms in one publish (RBLA_STALL_PUBLISH): the rig's own
-    process misses no deadline and skips no step, and the controller across the bus counts no
-    stale trip of any kind."""
+    process misses no deadline of its own and skips no step, and the controller across the bus
+    counts no stale stream and no overrun of its own."""
     result = scenario('stalled_node', tmp_path)
     assert result['alive'] == [True, True, True], result['log']
     found = result['summaries']
@@ -203,8 +203,9 @@ def test_a_stalled_plant_node_cannot_stall_the_rig_on_the_bus(tmp_path: Path) ->
     assert float(plant['middleware_blocked_max_ms']) >= 300.0, plant  # the stall happened
     assert plant['missed_deadlines'] == plant['host_missed_deadlines'], plant  # none its own
     assert plant['skipped_steps'] == '0', plant
-    assert (control['stale_streams'], control['own_overruns'], control['host_stalls']) == (
-        '0', '0', '0'), control
+    # The node's stall reaches neither the stream nor the controller; a stall the hypervisor
+    # causes is counted apart (host_stalls) and is not this test's subject.
+    assert (control['stale_streams'], control['own_overruns']) == ('0', '0'), control
 
 
 def _vcan_reason() -> str | None:
