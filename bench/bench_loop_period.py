@@ -45,15 +45,28 @@ def plant(seconds: float, out: Path, priority: int, rate_hz: float = 1000.0) -> 
                         overrides={'diagnostics_period_s': 0.5, 'realtime_priority': priority,
                                    'profile.loop': True, 'publish_rate_hz': rate_hz},
                         scratch_dir=out)
+    return figures(run_plant(argv, 0, out / 'plant.log', seconds + 1.0))
+
+
+def run_plant(argv: list[str], cpu: int | None, log: Path, seconds: float,
+              others: list[object] | None = None) -> dict[str, str]:
+    """Run the plant ``argv`` (pinned to ``cpu``) for ``seconds``, then stop it and ``others``
+    (NodeProcess); its last /diagnostics values."""
     reader = DiagnosticsReader()
-    proc = pinned(argv, 0, out / 'plant.log')
+    proc = pinned(argv, cpu, log)
     try:
-        reader.spin(seconds + 1.0)
-        d = reader.find('plant_emulator')
+        reader.spin(seconds)
+        return reader.find('plant_emulator')
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(30)
+        for other in others or []:
+            other.close()  # type: ignore[attr-defined]
         reader.close()
+
+
+def figures(d: dict[str, str]) -> str:
+    """The period-error line of the plant's /diagnostics values."""
     return (f"p50 {float(d['period_error_p50_us']):7.1f} us  p99 "
             f"{float(d['period_error_p99_us']):7.1f} us  max "
             f"{float(d['period_error_max_us']):8.1f} us  missed {d['missed_deadlines']} of "
@@ -72,26 +85,12 @@ def graph(seconds: float, out: Path, in_process: bool, rate_hz: float) -> str:
                                       scratch_dir=tag), log_path=tag / 'logger.log'),
              NodeProcess([sys.executable, str(ROOT / 'bench' / 'null_subscriber.py'),
                           'joint_state', 'joint_states'], log_path=tag / 'monitor.log')]
-    reader = DiagnosticsReader()
     plant_argv = node_command('plant_emulator', params_file=rig_yaml, overrides={
         'diagnostics_period_s': 0.5, 'profile.loop': True, 'publish_rate_hz': rate_hz,
         'wait_for_controller': True, 'start_subscribers': 3, 'rig_in_process': in_process},
         scratch_dir=tag)
-    plant = pinned(plant_argv, None, tag / 'plant.log')
-    try:
-        reader.spin(seconds + 3.0)
-        d = reader.find('plant_emulator')
-    finally:
-        plant.send_signal(signal.SIGINT)
-        plant.wait(30)
-        for p in procs:
-            p.close()
-        reader.close()
-    return (f"p50 {float(d['period_error_p50_us']):7.1f} us  p99 "
-            f"{float(d['period_error_p99_us']):7.1f} us  max "
-            f"{float(d['period_error_max_us']):8.1f} us  missed {d['missed_deadlines']} of "
-            f"{d['period_samples']} (skipped steps {d['skipped_steps']}; "
-            f"{d.get('rig_process', '?')})")
+    d = run_plant(plant_argv, None, tag / 'plant.log', seconds + 3.0, others=list(procs))
+    return figures(d)[:-1] + f"; {d.get('rig_process', '?')})"
 
 
 def main() -> None:

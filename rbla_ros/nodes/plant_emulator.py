@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import operator
 import threading
 import time
 from typing import TYPE_CHECKING
@@ -153,7 +154,7 @@ class PlantEmulator(ThreadGuard, Node):
         assert link is not None
         first = 0.0  # when the rig left t = 0 (the run's start, for RBLA_STALL_PUBLISH)
         while link.final is None:
-            if not self._started and self._readers()[0] >= self._readers()[1]:
+            if not self._started and operator.ge(*self._readers()):
                 self._started = True
                 link.start()
                 self.get_logger().info(f'starting: {self._out.js_pub.get_subscription_count()} '
