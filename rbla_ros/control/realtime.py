@@ -14,6 +14,7 @@ CAN bridges, then the controller, then the logger.  The kernel's RT throttling
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import ctypes
 from dataclasses import dataclass, field
 import gc
@@ -211,8 +212,26 @@ def steal_by_cpu(stat: str = '/proc/stat') -> dict[int, int]:
     return found
 
 
+def _sched_getcpu() -> Callable[[], int] | None:
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).sched_getcpu
+    except (OSError, AttributeError):
+        return None
+    fn.restype, fn.argtypes = ctypes.c_int, []
+    return fn  # type: ignore[no-any-return]
+
+
+_GETCPU = _sched_getcpu()
+
+
 def current_cpu(stat: str = '/proc/thread-self/stat') -> int:
-    """The CPU the calling thread last ran on (field 39 of its stat), -1 if unknown."""
+    """The CPU the calling thread runs on, -1 if unknown.
+
+    glibc's ``sched_getcpu`` (the vDSO: well under a microsecond, so a loop can ask every
+    tick); without it, field 39 of the thread's stat (the CPU it last ran on).
+    """
+    if _GETCPU is not None and stat == '/proc/thread-self/stat':
+        return int(_GETCPU())
     try:
         with open(stat, encoding='ascii') as f:
             return int(f.read().rsplit(')', 1)[1].split()[36])
@@ -220,11 +239,19 @@ def current_cpu(stat: str = '/proc/thread-self/stat') -> int:
         return -1
 
 
-def steal_explains(late_ns: int, period_ns: int, stolen_ns: int) -> bool:
+def steal_explains(late_ns: int, period_ns: int, stolen_ns: int, resolution_ns: int = 0) -> bool:
     """Whether ``stolen_ns`` of steal on the thread's CPU explains a wake-up ``late_ns`` late.
 
-    The part beyond one period is what made it a miss; the steal counter moves in whole clock
-    ticks (10 ms), so a steal of at least that part, capped at the lateness itself (a steal can
-    explain no more than the time that passed), explains it.
+    The part beyond one period is what made it a miss; a steal of at least that part, capped
+    at the lateness itself (a steal can explain no more than the time that passed), explains
+    it.  /proc/stat counts steal in whole clock ticks (``resolution_ns``, 10 ms), each reading
+    rounded down, so a difference of two readings may be short of the true steal by up to one
+    tick: a counter that moved at all is given that tick.
     """
-    return late_ns >= period_ns and min(stolen_ns, late_ns) >= late_ns - period_ns
+    if late_ns < period_ns or stolen_ns <= 0:
+        return False
+    return min(stolen_ns + resolution_ns, late_ns) >= late_ns - period_ns
+
+
+#: The steal counter's resolution: one clock tick of /proc/stat [ns].
+STEAL_RESOLUTION_NS = 1_000_000_000 // os.sysconf('SC_CLK_TCK')

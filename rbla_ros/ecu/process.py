@@ -33,8 +33,8 @@ from rbla_ros.can.codec import RigState
 from rbla_ros.control import realtime
 from rbla_ros.ecu.ring import ShmRing
 from rbla_ros.ecu.runner import PlantRunner
-from rbla_ros.ecu.wall import WallLoop
-from rbla_ros.errors import InjectedFaultError
+from rbla_ros.ecu.wall import STEAL_SETTLE_NS, WallLoop
+from rbla_ros.errors import check_injected
 from rbla_ros.params import settings
 from rbla_ros.params.settings import CanPortSettings
 
@@ -143,9 +143,7 @@ class Ecu:
             self.loop.held = False
         if not self.in_process and os.getppid() != self.parent:
             self.loop.stop()  # the node is gone: so is the rig
-        if self.fail_after_s is not None and time.monotonic() - self.started_s >= float(
-                self.fail_after_s):
-            raise InjectedFaultError(f'RBLA_FAIL_THREAD asked thread {LOOP_NAME} to fail')
+        check_injected(LOOP_NAME, self.started_s, self.fail_after_s)
 
     def outputs(self, now_s: float) -> None:
         """Over CAN: the tick's frames."""
@@ -252,6 +250,8 @@ class Ecu:
         finally:
             if self.port is not None:
                 self.port.close()
+            time.sleep(STEAL_SETTLE_NS * 1e-9)  # the last misses' steal is accounted too
+            self.loop.settle()
             os.set_blocking(self.status_fd, True)
             try:
                 self.send(self.status(final=True))

@@ -32,6 +32,10 @@ STAMP_SLACK_NS = 1_000_000
 HOLD_POLL_S = 0.005
 #: The per-CPU steal baseline is read again after this many ticks (100 ms at 200 Hz).
 STEAL_EVERY_TICKS = 20
+#: How long after a miss its cause is judged [ns].  A descheduled virtual CPU's steal is
+#: accounted only at its next scheduler tick once it runs again, and /proc/stat shows it in
+#: whole clock ticks: read at the wake-up itself, the counter may not have moved yet.
+STEAL_SETTLE_NS = 30_000_000
 
 
 class WallLoop:
@@ -72,6 +76,9 @@ class WallLoop:
         self.host_missed = 0
         self._steal, self._cpu = steal, cpu
         self._steal_base: dict[int, int] = {}
+        #: Misses waiting for their cause: (judge at [ns], late [ns], {CPU: its steal before}).
+        self._pending: list[tuple[int, int, dict[int, int]]] = []
+        self._last_cpu = -1  # where the loop went to sleep
         self._ticks = 0
 
     def stop(self) -> None:
@@ -112,6 +119,7 @@ class WallLoop:
         if self.on_tick is not None:
             self.on_tick(start_ns)
         self._steal_base = self._steal()
+        self._last_cpu = self._cpu()
         schedule = DeadlineSchedule(self.tick_ns, max_catchup=self.max_catchup,
                                     start_ns=start_ns, histogram=self.histogram)
         self.schedule = schedule
@@ -124,9 +132,13 @@ class WallLoop:
         """One wake-up: inputs, the due steps, outputs."""
         runner = self.runner
         if tick.missed:
-            cpu = self._cpu()
-            stolen = self._steal().get(cpu, 0) - self._steal_base.get(cpu, 0)
-            self.host_missed += realtime.steal_explains(tick.late_ns, self.tick_ns, stolen)
+            # The wake-up was late on the CPU the loop slept on, and it may run on another
+            # now: the steal of either can explain it.
+            cpus = {self._last_cpu, self._cpu()} - {-1}
+            self._pending.append((now_ns + STEAL_SETTLE_NS, tick.late_ns,
+                                  {c: self._steal_base.get(c, 0) for c in cpus}))
+        if self._pending and now_ns >= self._pending[0][0]:
+            self.settle(now_ns)
         self._ticks += 1
         if self._ticks % STEAL_EVERY_TICKS == 0:
             self._steal_base = self._steal()
@@ -145,6 +157,23 @@ class WallLoop:
             runner.t0_ns += self.anchor.correction_ns()
         if self.on_tick is not None:
             self.on_tick(now_ns)
+        self._last_cpu = self._cpu()
+
+    def settle(self, now_ns: int | None = None) -> None:
+        """Judge the misses whose settling time has passed at ``now_ns``.
+
+        None judges all of them, the last ones with the counter as it stands: the run is over.
+        """
+        steal = self._steal()
+        keep = []
+        for judge_at, late_ns, bases in self._pending:
+            if now_ns is not None and judge_at > now_ns:
+                keep.append((judge_at, late_ns, bases))
+                continue
+            stolen = max((steal.get(c, 0) - base for c, base in bases.items()), default=0)
+            self.host_missed += realtime.steal_explains(
+                late_ns, self.tick_ns, stolen, realtime.STEAL_RESOLUTION_NS)
+        self._pending = keep
 
     def timing(self) -> dict[str, object]:
         """The loop's timing figures for /diagnostics and the summary."""

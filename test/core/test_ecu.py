@@ -289,6 +289,30 @@ def test_a_miss_is_the_hosts_only_if_this_cpus_steal_explains_it(tmp_path: Path)
         loop = WallLoop(runner, OneRow(lambda ns, row: None), steps_per_tick=5,
                         max_catchup_steps=100, spin_margin_ns=0, inputs=lambda now_s: None,
                         steal=lambda s=steal: dict(s), cpu=lambda c=cpu: c)
-        steal[1] = 20 * MS  # 20 ms stolen on CPU 1 after the baseline
         loop.tick(Tick(run=3, missed=2, skipped=0, late_ns=12 * MS), 12 * MS)
+        # The counter accounts a stolen CPU's steal only after it runs again: the miss is
+        # judged 30 ms later (STEAL_SETTLE_NS), with the steal read then.
+        steal[1] = 20 * MS  # 20 ms stolen on CPU 1 since the baseline, counted late
+        loop.tick(Tick(run=1, missed=0, skipped=0, late_ns=0), 30 * MS)
+        assert loop.host_missed == 0, cpu  # not judged yet: 12 + 30 ms is 42 ms, not before
+        loop.tick(Tick(run=1, missed=0, skipped=0, late_ns=0), 42 * MS)
         assert loop.host_missed == expected, cpu
+    # Asleep on CPU 1 (the last tick ended there), late, awake on CPU 0: CPU 1's steal
+    # explains the late wake-up although the loop now runs elsewhere.
+    steal = {0: 0, 1: 0}
+    where = iter([1, 0, 0, 0, 0, 0])
+    loop = WallLoop(PlantRunner(rig_values()), OneRow(lambda ns, row: None), steps_per_tick=5,
+                    max_catchup_steps=100, spin_margin_ns=0, inputs=lambda now_s: None,
+                    steal=lambda: dict(steal), cpu=lambda: next(where))
+    loop._last_cpu = 1  # noqa: SLF001 (as run() leaves it on CPU 1)
+    next(where)
+    loop.tick(Tick(run=3, missed=2, skipped=0, late_ns=12 * MS), 12 * MS)
+    steal[1] = 20 * MS
+    loop.tick(Tick(run=1, missed=0, skipped=0, late_ns=0), 42 * MS)
+    assert loop.host_missed == 1
+    # A counter that moved by one clock tick may be short of the true steal by up to one more
+    # (each reading is rounded down): 10 ms counted explains 17 ms beyond the period, 0 ms
+    # counted explains nothing.
+    assert realtime.steal_explains(22 * MS, 5 * MS, 10 * MS, 10 * MS)
+    assert not realtime.steal_explains(32 * MS, 5 * MS, 10 * MS, 10 * MS)
+    assert not realtime.steal_explains(12 * MS, 5 * MS, 0, 10 * MS)

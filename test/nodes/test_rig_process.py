@@ -47,13 +47,17 @@ def test_a_stalled_node_loses_no_step_and_no_sample(ros: tuple[object, object],
         ctl.close()
         plant.close()
     summary = summaries(plant.log())['plant_emulator']
-    assert float(summary['middleware_blocked_max_ms']) >= 300.0, summary  # it did stall
+    figures = {k: summary.get(k) for k in (
+        'middleware_blocked_max_ms', 'missed_deadlines', 'host_missed_deadlines',
+        'skipped_steps', 'ring_overflows', 'host_steal_ms', 'period_error_max_us')}
+    assert float(summary['middleware_blocked_max_ms']) >= 300.0, figures  # it did stall
     # No miss of the rig's own: a miss the host's steal on the loop's CPU explains is named as
     # the host's (host_missed_deadlines), and none may skip a step.
-    assert summary['missed_deadlines'] == summary['host_missed_deadlines'], summary
-    assert summary['skipped_steps'] == '0', summary
-    assert summary['ring_overflows'] == '0', summary
+    assert summary['missed_deadlines'] == summary['host_missed_deadlines'], figures
+    assert summary['skipped_steps'] == '0', figures
+    assert summary['ring_overflows'] == '0', figures
     stamps = np.array([s for s, _ in got])
     arrivals = np.array([a for _, a in got])
-    assert len(stamps) > 1000 and set(np.diff(stamps)) == {5 * MS}  # every sample, in order
+    steps = sorted(set(np.diff(stamps).tolist()))
+    assert len(stamps) > 1000 and steps == [5 * MS], (len(stamps), steps[:5])  # every sample
     assert np.max(np.diff(arrivals)) >= 0.25  # and the node really was held up
