@@ -10,6 +10,8 @@ InjectedFaultError: a fault injected on purpose
 from __future__ import annotations
 
 import math
+import os
+import time
 
 
 class RblaError(Exception):
@@ -50,6 +52,25 @@ class FrameError(RblaError):
 
 class InjectedFaultError(RblaError):
     """A fault injected on purpose (``RBLA_FAIL_THREAD``): how a thread's death is shown."""
+
+
+#: ``NAME:DELAY_S``: the thread called NAME raises InjectedFaultError DELAY_S after it started.
+FAIL_THREAD_ENV = 'RBLA_FAIL_THREAD'
+
+
+def injected_fault(name: str) -> float | None:
+    """After how many seconds thread ``name`` must fail, or None (the usual case)."""
+    spec = os.environ.get(FAIL_THREAD_ENV, '')
+    target, _, delay = spec.partition(':')
+    if not spec or target != name:
+        return None
+    return float(delay or 0.0)
+
+
+def check_injected(name: str, started_s: float, delay_s: float | None) -> None:
+    """Raise InjectedFaultError in ``name`` once ``delay_s`` passed since ``started_s``."""
+    if delay_s is not None and time.monotonic() - started_s >= delay_s:
+        raise InjectedFaultError(f'{FAIL_THREAD_ENV} asked thread {name} to fail')
 
 
 def check_number(name: str, value: float, *, minimum: float, strict: bool = True) -> None:

@@ -33,12 +33,11 @@ from rbla_ros.can.codec import CanCodec, Frame, RigState, STATE_FRAMES
 from rbla_ros.can.link import CanLink, DROP_KINDS
 from rbla_ros.control import realtime
 from rbla_ros.control.timing import BlockedCalls
+from rbla_ros.errors import check_injected, injected_fault
 from rbla_ros.nodes.common import (
-    check_injected,
     declare_all,
     DIAGNOSTICS_QOS,
     guarded_thread,
-    injected_fault,
     LATCHED_QOS,
     log_summary,
     request_realtime,

@@ -29,7 +29,7 @@ from rclpy.signals import uninstall_signal_handlers
 
 from rbla_ros import graph
 from rbla_ros.control import realtime
-from rbla_ros.errors import ConfigError, InjectedFaultError
+from rbla_ros.errors import ConfigError
 from rbla_ros.middleware import environment, transports
 from rbla_ros.middleware.transports import Transports
 from rbla_ros.params.settings import RealtimeSettings
@@ -380,19 +380,6 @@ class ThreadGuard:
         return 1 if self._failure is not None else 0
 
 
-#: ``NAME[:DELAY_S]``: the thread of that name raises InjectedFaultError after DELAY_S seconds.
-FAIL_THREAD_ENV = 'RBLA_FAIL_THREAD'
-
-
-def injected_fault(name: str) -> float | None:
-    """After how many seconds thread ``name`` must fail, or None (the usual case)."""
-    spec = os.environ.get(FAIL_THREAD_ENV, '')
-    target, _, delay = spec.partition(':')
-    if not spec or target != name:
-        return None
-    return float(delay or 0.0)
-
-
 #: ``AT_S:DURATION_S``: the plant node's relay blocks DURATION_S in one publish, AT_S after the
 #: rig left t = 0 (a test of the rig process's independence from the node).
 STALL_ENV = 'RBLA_STALL_PUBLISH'
@@ -402,12 +389,6 @@ def injected_stall() -> tuple[float, float] | None:
     """When and for how long the plant node's relay must block once, or None."""
     at, _, duration = os.environ.get(STALL_ENV, '').partition(':')
     return (float(at), float(duration)) if at and duration else None
-
-
-def check_injected(name: str, started_s: float, delay_s: float | None) -> None:
-    """Raise InjectedFaultError in thread ``name`` once ``delay_s`` passed since ``started_s``."""
-    if delay_s is not None and time.monotonic() - started_s >= delay_s:
-        raise InjectedFaultError(f'{FAIL_THREAD_ENV} asked thread {name} to fail')
 
 
 def guarded_thread(node: Node, target: Callable[[], None], name: str,

@@ -22,13 +22,12 @@ from rbla_ros.ecu.report import count as _count
 from rbla_ros.ecu.report import plant_level
 from rbla_ros.ecu.runner import OneRow, PlantRunner
 from rbla_ros.ecu.stepping import FollowStepper
-from rbla_ros.errors import InjectedFaultError
+from rbla_ros.errors import injected_fault, InjectedFaultError
 from rbla_ros.nodes.common import (
     dds_transports,
     declare_all,
     declare_model,
     guarded_thread,
-    injected_fault,
     injected_stall,
     LATCHED_QOS,
     log_summary,
