@@ -64,6 +64,9 @@ class StalenessWatchdog:
         check_number('stale_timeout_s', timeout_s, minimum=0.0)
         self.timeout_ns = round(timeout_s * 1e9)
         self.newest_stamp_ns: int | None = None
+        #: When the newest sample was delivered (wall clock, 0: not said) and taken [ns].
+        self.newest_received_ns = 0
+        self.newest_taken_ns = 0
         self.verdict = Staleness.FRESH
         self.stale_streams = 0
         self.own_overruns = 0
@@ -100,6 +103,7 @@ class StalenessWatchdog:
             if self.newest_stamp_ns is None or sample.stamp_ns > self.newest_stamp_ns:
                 self.newest_stamp_ns = sample.stamp_ns
                 self._steal_at_newest_ns = steal_ns
+                self.newest_received_ns, self.newest_taken_ns = sample.received_ns, wall_now_ns
             if sample.received_ns:
                 wait = wall_now_ns - sample.received_ns
                 self.worst_queue_wait_ns = max(self.worst_queue_wait_ns, wait)
@@ -145,6 +149,21 @@ class StalenessWatchdog:
                 self.host_stalls += 1
         self.verdict = verdict
         return verdict
+
+    def describe(self, now_ns: int, wall_now_ns: int) -> str:
+        """Where the newest sample's time went, for a log line.
+
+        Its age now, how long after its stamp the transport delivered it, and how long it then
+        waited to be taken (the stamp and the wall clock are the same clock in wall time).
+        """
+        if self.newest_stamp_ns is None:
+            return 'no sample yet'
+        text = f'newest sample {(now_ns - self.newest_stamp_ns) * 1e-6:.1f} ms old'
+        if self.newest_received_ns:
+            text += (f', delivered {(self.newest_received_ns - self.newest_stamp_ns) * 1e-6:.1f}'
+                     f' ms after its stamp and taken '
+                     f'{(self.newest_taken_ns - self.newest_received_ns) * 1e-6:.1f} ms later')
+        return text + f', {(wall_now_ns - self.newest_taken_ns) * 1e-6:.1f} ms ago'
 
     def _explained(self, late_ns: int, stolen_ns: int) -> bool:
         """True if the host explains a silence or a wait of ``late_ns``.

@@ -374,7 +374,9 @@ class ModeController(Node):
         if entered_fault:
             if self._decision.reason in (Reason.STALE, Reason.OVERRUN):
                 self._counts['stale_events'] += 1
-            self.get_logger().warning(f'derailleur to idle: {self._decision.reason.value}')
+            self.get_logger().warning(
+                f'derailleur to idle: {self._decision.reason.value} ('
+                f'{self._staleness.describe(now_ns, time.time_ns())})')
             self._publish_diagnostics()
 
     def _publish_mode(self, mode: Mode) -> None:

@@ -108,6 +108,12 @@ def test_watchdog_stale_stream() -> None:
     assert w.evaluate(last + 20 * MS, 0, []) is Staleness.STALE_STREAM
     assert w.evaluate(last + 35 * MS, 0, []) is Staleness.STALE_STREAM
     assert (w.stale_streams, w.own_overruns, w.backlogs) == (1, 0, 0)
+    # Where the time went: the last sample (stamp 20 ms) was delivered at 20.2 ms and taken at
+    # 20.3 ms; at 55 ms it is 35 ms old and was taken 34.7 ms ago.
+    assert w.describe(last + 35 * MS, last + 35 * MS) == (
+        'newest sample 35.0 ms old, delivered 0.2 ms after its stamp and taken 0.1 ms later, '
+        '34.7 ms ago')
+    assert StalenessWatchdog(0.015).describe(0, 0) == 'no sample yet'
 
 
 def test_watchdog_own_overrun() -> None:
