@@ -205,3 +205,41 @@ class CanLink:
     def peer_description(self) -> str:
         """The other side's last heartbeat State, or 'never'."""
         return 'never' if self.peer_state is None else HEARTBEAT_STATES[self.peer_state]
+
+
+class SampleGaps:
+    """The largest gap between bridged samples, and where the time of its last sample went.
+
+    Before the bridge's socket had it (the sender, the wire, the kernel), or after (the
+    bridge's own thread).  Pure: the caller passes its clocks.
+
+    ``add(now_ns, stamp_ns, rx_ns, wall_now_ns)``: the monotonic time of the publish, the
+    sample's stamp and the kernel's receive time of its last frame (both on the wall clock, 0
+    if not known) and the wall clock now.
+    """
+
+    def __init__(self) -> None:
+        self.worst_ns = 0
+        #: For the sample that ended the worst gap: stamp to kernel receipt, receipt to publish.
+        self.upstream_ns = 0
+        self.in_bridge_ns = 0
+        self._last_ns = 0
+
+    def add(self, now_ns: int, stamp_ns: int, rx_ns: int, wall_now_ns: int) -> None:
+        """One bridged sample."""
+        if self._last_ns and now_ns - self._last_ns > self.worst_ns:
+            self.worst_ns = now_ns - self._last_ns
+            self.upstream_ns = rx_ns - stamp_ns if rx_ns else 0
+            self.in_bridge_ns = wall_now_ns - rx_ns if rx_ns else 0
+        self._last_ns = now_ns
+
+    def pause(self) -> None:
+        """The link timed out: the silence that follows is not a gap between samples."""
+        self._last_ns = 0
+
+    def describe(self) -> str:
+        """For /diagnostics: the gap, and its last sample's time before and in the bridge."""
+        return (f'{self.worst_ns * 1e-6:.2f} ms (its last sample: {self.upstream_ns * 1e-6:.2f}'
+                f' ms from its stamp to the socket, {self.in_bridge_ns * 1e-6:.2f} ms in the '
+                'bridge)')
+

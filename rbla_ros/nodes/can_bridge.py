@@ -30,7 +30,7 @@ from std_msgs.msg import Float64, UInt8
 from rbla_ros import graph
 from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState, STATE_FRAMES
-from rbla_ros.can.link import CanLink, DROP_KINDS
+from rbla_ros.can.link import CanLink, DROP_KINDS, SampleGaps
 from rbla_ros.control import realtime
 from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.errors import check_injected, injected_fault
@@ -90,8 +90,8 @@ class CanBridge(ThreadGuard, Node):
         self._kernel_filters = s.kernel_filters
         self._peer_fault = 0
         self._reported: dict[str, int] = {}
-        self._last_sample_ns = 0  # monotonic time of the last sample bridged, either way
-        self._max_gap_ns = 0
+        self._gaps = SampleGaps()
+        self._frame_rx_ns = 0  # the kernel's receive time of the frame in hand [wall ns]
         #: Time the receive thread lost inside DDS publish calls (see BlockedCalls).
         self._dds = BlockedCalls()
         self._bus: can.BusABC | None = None
@@ -253,6 +253,7 @@ class CanBridge(ThreadGuard, Node):
     # -- frames -> topics ---------------------------------------------------------------------
 
     def _on_frame(self, message: can.Message) -> None:
+        self._frame_rx_ns = round(message.timestamp * 1e9) if message.timestamp else 0
         got = self._link.receive(message.arbitration_id, bytes(message.data), time.monotonic(),
                                  error_frame=message.is_error_frame)
         if got is None:
@@ -277,11 +278,10 @@ class CanBridge(ThreadGuard, Node):
                 self._gear = gear
                 self._dds.call(self._gear_pub.publish, UInt8(data=gear))
 
-    def _sample_bridged(self) -> None:
-        now = time.monotonic_ns()
-        if self._last_sample_ns and not self._link.timed_out:
-            self._max_gap_ns = max(self._max_gap_ns, now - self._last_sample_ns)
-        self._last_sample_ns = now
+    def _sample_bridged(self, stamp_ns: int, rx_ns: int) -> None:
+        if self._link.timed_out:
+            self._gaps.pause()
+        self._gaps.add(time.monotonic_ns(), stamp_ns, rx_ns, time.time_ns())
 
     def _publish_state(self, s: RigState) -> None:
         js = self._js
@@ -295,7 +295,7 @@ class CanBridge(ThreadGuard, Node):
         js.effort = [s.axle_torque, s.spring_torque, s.handle_torque, 0.0]
         self._dds.call(self._js_pub.publish, js)
         self._counts['published'] += 1
-        self._sample_bridged()
+        self._sample_bridged(stamp, self._frame_rx_ns)
         if s.demand != self._last_demand:
             self._last_demand = s.demand
             self._dds.call(self._demand_pub.publish, Float64(data=s.demand))
@@ -357,7 +357,7 @@ class CanBridge(ThreadGuard, Node):
             return
         for frame in self._link.encode_state(state):
             self._send_frame(frame.frame_id, frame.data)
-        self._sample_bridged()
+        self._sample_bridged(state.sample_time_us * 1000, 0)
 
     def _cyclic(self) -> None:
         if self._side == 'controller':
@@ -400,7 +400,8 @@ class CanBridge(ThreadGuard, Node):
         values: dict[str, object] = dict(counts)
         values['peer_heartbeat'] = link.peer_description()
         values['peer_heartbeat_age_s'] = 'never' if peer_age is None else f'{peer_age:.3f}'
-        values['max_sample_gap_ms'] = f'{self._max_gap_ns * 1e-6:.2f}'
+        values['max_sample_gap_ms'] = f'{self._gaps.worst_ns * 1e-6:.2f}'
+        values['max_sample_gap'] = self._gaps.describe()
         values['middleware_blocked_max_ms'] = f'{self._dds.worst_ns * 1e-6:.1f}'
         values['scheduling'] = self._grant.describe()
         values['gc_pauses'] = realtime.GC.describe()
@@ -413,7 +414,8 @@ class CanBridge(ThreadGuard, Node):
         """Stop the receive thread and close the bus and the raw log; log the figures."""
         log_summary(self, {'dropped': self._link.dropped,
                            'rx_timeouts': self._link.counts['rx_timeouts'],
-                           'max_sample_gap_ms': f'{self._max_gap_ns * 1e-6:.2f}',
+                           'max_sample_gap_ms': f'{self._gaps.worst_ns * 1e-6:.2f}',
+                           'max_sample_gap': self._gaps.describe(),
                            'middleware_blocked_max_ms': f'{self._dds.worst_ns * 1e-6:.1f}',
                            'scheduling': self._grant.describe(),
                            'failure': str(self._failure) if self._failure else 'none'})

@@ -399,3 +399,24 @@ def test_a_queue_wait_the_host_explains_is_a_host_stall() -> None:
     assert dog.evaluate(230 * ms, 230 * ms, [Taken(230 * ms, 230 * ms)],
                         steal_ns=80 * ms) is Staleness.FRESH
     assert (dog.host_stalls, dog.own_overruns) == (2, 2)
+
+
+def test_sample_gaps_say_where_the_worst_gaps_time_went() -> None:
+    """Samples bridged every 5 ms, then one 18 ms after the last: its stamp is 16 ms before
+    its kernel receipt (late upstream) and it was published 0.5 ms after that (the bridge was
+    on time).  A timed-out link's silence is no gap."""
+    from rbla_ros.can.link import SampleGaps
+
+    gaps = SampleGaps()
+    for k in range(3):
+        t = k * 5 * MS
+        gaps.add(t, t - 300_000, t - 100_000, t)
+    t = 10 * MS + 18 * MS
+    gaps.add(t, t - 16_500_000, t - 500_000, t)
+    assert gaps.worst_ns == 18 * MS
+    assert (gaps.upstream_ns, gaps.in_bridge_ns) == (16 * MS, 500_000)
+    assert gaps.describe() == ('18.00 ms (its last sample: 16.00 ms from its stamp to the '
+                               'socket, 0.50 ms in the bridge)')
+    gaps.pause()
+    gaps.add(t + 1000 * MS, 0, 0, 0)  # after a time-out: the next sample starts afresh
+    assert gaps.worst_ns == 18 * MS
