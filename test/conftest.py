@@ -6,8 +6,9 @@ from collections.abc import Callable, Iterator
 import os
 from pathlib import Path
 import sys
+import tempfile
 import time
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import pytest
 
@@ -31,6 +32,8 @@ from rbla_ros.middleware import environment  # noqa: E402 (needs the source tree
 DDS = environment.prepare()
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 
+#: How much of a failure's reason is printed where it happens [characters].
+FAILURE_LINE = 600
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
@@ -38,6 +41,95 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     from rbla_ros.apps.processes import clean_shared_memory
 
     clean_shared_memory()
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """A failure's reason on one line where it happens, among the progress dots.
+
+    A CI log that keeps only the head and the tail of a long run then still says why each test
+    failed, whatever the tracebacks between push out.
+    """
+    if not report.failed:
+        return
+    crash = getattr(report.longrepr, 'reprcrash', None)
+    reason = ' '.join(str(crash.message if crash is not None else report.longrepr).split())
+    where = f'{report.nodeid} ({report.when})'
+    sys.stdout.write(f'\nFAILED {where}: {reason[:FAILURE_LINE]}\n')
+    sys.stdout.flush()
+
+
+class Background:
+    """Lock-step runs started when the session starts, so that they overlap the core tests.
+
+    A lock-step run does not depend on the clock, so the load of the tests beside it cannot
+    change its outcome; each runs in ROS domains of its own (the suite's domain + 50 and on).
+    The first test under test/nodes waits until all of them have ended, so that none of them
+    loads a test that runs against the clock.  A fixture takes a run's result with
+    :meth:`result`; a run nobody collected a test for is not started.
+    """
+
+    #: name -> (the fixture that consumes it, the Python arguments, domain offset)
+    RUNS: dict[str, tuple[str, list[str], int]] = {}
+    started: dict[str, tuple[Any, Path]] = {}
+    root = Path(tempfile.mkdtemp(prefix='rbla_background_'))
+
+    @classmethod
+    def add(cls, name: str, fixture: str, args: list[str], domain_offset: int) -> None:
+        """Declare run ``name``: ``python ARGS`` (``{out}`` in them is where it writes)."""
+        cls.RUNS[name] = (fixture, args, domain_offset)
+
+    @classmethod
+    def start(cls, wanted: set[str]) -> None:
+        import subprocess
+
+        domain = int(os.environ['ROS_DOMAIN_ID'])
+        for name, (fixture, args, offset) in cls.RUNS.items():
+            if fixture not in wanted or name in cls.started:
+                continue
+            out = cls.root / name
+            out.mkdir(parents=True)
+            env = dict(os.environ, ROS_DOMAIN_ID=str((domain + offset) % 100))
+            log = open(out / 'output.txt', 'w', encoding='utf-8')  # noqa: SIM115 (kept open)
+            proc = subprocess.Popen(
+                [sys.executable, *(a.format(out=out / 'run') for a in args)],
+                cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, text=True, env=env)
+            cls.started[name] = (proc, out)
+
+    @classmethod
+    def wait_all(cls) -> None:
+        for proc, _ in cls.started.values():
+            proc.wait(timeout=900)
+
+    @classmethod
+    def result(cls, name: str) -> tuple[int, str, Path] | None:
+        """The run's exit status, output and folder, once it has ended; None if not started."""
+        if name not in cls.started:
+            return None
+        proc, out = cls.started[name]
+        code = proc.wait(timeout=900)
+        return code, (out / 'output.txt').read_text(encoding='utf-8'), out / 'run'
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Start the background runs that a collected test will read."""
+    wanted = {f for item in session.items for f in getattr(item, 'fixturenames', ())}
+    Background.start(wanted)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """No background run outlives the session (an interrupted one, say)."""
+    del config
+    for proc, _ in Background.started.values():
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=60)
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """Before the first test that runs nodes, the background runs have ended."""
+    if Background.started and (ROOT / 'test' / 'nodes') in Path(str(item.path)).parents:
+        Background.wait_all()
 
 
 #: Under ``CI=true`` a bus-level CAN test that cannot run fails the run instead of skipping,

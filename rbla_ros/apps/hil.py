@@ -258,14 +258,19 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f'[{len(done)}/{len(scenarios)}] {sc.name} ({sc.timing}, {sc.topology}, '
                   f'{sc.duration_s:g} s): {verdict} {sum(c.passed for c in outcome.checks)}/'
                   f'{len(outcome.checks)} checks in {outcome.wall_s:.1f} s'
-                  + (f': {outcome.error or ", ".join(outcome.failed_checks)}'
-                     if not outcome.passed else ''), flush=True)
+                  + (f': {outcome.error or _evidence(outcome)}' if not outcome.passed else ''),
+                  flush=True)
     outcomes = [done[sc.name] for sc in scenarios]
     print(write_reports(outcomes, out, args.label or out.name))
     print(f'{len(outcomes)} scenarios in {time.monotonic() - started:.1f} s of wall time '
           f'with {jobs} job(s)')
     print(f'report: {out / "report.md"}; JUnit: {out / "junit.xml"}')
     return 0 if all(o.passed for o in outcomes) else 1
+
+
+def _evidence(outcome: report.Outcome) -> str:
+    """Each failed check with its reading, so that a log alone names the cause."""
+    return '; '.join(f'{c.label}: {c.detail}' for c in outcome.checks if not c.passed)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:

@@ -218,7 +218,7 @@ def _sched_getcpu() -> Callable[[], int] | None:
     except (OSError, AttributeError):
         return None
     fn.restype, fn.argtypes = ctypes.c_int, []
-    return fn  # type: ignore[no-any-return]
+    return fn
 
 
 _GETCPU = _sched_getcpu()
@@ -255,3 +255,93 @@ def steal_explains(late_ns: int, period_ns: int, stolen_ns: int, resolution_ns: 
 
 #: The steal counter's resolution: one clock tick of /proc/stat [ns].
 STEAL_RESOLUTION_NS = 1_000_000_000 // os.sysconf('SC_CLK_TCK')
+
+
+# -- the kernel's softirq threads ----------------------------------------------------------------
+
+#: The kernel threads that run deferred softirq work, one per CPU: received packets wait in
+#: them when the kernel defers their processing (DDS over UDP loopback, CAN over udp_multicast).
+SOFTIRQ_THREAD = 'ksoftirqd/'
+#: The SCHED_FIFO priority a rig PC gives them: above every normal task (a busy loop cannot
+#: hold packets back), below every real-time thread of this project (PRIORITIES).
+SOFTIRQ_PRIORITY = 1
+
+
+@dataclass(frozen=True)
+class SoftirqThreads:
+    """How the kernel's softirq threads are scheduled: pid -> (policy, priority)."""
+
+    threads: dict[int, tuple[str, int]]
+
+    @property
+    def realtime(self) -> bool:
+        """True if every one runs at a real-time policy."""
+        return bool(self.threads) and all(p != 'SCHED_OTHER' for p, _ in self.threads.values())
+
+    def describe(self) -> str:
+        """For /diagnostics, e.g. ``SCHED_FIFO 1 (2 threads)``."""
+        if not self.threads:
+            return 'none found'
+        kinds = sorted({f'{p} {n}' if p != 'SCHED_OTHER' else p
+                        for p, n in self.threads.values()})
+        text = f'{", ".join(kinds)} ({len(self.threads)} threads)'
+        return text if self.realtime else text + ': deferred packets wait behind busy tasks'
+
+
+def softirq_threads(proc: str = '/proc') -> SoftirqThreads:
+    """Read each ``ksoftirqd/N`` thread's scheduling (any user may)."""
+    names = {os.SCHED_FIFO: 'SCHED_FIFO', os.SCHED_RR: 'SCHED_RR'}
+    found: dict[int, tuple[str, int]] = {}
+    for entry in os.scandir(proc):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f'{entry.path}/comm', encoding='ascii') as f:
+                if not f.read().startswith(SOFTIRQ_THREAD):
+                    continue
+            pid = int(entry.name)
+            policy = os.sched_getscheduler(pid)
+            found[pid] = (names.get(policy, 'SCHED_OTHER'), os.sched_getparam(pid).sched_priority)
+        except (OSError, ValueError):
+            continue
+    return SoftirqThreads(found)
+
+
+def raise_softirq_threads(priority: int = SOFTIRQ_PRIORITY) -> list[str]:
+    """Put every ``ksoftirqd/N`` at SCHED_FIFO ``priority`` (needs root); what was refused.
+
+    A machine setting, until reboot: ``.ci/run`` applies it where it runs as root, and a rig
+    PC's set-up does (docs/running.md).  On a PREEMPT_RT kernel softirq work already runs in
+    real-time threads.
+    """
+    refused = []
+    for pid in softirq_threads().threads:
+        try:
+            os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as err:
+            refused.append(f'ksoftirqd pid {pid}: {err.strerror or err}')
+    return refused
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the softirq threads' scheduling; with ``--raise-softirq``, raise it first.
+
+    Exit status 1 if they stay below real time.
+    """
+    import argparse
+
+    parser = argparse.ArgumentParser(prog='python -m rbla_ros.control.realtime',
+                                     description=main.__doc__)
+    parser.add_argument('--raise-softirq', action='store_true',
+                        help=f'put ksoftirqd/N at SCHED_FIFO {SOFTIRQ_PRIORITY} (root)')
+    args = parser.parse_args(argv)
+    if args.raise_softirq:
+        for line in raise_softirq_threads():
+            print(f'refused: {line}')
+    now = softirq_threads()
+    print(f'softirq threads: {now.describe()}')
+    return 0 if now.realtime else 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

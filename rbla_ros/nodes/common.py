@@ -178,13 +178,29 @@ def status(node: Node, level: bytes, message: str,
 
     The values end with the transports the process's participant uses, read from the process
     (:mod:`rbla_ros.middleware.transports`): ``dds_transports``, ``dds_shm_segments``,
-    ``dds_udp_sockets`` and ``dds_udp_non_loopback``.
+    ``dds_udp_sockets`` and ``dds_udp_non_loopback``; and with how the kernel's softirq
+    threads are scheduled (``softirq_threads``: below real time, a busy CPU can hold received
+    packets back by milliseconds).
     """
     msg = DiagnosticArray()
     msg.header.stamp = node.get_clock().now().to_msg()
     msg.status = [status_item(f'rbla_ros: {node.get_fully_qualified_name()}', level, message,
-                              {**values, **dds_transports().values()})]
+                              {**values, **dds_transports().values(),
+                               'softirq_threads': softirq_threads()})]
     return msg
+
+
+_SOFTIRQ: list[tuple[int, str]] = []
+#: How often the softirq threads' scheduling is read again [ns].
+SOFTIRQ_EVERY_NS = 10_000_000_000
+
+
+def softirq_threads() -> str:
+    """The kernel's softirq threads' scheduling (read at most every 10 s)."""
+    now = time.monotonic_ns()
+    if not _SOFTIRQ or now - _SOFTIRQ[0][0] > SOFTIRQ_EVERY_NS:
+        _SOFTIRQ[:] = [(now, realtime.softirq_threads().describe())]
+    return _SOFTIRQ[0][1]
 
 
 def dds_transports() -> Transports:

@@ -7,9 +7,11 @@ project's own reader.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 import subprocess
 import sys
+from typing import Any
 
 from conftest import ROOT
 import pytest
@@ -104,10 +106,16 @@ def test_qos_yaml_round_trip_and_old_numeric_form() -> None:
                            '  durability: 1\n')
 
 
-def _float64(value: float) -> bytes:
+@functools.cache
+def _jazzy() -> Any:
+    """rosbags' Jazzy type store (building one takes milliseconds: once per session)."""
     from rosbags.typesys import get_typestore, Stores
 
-    store = get_typestore(Stores.ROS2_JAZZY)
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _float64(value: float) -> bytes:
+    store = _jazzy()
     cls = store.types['std_msgs/msg/Float64']
     return bytes(store.serialize_cdr(cls(data=value), 'std_msgs/msg/Float64'))
 

@@ -316,3 +316,20 @@ def test_a_miss_is_the_hosts_only_if_this_cpus_steal_explains_it(tmp_path: Path)
     assert realtime.steal_explains(22 * MS, 5 * MS, 10 * MS, 10 * MS)
     assert not realtime.steal_explains(32 * MS, 5 * MS, 10 * MS, 10 * MS)
     assert not realtime.steal_explains(12 * MS, 5 * MS, 0, 10 * MS)
+
+
+def test_the_softirq_threads_are_read_and_described() -> None:
+    """Every CPU has a ksoftirqd/N thread; each is read with its policy.  Below real time the
+    description says what that costs; at SCHED_FIFO 1 it does not."""
+    from rbla_ros.control.realtime import softirq_threads, SoftirqThreads
+
+    found = softirq_threads()
+    assert len(found.threads) == os.cpu_count()
+    assert all(p in ('SCHED_OTHER', 'SCHED_FIFO', 'SCHED_RR') for p, _ in found.threads.values())
+    assert SoftirqThreads({14: ('SCHED_FIFO', 1), 24: ('SCHED_FIFO', 1)}).describe() == \
+        'SCHED_FIFO 1 (2 threads)'
+    slow = SoftirqThreads({14: ('SCHED_OTHER', 0), 24: ('SCHED_FIFO', 1)})
+    assert not slow.realtime
+    assert slow.describe() == ('SCHED_FIFO 1, SCHED_OTHER (2 threads): deferred packets wait '
+                               'behind busy tasks')
+    assert SoftirqThreads({}).describe() == 'none found' and not SoftirqThreads({}).realtime

@@ -175,34 +175,48 @@ def test_rbla_design_command_line(tmp_path: Path) -> None:
     import subprocess
     import sys
 
-    def run(*args: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run([sys.executable, '-m', 'rbla_ros.evaluation.cli', *args], cwd=ROOT,
-                              capture_output=True, text=True, timeout=120)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(GOOD.replace('R_BL: 2.04', 'R_BL: 2.5'), encoding='utf-8')
+    commands = {
+        'cycle': ('cycle', str(ROOT / 'config' / 'table1.yaml'), '--png',
+                  str(tmp_path / 'f7.png')),
+        'launch': ('launch', '--png', str(tmp_path / 'f4.png')),
+        'spring': ('spring', '--material', 'CNT', '--png', str(tmp_path / 's.png')),
+        'optimize': ('optimize', '--measure', 'paper', '--maxiter', '2', '--popsize', '3',
+                     '--png', str(tmp_path / 'c.png')),
+        'report': ('report', '--maxiter', '10', '--markdown', str(tmp_path / 'r.md'), '--png',
+                   str(tmp_path / 'r.png')),
+        'bad': ('cycle', str(bad)),
+    }
+    # All at once: each is a process of its own, and most of each is its start-up.
+    procs = {name: subprocess.Popen([sys.executable, '-m', 'rbla_ros.evaluation.cli', *args],
+                                    cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True) for name, args in commands.items()}
+    runs = {}
+    for name, proc in procs.items():
+        out, err = proc.communicate(timeout=120)
+        runs[name] = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
-    done = run('cycle', str(ROOT / 'config' / 'table1.yaml'), '--png', str(tmp_path / 'f7.png'))
+    done = runs['cycle']
     assert done.returncode == 0, done.stderr
     assert 'E, cycle energy (19)' in done.stdout and '2413.19 kJ' in done.stdout
     assert (tmp_path / 'f7.png').stat().st_size > 10_000
-    done = run('launch', '--png', str(tmp_path / 'f4.png'))
+    done = runs['launch']
     assert done.returncode == 0 and 'omega 0.4582 rad/s' in done.stdout
     assert (tmp_path / 'f4.png').is_file()
-    done = run('spring', '--material', 'CNT', '--png', str(tmp_path / 's.png'))
+    done = runs['spring']
     assert done.returncode == 0 and 'carbon nanotube' in done.stdout
     assert (tmp_path / 's.png').is_file()
-    done = run('optimize', '--measure', 'paper', '--maxiter', '2', '--popsize', '3', '--png',
-               str(tmp_path / 'c.png'))
+    done = runs['optimize']
     assert done.returncode == 0 and 'generation    2/2' in done.stdout, done.stdout
     assert 'WARNING: (29) is not an energy' in done.stdout  # §5 as printed, with the warning
     assert (tmp_path / 'c.png').is_file()
-    done = run('report', '--maxiter', '10', '--markdown', str(tmp_path / 'r.md'), '--png',
-               str(tmp_path / 'r.png'))
+    done = runs['report']
     assert done.returncode == 0 and '82.0 kg' in done.stdout
     assert "§5's urban claim" in done.stdout
     assert (tmp_path / 'r.png').is_file()
     assert (tmp_path / 'r.md').read_text(encoding='utf-8').startswith('| item | paper |')
-    bad = tmp_path / 'bad.yaml'
-    bad.write_text(GOOD.replace('R_BL: 2.04', 'R_BL: 2.5'), encoding='utf-8')
-    done = run('cycle', str(bad))
+    done = runs['bad']
     assert done.returncode == 2 and 'R_BL < R_A < R_BB' in done.stderr
 
 

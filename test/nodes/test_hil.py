@@ -22,7 +22,7 @@ import subprocess
 import sys
 from xml.etree import ElementTree
 
-from conftest import ROOT, skip_bus_test
+from conftest import Background, ROOT, skip_bus_test
 import pytest
 
 from rbla_ros.apps.processes import netns_unavailable
@@ -36,13 +36,39 @@ def hil(*args: str, timeout_s: float = 600) -> subprocess.CompletedProcess[str]:
                           capture_output=True, text=True, timeout=timeout_s, env=dict(os.environ))
 
 
+LIBRARY_ARGS = ['run', '--timing', 'lockstep', '--jobs', '2', '--out', '{out}', '--label',
+                'supervised']
+UNSAFE = ('spring_angle_freeze_braking', 'derailleur_slip', 'spring_angle_noise')
+UNSAFE_ARGS = ['run', '--jobs', '2', *(str(SCENARIOS / f'{n}.yaml') for n in UNSAFE),
+               '--out', '{out}', '--label', 'unsafe', '--set', 'mode_controller.supervision=false',
+               '--set', 'mode_controller.slip_margin_rad=0.0']
+# Both are lock-step runs: they start with the session, beside the core tests (conftest).
+HIL = ['-m', 'rbla_ros.apps.hil']
+Background.add('library', 'library', HIL + LIBRARY_ARGS, 50)
+Background.add('unsafe', 'unsafe_run', HIL + UNSAFE_ARGS, 60)
+
+
+def background_run(name: str, args: list[str], folder: Path) -> tuple[int, str, Path]:
+    """The background run's result, or the same run here if it was not started."""
+    got = Background.result(name)
+    if got is not None:
+        return got
+    out = folder / 'run'
+    done = hil(*(a.format(out=out) for a in args))
+    return done.returncode, done.stdout + done.stderr, out
+
+
 @pytest.fixture(scope='module')
 def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp('hil') / 'library'
-    done = hil('run', '--timing', 'lockstep', '--jobs', '2', '--out', str(out), '--label',
-               'supervised')
-    assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-4000:]
+    code, output, out = background_run('library', LIBRARY_ARGS, tmp_path_factory.mktemp('hil'))
+    failed = [line for line in output.splitlines() if ': FAIL ' in line]
+    assert code == 0, '\n'.join(failed + [output[-4000:]])
     return out
+
+
+@pytest.fixture(scope='module')
+def unsafe_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, Path]:
+    return background_run('unsafe', UNSAFE_ARGS, tmp_path_factory.mktemp('unsafe'))
 
 
 def test_the_lockstep_library_passes_with_a_report_per_run(library: Path) -> None:
@@ -124,15 +150,12 @@ def test_hand_checked_readings_agree_with_the_report(library: Path) -> None:
     assert all(verdicts(library, 'strap_break').values())
 
 
-def test_an_unsafe_controller_fails_the_right_checks(library: Path, tmp_path: Path) -> None:
+def test_an_unsafe_controller_fails_the_right_checks(
+        library: Path, unsafe_run: tuple[int, str, Path]) -> None:
     """Supervision off and no room for a slip: the frozen sensor and the slipping chain both
     wind the strap onto its stop, and nothing reports them; the noise scenario still passes."""
-    out = tmp_path / 'unsafe'
-    done = hil('run', '--jobs', '2', *(str(SCENARIOS / f'{n}.yaml') for n in (
-        'spring_angle_freeze_braking', 'derailleur_slip', 'spring_angle_noise')),
-        '--out', str(out), '--label', 'unsafe', '--set', 'mode_controller.supervision=false',
-        '--set', 'mode_controller.slip_margin_rad=0.0')
-    assert done.returncode == 1, done.stdout + done.stderr
+    code, output, out = unsafe_run
+    assert code == 1, output
     assert verdicts(out, 'spring_angle_freeze_braking') == {
         'spring_limit': False, 'idle_while_faulted': False,
         'diagnostics_error(spring sensor)': False}

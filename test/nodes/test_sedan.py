@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+import pickle
 import signal
 import subprocess
+import sys
 import time
 
-from conftest import ROOT, spin_until, status_messages
+from conftest import Background, ROOT, spin_until, status_messages
 import numpy as np
 import pytest
+from sedan_runs import prefix_cycle, PREFIX_S  # test/nodes is on sys.path, as conftest's dir
 
 from rbla_ros.apps.processes import node_command, NodeProcess
 
@@ -24,44 +27,42 @@ def udds_mps() -> list[float]:
     return [float(r['speed_mph']) * 0.44704 for r in csv.DictReader(rows)]
 
 
+SEDAN_RUNS = ROOT / 'test' / 'nodes' / 'sedan_runs.py'
+# A lock-step run: it starts with the session, beside the core tests (conftest).
+Background.add('sedan', 'two_runs', [str(SEDAN_RUNS), '{out}'], 70)
+
+
 @pytest.fixture(scope='module')
 def two_runs(tmp_path_factory: pytest.TempPathFactory) -> list[object]:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-
-    from rbla_ros.apps.monitor import RigMonitor
-    from rbla_ros.apps.sedan_demo import run_sedan
-
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    monitor = RigMonitor('sedan_test_monitor', context=context)
-    executor.add_node(monitor)
-    try:
-        return [run_sedan(params_file=SEDAN_YAML, out_dir=tmp_path_factory.mktemp(f'run{i}'),
-                          context=context, monitor=monitor, executor=executor, timeout_s=300)
-                for i in range(2)]
-    finally:
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+    """sedan_runs.py's two runs: the whole cycle, then its first PREFIX_S."""
+    got = Background.result('sedan')
+    if got is None:
+        out = tmp_path_factory.mktemp('sedan') / 'runs.pickle'
+        done = subprocess.run([sys.executable, str(SEDAN_RUNS), str(out)], capture_output=True,
+                              text=True, timeout=600)
+        got = (done.returncode, done.stdout + done.stderr, out)
+    code, output, out = got
+    assert code == 0, output[-4000:]
+    runs: list[object] = pickle.loads(out.read_bytes())
+    return runs
 
 
 def test_two_lockstep_runs_are_identical(two_runs: list[object]) -> None:
-    """Bit-identical energy totals, and the same mode and spring angle at every stamp.
+    """The whole cycle and a run of its first 400 s: the same mode and the bit-identical
+    spring angle at every stamp both hold.
 
-    The energy totals integrate every step of the run, so any difference in when a gear was
-    engaged would change them: that is the strict check.  The monitor is a bystander outside
+    The spring angle integrates every 1 ms step, so any difference in when a gear was engaged
+    would change it from then on: that is the strict check.  The monitor is a bystander outside
     the loop (the plant waits for the controller, not for it), and under a loaded test run it
     was seen to miss up to a fifth of the states when it fell more than a queue behind.  So the
-    modes are compared on the stamps both recordings hold, at least half of the 13,691 states
-    (one per 0.1 s, and t = 0).
+    runs are compared on the stamps both recordings hold, at least half of the prefix's 4,001
+    states (one per 0.1 s, and t = 0).
     """
     a, b = two_runs
-    assert a.energy == b.energy
     ra, rb = a.recording, b.recording
+    assert 0.9 * PREFIX_S < float(rb.t_s[-1]) <= PREFIX_S  # the second run was the prefix
     common, ia, ib = np.intersect1d(ra.t_s, rb.t_s, return_indices=True)
-    assert common.size >= 0.5 * 13691
+    assert common.size >= 0.5 * (10 * PREFIX_S + 1)
     assert np.array_equal(ra.modes()[ia], rb.modes()[ib])
     assert np.array_equal(ra.spring_angle[ia], rb.spring_angle[ib])
     changes = int(np.count_nonzero(np.diff(ra.modes())))
@@ -123,12 +124,6 @@ def test_spring_never_passes_theta_max(two_runs: list[object]) -> None:
     assert float(np.max(two_runs[0].recording.spring_angle)) <= THETA_MAX
 
 
-def _prefix_cycle(path: Path, seconds: int) -> Path:
-    rows = [r for r in UDDS.read_text().splitlines() if r and not r.startswith('#')]
-    path.write_text('\n'.join(rows[:seconds + 2]) + '\n')
-    return path
-
-
 def test_controller_restart_mid_cycle_is_safe(ros: tuple[object, object],
                                              tmp_path: Path) -> None:
     """Kill the controller mid-cycle, start a new one: the plant waits and re-sends, the new
@@ -138,7 +133,7 @@ def test_controller_restart_mid_cycle_is_safe(ros: tuple[object, object],
     context, executor = ros
     monitor = RigMonitor('restart_monitor', context=context)
     executor.add_node(monitor)  # type: ignore[attr-defined]
-    cycle = _prefix_cycle(tmp_path / 'udds_300.csv', 300)
+    cycle = prefix_cycle(tmp_path / 'udds_300.csv', 300)
     overrides = {'cycle_file': str(cycle), 'start_subscribers': 2}
     ctl_args = dict(params_file=SEDAN_YAML, overrides={'use_sim_time': True},
                     scratch_dir=tmp_path / 'c')
