@@ -257,6 +257,37 @@ def steal_explains(late_ns: int, period_ns: int, stolen_ns: int, resolution_ns: 
 STEAL_RESOLUTION_NS = 1_000_000_000 // os.sysconf('SC_CLK_TCK')
 
 
+class ThreadSchedstat:
+    """The calling thread's scheduler accounting, in nanoseconds, cheap enough for every tick.
+
+    ``()`` returns (time on a CPU, time runnable in a run queue, waiting for one) from
+    ``/proc/thread-self/schedstat``.  The file is opened once, by the first call, in the thread
+    that will read it (``thread-self`` is that thread), and re-read with ``pread``.  (0, 0)
+    where there is none.  A sleep the guest's scheduler never saw end (a timer that fired late
+    because the virtual CPU was not running) is in neither figure.
+    """
+
+    def __init__(self, path: str = '/proc/thread-self/schedstat') -> None:
+        self._path = path
+        self._fd: int | None = None
+
+    def __call__(self) -> tuple[int, int]:
+        """(on-CPU ns, run-queue ns) of the thread that opened the file."""
+        try:
+            if self._fd is None:
+                self._fd = os.open(self._path, os.O_RDONLY)
+            fields = os.pread(self._fd, 128, 0).split()
+            return int(fields[0]), int(fields[1])
+        except (OSError, ValueError, IndexError):
+            return 0, 0
+
+    def close(self) -> None:
+        """Close the file (a later call opens it again)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
 # -- the kernel's softirq threads ----------------------------------------------------------------
 
 #: The kernel threads that run deferred softirq work, one per CPU: received packets wait in

@@ -54,7 +54,8 @@ class WallLoop:
                  wall_ns: Callable[[], int] = time.time_ns,
                  sleep: Callable[[float], None] = time.sleep,
                  steal: Callable[[], dict[int, int]] = realtime.steal_by_cpu,
-                 cpu: Callable[[], int] = realtime.current_cpu) -> None:
+                 cpu: Callable[[], int] = realtime.current_cpu,
+                 schedstat: Callable[[], tuple[int, int]] | None = None) -> None:
         self.runner = runner
         self.sink = sink
         self.steps_per_tick = steps_per_tick
@@ -72,13 +73,19 @@ class WallLoop:
         self.running = True
         self.skipped_steps = 0
         self.fault_edges = 0
-        #: Missed deadlines the host's steal on the loop's CPU explains (see steal_explains).
+        #: Missed deadlines that are not the rig's: the steal of the loop's CPUs explains them
+        #: (see steal_explains), or the guest never saw their lateness (see _unscheduled).
         self.host_missed = 0
         self._steal, self._cpu = steal, cpu
         self._steal_base: dict[int, int] = {}
         #: Misses waiting for their cause: (judge at [ns], late [ns], {CPU: its steal before}).
         self._pending: list[tuple[int, int, dict[int, int]]] = []
         self._last_cpu = -1  # where the loop went to sleep
+        #: Misses whose lateness the guest's scheduler never saw (see tick).
+        self.unscheduled_misses = 0
+        self._schedstat = schedstat or realtime.ThreadSchedstat()
+        self._sched = (0, 0)  # the loop thread's (on-CPU, queued) time at the last tick's end
+        self._end_ns = 0  # when the last tick ended
         self._ticks = 0
 
     def stop(self) -> None:
@@ -120,6 +127,7 @@ class WallLoop:
             self.on_tick(start_ns)
         self._steal_base = self._steal()
         self._last_cpu = self._cpu()
+        self._sched, self._end_ns = self._schedstat(), self._now_ns()
         schedule = DeadlineSchedule(self.tick_ns, max_catchup=self.max_catchup,
                                     start_ns=start_ns, histogram=self.histogram)
         self.schedule = schedule
@@ -131,7 +139,10 @@ class WallLoop:
     def tick(self, tick: Tick, now_ns: int) -> None:
         """One wake-up: inputs, the due steps, outputs."""
         runner = self.runner
-        if tick.missed:
+        if tick.missed and self._unscheduled(tick, now_ns):
+            self.unscheduled_misses += 1
+            self.host_missed += 1
+        elif tick.missed:
             # The wake-up was late on the CPU the loop slept on, and it may run on another
             # now: the steal of either can explain it.
             cpus = {self._last_cpu, self._cpu()} - {-1}
@@ -158,6 +169,28 @@ class WallLoop:
         if self.on_tick is not None:
             self.on_tick(now_ns)
         self._last_cpu = self._cpu()
+        self._sched, self._end_ns = self._schedstat(), self._now_ns()
+
+    def _unscheduled(self, tick: Tick, now_ns: int) -> bool:
+        """Whether the guest's scheduler never saw the part of the lateness that made a miss.
+
+        Since the last tick ended, the loop thread slept until its deadline less the spin
+        margin, ran (spinning, then this wake-up), or waited runnable in a run queue: the
+        thread's schedstat counts the last two.  Time in none of them is time in which the
+        guest did not run the thread although its timer was due: the timer's interrupt came
+        late, because the virtual CPU was not running (the host's), or the guest kernel held
+        interrupts off.  If that time covers the lateness beyond one period, the miss is not
+        the rig's; a wait in the run queue (a guest thread of higher priority) or a late
+        previous tick stays the rig's own.
+        """
+        if self._sched == (0, 0):
+            return False  # no schedstat here
+        on_cpu, queued = self._schedstat()
+        deadline = now_ns - tick.late_ns
+        asleep = max(0, deadline - self.spin_margin_ns - self._end_ns)
+        unseen = (now_ns - self._end_ns - asleep - (on_cpu - self._sched[0])
+                  - (queued - self._sched[1]))
+        return unseen >= tick.late_ns - self.tick_ns
 
     def settle(self, now_ns: int | None = None) -> None:
         """Judge the misses whose settling time has passed at ``now_ns``.
@@ -182,6 +215,7 @@ class WallLoop:
         return {'overrun_ticks': s.overrun_ticks if s else 0,
                 'missed_deadlines': s.missed_deadlines if s else 0,
                 'skipped_steps': self.skipped_steps, 'host_missed_deadlines': self.host_missed,
+                'unscheduled_misses': self.unscheduled_misses,
                 'period_error_p50_us': f'{p50:.1f}', 'period_error_p99_us': f'{p99:.1f}',
                 'period_error_max_us': f'{worst:.1f}', 'period_samples': samples,
                 'tick_period_ms': f'{self.tick_ns * 1e-6:g}',

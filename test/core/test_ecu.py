@@ -318,6 +318,38 @@ def test_a_miss_is_the_hosts_only_if_this_cpus_steal_explains_it(tmp_path: Path)
     assert not realtime.steal_explains(12 * MS, 5 * MS, 0, 10 * MS)
 
 
+def test_a_miss_the_guest_never_scheduled_is_not_the_rigs() -> None:
+    """The thread's schedstat (on-CPU, queued) against a fake clock, 5 ms ticks, 0.2 ms spin
+    margin.  The last tick ended at 0.5 ms; the next deadline is 5 ms, so the loop sleeps to
+    4.8 ms.  It wakes at 12 ms (7 ms late: 2 ms beyond the period made the miss):
+
+    * on a CPU 0.1 ms and queued 0 ms since: 12 - 0.5 - 4.3 - 0.1 = 7.1 ms the guest never saw
+      (its timer came late): not the rig's, counted at once;
+    * queued 6.8 ms (a higher-priority thread of the guest had the CPU): 0.3 ms unseen, short
+      of the 2 ms: the rig's own (and no steal to explain it later);
+    * after a tick that itself ended at 11.9 ms (an overrun of its own): 0.1 - 0.1 = 0 unseen.
+    """
+    def loop_with(sched: list[tuple[int, int]]) -> WallLoop:
+        loop = WallLoop(PlantRunner(rig_values()), OneRow(lambda ns, row: None),
+                        steps_per_tick=5, max_catchup_steps=100, spin_margin_ns=200_000,
+                        inputs=lambda now_s: None, now_ns=lambda: 13 * MS,
+                        steal=lambda: {0: 0}, cpu=lambda: 0, schedstat=lambda: sched[-1])
+        loop._sched, loop._end_ns = sched[0], 500_000  # noqa: SLF001 (as the last tick left it)
+        return loop
+
+    late = Tick(run=2, missed=1, skipped=0, late_ns=7 * MS)
+    for after, unseen in (((1_100_000, 2_000_000), True), ((1_100_000, 8_800_000), False)):
+        loop = loop_with([(1_000_000, 2_000_000), after])
+        loop.tick(late, 12 * MS)
+        assert (loop.unscheduled_misses, loop.host_missed) == (int(unseen), int(unseen))
+    loop = loop_with([(1_000_000, 2_000_000), (1_100_000, 2_000_000)])
+    loop._end_ns = 11_900_000  # noqa: SLF001
+    loop.tick(late, 12 * MS)
+    assert loop.unscheduled_misses == 0
+    loop.settle()
+    assert loop.host_missed == 0
+
+
 def test_the_softirq_threads_are_read_and_described() -> None:
     """Every CPU has a ksoftirqd/N thread; each is read with its policy.  Below real time the
     description says what that costs; at SCHED_FIFO 1 it does not."""
