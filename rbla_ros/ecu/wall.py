@@ -78,8 +78,9 @@ class WallLoop:
         self.host_missed = 0
         self._steal, self._cpu = steal, cpu
         self._steal_base: dict[int, int] = {}
-        #: Misses waiting for their cause: (judge at [ns], late [ns], {CPU: its steal before}).
-        self._pending: list[tuple[int, int, dict[int, int]]] = []
+        #: Late wake-ups waiting for their cause: (judge at [ns], late [ns], deadlines it
+        #: missed, {CPU: its steal before}).
+        self._pending: list[tuple[int, int, int, dict[int, int]]] = []
         self._last_cpu = -1  # where the loop went to sleep
         #: Misses whose lateness the guest's scheduler never saw (see tick).
         self.unscheduled_misses = 0
@@ -139,14 +140,16 @@ class WallLoop:
     def tick(self, tick: Tick, now_ns: int) -> None:
         """One wake-up: inputs, the due steps, outputs."""
         runner = self.runner
+        # One late wake-up can pass several deadlines (tick.missed), each counted in
+        # missed_deadlines: a wake-up that is not the rig's counts all of them as the host's.
         if tick.missed and self._unscheduled(tick, now_ns):
-            self.unscheduled_misses += 1
-            self.host_missed += 1
+            self.unscheduled_misses += tick.missed
+            self.host_missed += tick.missed
         elif tick.missed:
             # The wake-up was late on the CPU the loop slept on, and it may run on another
             # now: the steal of either can explain it.
             cpus = {self._last_cpu, self._cpu()} - {-1}
-            self._pending.append((now_ns + STEAL_SETTLE_NS, tick.late_ns,
+            self._pending.append((now_ns + STEAL_SETTLE_NS, tick.late_ns, tick.missed,
                                   {c: self._steal_base.get(c, 0) for c in cpus}))
         if self._pending and now_ns >= self._pending[0][0]:
             self.settle(now_ns)
@@ -199,13 +202,14 @@ class WallLoop:
         """
         steal = self._steal()
         keep = []
-        for judge_at, late_ns, bases in self._pending:
+        for judge_at, late_ns, missed, bases in self._pending:
             if now_ns is not None and judge_at > now_ns:
-                keep.append((judge_at, late_ns, bases))
+                keep.append((judge_at, late_ns, missed, bases))
                 continue
             stolen = max((steal.get(c, 0) - base for c, base in bases.items()), default=0)
-            self.host_missed += realtime.steal_explains(
-                late_ns, self.tick_ns, stolen, realtime.STEAL_RESOLUTION_NS)
+            if realtime.steal_explains(late_ns, self.tick_ns, stolen,
+                                       realtime.STEAL_RESOLUTION_NS):
+                self.host_missed += missed
         self._pending = keep
 
     def timing(self) -> dict[str, object]:

@@ -283,7 +283,9 @@ def test_a_miss_is_the_hosts_only_if_this_cpus_steal_explains_it(tmp_path: Path)
     assert realtime.steal_explains(6 * MS, 5 * MS, 1_000 * MS)   # capped, still explains 1 ms
 
     # The loop: steal on CPU 1 while the loop runs on CPU 0 explains nothing; on CPU 0 it does.
-    for cpu, expected in ((0, 0), (1, 1)):
+    # The wake-up 12 ms late passed 2 deadlines (missed_deadlines + 2): explained, both count
+    # as the host's, as missed_deadlines counts them.
+    for cpu, expected in ((0, 0), (1, 2)):
         steal = {0: 0, 1: 0}
         runner = PlantRunner(rig_values())
         loop = WallLoop(runner, OneRow(lambda ns, row: None), steps_per_tick=5,
@@ -309,7 +311,7 @@ def test_a_miss_is_the_hosts_only_if_this_cpus_steal_explains_it(tmp_path: Path)
     loop.tick(Tick(run=3, missed=2, skipped=0, late_ns=12 * MS), 12 * MS)
     steal[1] = 20 * MS
     loop.tick(Tick(run=1, missed=0, skipped=0, late_ns=0), 42 * MS)
-    assert loop.host_missed == 1
+    assert loop.host_missed == 2
     # A counter that moved by one clock tick may be short of the true steal by up to one more
     # (each reading is rounded down): 10 ms counted explains 17 ms beyond the period, 0 ms
     # counted explains nothing.
