@@ -281,12 +281,6 @@ class ThreadSchedstat:
         except (OSError, ValueError, IndexError):
             return 0, 0
 
-    def close(self) -> None:
-        """Close the file (a later call opens it again)."""
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-
 
 # -- the kernel's softirq threads ----------------------------------------------------------------
 

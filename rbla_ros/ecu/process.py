@@ -33,7 +33,7 @@ from rbla_ros.can.codec import RigState
 from rbla_ros.control import realtime
 from rbla_ros.ecu.ring import ShmRing
 from rbla_ros.ecu.runner import PlantRunner
-from rbla_ros.ecu.wall import STEAL_SETTLE_NS, WallLoop
+from rbla_ros.ecu.wall import WallLoop
 from rbla_ros.errors import check_injected
 from rbla_ros.params import settings
 from rbla_ros.params.settings import CanPortSettings
@@ -250,8 +250,7 @@ class Ecu:
         finally:
             if self.port is not None:
                 self.port.close()
-            time.sleep(STEAL_SETTLE_NS * 1e-9)  # the last misses' steal is accounted too
-            self.loop.settle()
+            self.loop.finish()  # the last misses' steal is accounted too
             os.set_blocking(self.status_fd, True)
             try:
                 self.send(self.status(final=True))

@@ -212,6 +212,15 @@ class WallLoop:
                 self.host_missed += missed
         self._pending = keep
 
+    def finish(self) -> None:
+        """At the end of the run, judge every miss still waiting.
+
+        It first waits out the last one's settling time, and only if a miss is waiting.
+        """
+        if self._pending:
+            self._sleep(max(self._pending[-1][0] - self._now_ns(), 0) * 1e-9)
+        self.settle()
+
     def timing(self) -> dict[str, object]:
         """The loop's timing figures for /diagnostics and the summary."""
         p50, p99, worst, samples = self.histogram.summary()

@@ -312,6 +312,19 @@ def test_a_miss_is_the_hosts_only_if_this_cpus_steal_explains_it(tmp_path: Path)
     steal[1] = 20 * MS
     loop.tick(Tick(run=1, missed=0, skipped=0, late_ns=0), 42 * MS)
     assert loop.host_missed == 2
+    # At the end of the run: a miss still waiting is waited out (judged at 12 + 30 ms, now is
+    # 20 ms: 22 ms of sleep) and judged; with none waiting, no sleep.
+    steal, slept = {0: 0, 1: 0}, []
+    loop = WallLoop(PlantRunner(rig_values()), OneRow(lambda ns, row: None), steps_per_tick=5,
+                    max_catchup_steps=100, spin_margin_ns=0, inputs=lambda now_s: None,
+                    now_ns=lambda: 20 * MS, sleep=slept.append, steal=lambda: dict(steal),
+                    cpu=lambda: 1, schedstat=lambda: (0, 0))
+    loop.tick(Tick(run=3, missed=2, skipped=0, late_ns=12 * MS), 12 * MS)
+    steal[1] = 20 * MS
+    loop.finish()
+    assert slept == [pytest.approx(0.022)] and loop.host_missed == 2
+    loop.finish()
+    assert len(slept) == 1
     # A counter that moved by one clock tick may be short of the true steal by up to one more
     # (each reading is rounded down): 10 ms counted explains 17 ms beyond the period, 0 ms
     # counted explains nothing.
