@@ -21,4 +21,5 @@ can_bridge:
     realtime_priority: 70         # SCHED_FIFO where allowed, above the controller
     cpu_affinity: ''
     lock_memory: true
+    cpu_latency_us: 0             # PM QoS bound on CPU wake-up while running (root); -1: none
     diagnostics_period_s: 1.0

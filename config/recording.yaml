@@ -19,6 +19,7 @@ mcap_logger:
     realtime_priority: 50         # SCHED_FIFO where allowed, below the controller
     cpu_affinity: ''
     lock_memory: false
+    cpu_latency_us: -1            # -1: no PM QoS request (the logger need not wake fast)
     diagnostics_period_s: 1.0
 
 bag_replay:

@@ -38,6 +38,7 @@ plant_emulator:
     realtime_priority: 80        # SCHED_FIFO where allowed (root, CAP_SYS_NICE, rtprio limit)
     cpu_affinity: ''             # e.g. '1' to keep the plant on CPU 1 ('' = any)
     lock_memory: true            # mlockall where allowed (CAP_IPC_LOCK, memlock unlimited)
+    cpu_latency_us: 0            # PM QoS bound on CPU wake-up while running (root); -1: none
     can_interface: ''            # e.g. socketcan: the plant is the rig's firmware on the bus
     rig_in_process: false        # true: the rig's loop in a thread of the node, not its own process
     can_channel: vcan0
@@ -82,4 +83,5 @@ mode_controller:
     realtime_priority: 60        # below the plant and the bridges; not used with lockstep
     cpu_affinity: ''
     lock_memory: true
+    cpu_latency_us: 0            # PM QoS bound on CPU wake-up while running (root); -1: none
     diagnostics_period_s: 1.0

@@ -50,6 +50,7 @@ plant_emulator:
     realtime_priority: 80                 # wall timing only: lock-step runs unprivileged
     cpu_affinity: ''
     lock_memory: true
+    cpu_latency_us: 0                     # PM QoS bound on CPU wake-up while running (root); -1: none
     can_interface: ''
     rig_in_process: false
     can_channel: vcan0
@@ -87,4 +88,5 @@ mode_controller:
     realtime_priority: 60                 # not used with lockstep
     cpu_affinity: ''
     lock_memory: true
+    cpu_latency_us: 0                     # PM QoS bound on CPU wake-up while running (root); -1: none
     diagnostics_period_s: 1.0

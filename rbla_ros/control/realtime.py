@@ -1,4 +1,5 @@
-"""Real-time scheduling where the process may have it: SCHED_FIFO, CPU affinity, locked memory.
+"""Real-time scheduling where the process may have it: SCHED_FIFO, CPU affinity, locked memory,
+and a CPU wake-up latency bound (PM QoS).
 
 Linux only; standard library only.  Each request is tried on its own and what was refused is
 kept with the reason, so a node can report exactly what it got and run on without the rest.
@@ -6,6 +7,17 @@ SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio limit (``limits.conf``:
 ``@realtime - rtprio 90``); locking memory needs CAP_IPC_LOCK or an unlimited memlock limit
 (``@realtime - memlock unlimited``), and is not tried under a finite limit, where
 ``mlockall(MCL_FUTURE)`` would make the process's later allocations fail.
+
+The latency bound is the kernel's PM QoS request (``/dev/cpu_dma_latency``, root by default):
+while a process holds the device open with a value written, no CPU enters an idle state that
+takes longer than that to leave; the kernel drops the request when the file closes, at exit
+included.  Bare-metal rig PCs hold it at 0 to keep CPUs out of deep C-states, as ``cyclictest``
+does.  On a virtual machine it matters more: with the ``haltpoll`` idle driver and
+``guest_halt_poll_ns=0`` an idle virtual CPU halts, which hands its physical CPU back to the
+host, and every wake-up (a 1 ms timer) then waits for the host to run it again.  Measured on
+this project's 2-vCPU VM, a bare 1 kHz ``sleep`` loop: halting, p99 oversleep 2.1-2.6 ms, max
+7.9-9.7 ms, steal 1.2-1.5 s per 10 s; held at 0 (the CPUs poll when idle), p99 0.2-0.4 ms,
+steal 0.2-0.8 s.
 
 The project's order of priorities (higher preempts lower): the plant's timing thread, then the
 CAN bridges, then the controller, then the logger.  The kernel's RT throttling
@@ -20,12 +32,17 @@ from dataclasses import dataclass, field
 import gc
 import os
 import resource
+import struct
 import time
 
 #: Default SCHED_FIFO priority of each role (0: normal scheduling).
 PRIORITIES = {'plant': 80, 'bridge': 70, 'controller': 60, 'logger': 50, 'monitor': 40}
 #: mlockall flags (sys/mman.h).
 MCL_CURRENT, MCL_FUTURE = 1, 2
+#: The kernel's PM QoS device for the CPUs' wake-up latency (docs/running.md).
+CPU_LATENCY_DEVICE = '/dev/cpu_dma_latency'
+#: Open latency requests; each lasts until its file is closed (here: until the process ends).
+_latency_holds: list[int] = []
 
 
 @dataclass(frozen=True)
@@ -46,13 +63,37 @@ class RealtimeGrant:
     memory_locked: bool
     refused: tuple[str, ...] = field(default=())
     policy: str = 'SCHED_FIFO'
+    cpu_latency_us: int | None = None
 
     def describe(self) -> str:
         """One line for /diagnostics and the demo summary."""
         policy = f'{self.policy} {self.priority}' if self.priority else 'SCHED_OTHER'
         text = (f'{policy}, cpus {",".join(map(str, self.cpus))}, memory '
                 f'{"locked" if self.memory_locked else "not locked"}')
+        if self.cpu_latency_us is not None:
+            text += f', cpu latency <= {self.cpu_latency_us} us'
         return text + (f' (refused: {"; ".join(self.refused)})' if self.refused else '')
+
+
+def hold_cpu_latency(latency_us: int, device: str = CPU_LATENCY_DEVICE) -> str | None:
+    """Ask that no CPU takes longer than ``latency_us`` to wake while this process runs.
+
+    The request is held until the process ends (see the module docstring).  Returns None if
+    it is held, or why it is not (the device missing or not writable: not root).
+    """
+    if latency_us < 0:
+        raise ValueError(f'cpu latency {latency_us} us: must be >= 0')
+    try:
+        fd = os.open(device, os.O_WRONLY | os.O_CLOEXEC)
+    except OSError as err:
+        return f'cpu latency {latency_us} us: {device}: {err.strerror or err}'
+    try:
+        os.write(fd, struct.pack('=i', latency_us))
+    except OSError as err:
+        os.close(fd)
+        return f'cpu latency {latency_us} us: writing {device}: {err.strerror or err}'
+    _latency_holds.append(fd)
+    return None
 
 
 def _threads() -> list[int]:
@@ -71,8 +112,10 @@ def _may_lock_memory() -> str | None:
 
 
 def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool = True,
-            whole_process: bool = True, reset_on_fork: bool = False) -> RealtimeGrant:
-    """Ask for real-time ``priority`` (0: none), the ``cpus`` (None or []: all) and locked memory.
+            whole_process: bool = True, reset_on_fork: bool = False,
+            cpu_latency_us: int = -1) -> RealtimeGrant:
+    """Ask for real-time ``priority`` (0: none), the ``cpus`` (None or []: all), locked memory
+    and, if ``cpu_latency_us`` >= 0, that bound on the CPUs' wake-up latency (hold_cpu_latency).
 
     With ``whole_process`` every thread that exists now is moved (DDS starts its receive
     threads before a node reads its parameters), under SCHED_RR; threads started later inherit
@@ -109,6 +152,13 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
                 refused.append(f'mlockall: {os.strerror(ctypes.get_errno())}')
         else:
             refused.append(f'mlockall: {why}')
+    latency: int | None = None
+    if cpu_latency_us >= 0:
+        why = hold_cpu_latency(cpu_latency_us)
+        if why is None:
+            latency = cpu_latency_us
+        else:
+            refused.append(why)
     got = 0
     policy, policy_id = (('SCHED_RR', os.SCHED_RR) if whole_process
                          else ('SCHED_FIFO', os.SCHED_FIFO))
@@ -126,7 +176,8 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
                 except OSError:
                     pass
     return RealtimeGrant(priority=got, cpus=tuple(sorted(os.sched_getaffinity(0))),
-                         memory_locked=locked, refused=tuple(refused), policy=policy)
+                         memory_locked=locked, refused=tuple(refused), policy=policy,
+                         cpu_latency_us=latency)
 
 
 class GcPauses:

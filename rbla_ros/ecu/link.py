@@ -34,6 +34,7 @@ class EcuLink:
 
     def __init__(self, values: Mapping[str, ParamValue], *, priority: int,
                  cpus: list[int] | None, lock_memory: bool, wall_stamps: bool,
+                 cpu_latency_us: int = -1,
                  fail_after_s: float | None = None, in_process: bool = False) -> None:
         """Start the rig's process.
 
@@ -49,7 +50,8 @@ class EcuLink:
         setup = {'values': dict(values), 'samples': self.samples.name,
                  'commands': self.commands.name, 'notify_fd': notify_w, 'status_fd': status_w,
                  'priority': priority, 'cpus': cpus or [], 'lock_memory': lock_memory,
-                 'wall_stamps': wall_stamps, 'fail_after_s': fail_after_s}
+                 'wall_stamps': wall_stamps, 'fail_after_s': fail_after_s,
+                 'cpu_latency_us': cpu_latency_us}
         self.final: dict[str, object] | None = None
         self._closed = False
         #: The command ring has one producer: the node's threads take turns through this.

@@ -106,7 +106,8 @@ class Ecu:
                              truth_per_tick=self.port is not None,
                              wall_stamps=bool(setup.get('wall_stamps', True)))
         self._wanted = (int(setup.get('priority', 0)), list(setup.get('cpus') or []),
-                        bool(setup.get('lock_memory', False)) and not self.in_process)
+                        bool(setup.get('lock_memory', False)) and not self.in_process,
+                        int(setup.get('cpu_latency_us', -1)))
         self.grant = realtime.RealtimeGrant(0, (), False)
         self.slack = 'default'
         self.steal0_ns = realtime.host_steal_ns()
@@ -232,9 +233,9 @@ class Ecu:
         """The loop until stopped; the exit status."""
         # The loop's thread (the process's main thread, or the node's rbla_plant_rt) takes the
         # scheduling; in a thread of the node, memory stays as the node locked it.
-        priority, cpus, lock = self._wanted
+        priority, cpus, lock, latency = self._wanted
         self.grant = realtime.request(priority, cpus=cpus or None, lock_memory=lock,
-                                      whole_process=False)
+                                      whole_process=False, cpu_latency_us=latency)
         self.slack = self._timer_slack()
         realtime.GC.freeze()
         if not self.in_process:

@@ -439,7 +439,8 @@ def guarded_thread(node: Node, target: Callable[[], None], name: str,
 
 def request_realtime(node: Node, wanted: RealtimeSettings, *,
                      whole_process: bool | None = None) -> realtime.RealtimeGrant:
-    """Apply the node's ``realtime_priority``, ``cpu_affinity`` and ``lock_memory``; log the grant.
+    """Apply the node's ``realtime_priority``, ``cpu_affinity``, ``lock_memory`` and
+    ``cpu_latency_us``; log the grant.
 
     By default the whole process is moved when the node runs on the default context (its own
     process); a node that shares a process (``can_hop``) moves only the calling thread.
@@ -447,7 +448,8 @@ def request_realtime(node: Node, wanted: RealtimeSettings, *,
     if whole_process is None:
         whole_process = node.context is rclpy.utilities.get_default_context()
     grant = realtime.request(wanted.realtime_priority, cpus=wanted.cpus(),
-                             lock_memory=wanted.lock_memory, whole_process=whole_process)
+                             lock_memory=wanted.lock_memory, whole_process=whole_process,
+                             cpu_latency_us=wanted.cpu_latency_us)
     log = node.get_logger().warning if grant.refused else node.get_logger().info
     log(f'scheduling: {grant.describe()}')
     return grant

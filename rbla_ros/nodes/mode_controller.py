@@ -123,7 +123,8 @@ class ModeController(Node):
         self._lockstep = self._settings.lockstep
         wanted = settings.build(RealtimeSettings, self._values)
         if self._lockstep:  # lock-step needs no real-time guarantee: a late answer only waits
-            wanted = dataclasses.replace(wanted, realtime_priority=0, lock_memory=False)
+            wanted = dataclasses.replace(wanted, realtime_priority=0, lock_memory=False,
+                                         cpu_latency_us=-1)
         self._grant = request_realtime(self, wanted)
         self._staleness = StalenessWatchdog(self._policy.config.stale_timeout_s)
         self._supervisor = Supervisor(*build_supervision(self._values))

@@ -85,7 +85,7 @@ class PlantEmulator(ThreadGuard, Node):
         # The rig's process takes realtime_priority; this node runs one below it.
         self._grant = request_realtime(self, dataclasses.replace(
             wanted, realtime_priority=max(wanted.realtime_priority - 1, 0) if wall else 0,
-            lock_memory=False))
+            lock_memory=False, cpu_latency_us=-1))
         self._status: dict[str, object] = {}
         self.controller_seen = False
         self._started = not s.wait_for_controller
@@ -102,6 +102,7 @@ class PlantEmulator(ThreadGuard, Node):
         if wall:
             self._link = EcuLink(values, priority=wanted.realtime_priority, cpus=wanted.cpus(),
                                  lock_memory=wanted.lock_memory,
+                                 cpu_latency_us=wanted.cpu_latency_us,
                                  wall_stamps=not self.get_parameter('use_sim_time').value,
                                  fail_after_s=injected_fault(WALL_THREAD),
                                  in_process=s.rig_in_process or s.can_interface == 'virtual')

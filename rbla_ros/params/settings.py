@@ -77,6 +77,7 @@ class RealtimeSettings:
     realtime_priority: int
     cpu_affinity: str
     lock_memory: bool
+    cpu_latency_us: int = -1
 
     def cpus(self) -> list[int] | None:
         """``cpu_affinity`` as CPU numbers (None: leave the affinity alone).

@@ -153,7 +153,7 @@ RIG_PLANT = (
     _spec('profile.loop', False, '-', 'repeat the profile instead of releasing the handle'),
 )
 
-def _realtime(role: str, priority: int, *, lock: bool,
+def _realtime(role: str, priority: int, *, lock: bool, latency: int = 0,
               how: str = 'SCHED_RR for its threads') -> tuple[ParamSpec, ...]:
     """The scheduling a node asks for (control.realtime); refused parts fall back cleanly."""
     return (
@@ -166,6 +166,10 @@ def _realtime(role: str, priority: int, *, lock: bool,
               'all)'),
         _spec('lock_memory', lock, '-', 'mlockall the process (needs CAP_IPC_LOCK or an '
               'unlimited memlock limit; not tried otherwise)'),
+        _spec('cpu_latency_us', latency, 'us',
+              'while it runs, no CPU may take longer than this to wake (PM QoS, '
+              '/dev/cpu_dma_latency; needs root): 0 keeps idle CPUs out of sleep states, '
+              'on a VM out of halting; -1 asks nothing', -1, 1_000_000),
     )
 
 
@@ -310,7 +314,7 @@ LOGGER_PARAMS = (
           'plus 120 B each); the oldest go first', 1024, 1 << 40),
     _spec('snapshot_on_error', True, '-', 'snapshot_mode: trigger by itself when a '
           '/diagnostics status turns ERROR'),
-    *_realtime('logger', 50, lock=False),
+    *_realtime('logger', 50, lock=False, latency=-1),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 

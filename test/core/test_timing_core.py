@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
+import struct
 
 from conftest import ROOT
 import pytest
@@ -14,7 +16,7 @@ import pytest
 from rbla_ros.can.codec import CanCodec, RigState, split_turns, StateAssembler
 from rbla_ros.can.link import CanLink
 from rbla_ros.control.policy import Mode, ModePolicy, PolicyConfig, PolicyInput, Reason
-from rbla_ros.control.realtime import request
+from rbla_ros.control.realtime import CPU_LATENCY_DEVICE, hold_cpu_latency, request
 from rbla_ros.control.timing import BlockedCalls, DeadlineSchedule, PeriodHistogram, wait_until
 from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
 
@@ -185,6 +187,25 @@ def test_realtime_request_reports_what_it_got() -> None:
     bad = request(0, cpus=[4096], lock_memory=False, whole_process=False)
     assert bad.refused and 'cpu affinity [4096]' in bad.refused[0]
     assert bad.cpus == grant.cpus
+
+
+def test_a_cpu_latency_request_writes_the_bound_and_holds_it(tmp_path: Path) -> None:
+    """The PM QoS device takes the bound as one native 32-bit integer and keeps the request
+    while the file is open; a device that cannot be opened is named with the reason, and
+    asking nothing (-1) opens nothing."""
+    device = tmp_path / 'cpu_dma_latency'
+    device.write_bytes(b'')
+    assert hold_cpu_latency(0, str(device)) is None
+    assert device.read_bytes() == struct.pack('=i', 0)
+    assert hold_cpu_latency(25, str(tmp_path / 'missing')) == (
+        f'cpu latency 25 us: {tmp_path / "missing"}: No such file or directory')
+    with pytest.raises(ValueError, match='-3 us'):
+        hold_cpu_latency(-3, str(device))
+    grant = request(0, lock_memory=False, whole_process=False)  # cpu_latency_us -1: none
+    assert grant.cpu_latency_us is None and 'cpu latency' not in grant.describe()
+    if os.access(CPU_LATENCY_DEVICE, os.W_OK):  # root: the real device takes it
+        held = request(0, lock_memory=False, whole_process=False, cpu_latency_us=0)
+        assert held.cpu_latency_us == 0 and held.describe().endswith('cpu latency <= 0 us')
 
 
 def test_dbc_bus_load_is_within_30_percent_at_500_kbit() -> None:
