@@ -1,5 +1,4 @@
-"""Real-time scheduling where the process may have it: SCHED_FIFO, CPU affinity, locked memory,
-and a CPU wake-up latency bound (PM QoS).
+"""Real-time scheduling where the process may have it: SCHED_FIFO, affinity, memory, latency.
 
 Linux only; standard library only.  Each request is tried on its own and what was refused is
 kept with the reason, so a node can report exactly what it got and run on without the rest.
@@ -114,8 +113,10 @@ def _may_lock_memory() -> str | None:
 def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool = True,
             whole_process: bool = True, reset_on_fork: bool = False,
             cpu_latency_us: int = -1) -> RealtimeGrant:
-    """Ask for real-time ``priority`` (0: none), the ``cpus`` (None or []: all), locked memory
-    and, if ``cpu_latency_us`` >= 0, that bound on the CPUs' wake-up latency (hold_cpu_latency).
+    """Ask for real-time ``priority`` (0: none), the ``cpus`` (None or []: all), locked memory.
+
+    With ``cpu_latency_us`` >= 0, also that bound on the CPUs' wake-up latency
+    (:func:`hold_cpu_latency`).
 
     With ``whole_process`` every thread that exists now is moved (DDS starts its receive
     threads before a node reads its parameters), under SCHED_RR; threads started later inherit

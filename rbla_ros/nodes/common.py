@@ -439,8 +439,7 @@ def guarded_thread(node: Node, target: Callable[[], None], name: str,
 
 def request_realtime(node: Node, wanted: RealtimeSettings, *,
                      whole_process: bool | None = None) -> realtime.RealtimeGrant:
-    """Apply the node's ``realtime_priority``, ``cpu_affinity``, ``lock_memory`` and
-    ``cpu_latency_us``; log the grant.
+    """Apply the node's scheduling settings (RealtimeSettings); log the grant.
 
     By default the whole process is moved when the node runs on the default context (its own
     process); a node that shares a process (``can_hop``) moves only the calling thread.
