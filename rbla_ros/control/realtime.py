@@ -307,6 +307,10 @@ def steal_explains(late_ns: int, period_ns: int, stolen_ns: int, resolution_ns: 
 
 #: The steal counter's resolution: one clock tick of /proc/stat [ns].
 STEAL_RESOLUTION_NS = 1_000_000_000 // os.sysconf('SC_CLK_TCK')
+#: How long after a late event its cause is judged [ns].  A descheduled virtual CPU's steal is
+#: accounted only at its next scheduler tick once it runs again, and /proc/stat shows it in
+#: whole clock ticks: read at the late event itself, the counter may not have moved yet.
+STEAL_SETTLE_NS = 30_000_000
 
 
 class ThreadSchedstat:

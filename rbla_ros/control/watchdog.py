@@ -13,9 +13,11 @@ it) and its reception time (when the transport delivered it to this process).  T
   sees that time as *steal*.  If the machine's steal counter rose over the silence (or since
   the consumer last ran, for a wait in its queue) by enough to bring it within the timeout,
   neither the plant, the bus nor the consumer was late: the machine was.  A stolen CPU
-  accounts its steal only when it runs again, so an episode first counted as a stale stream
-  or an own overrun is counted again, as a host stall, if the counter has caught up by the
-  next evaluation after it.
+  accounts its steal only at its next scheduler tick once it runs again, in whole clock ticks
+  rounded down, so an episode first counted as a stale stream or an own overrun is counted
+  again, as a host stall, if the counter catches up within ``realtime.STEAL_SETTLE_NS`` of
+  its end (wall clock); a counter that moved at all is given one tick of rounding
+  (``realtime.steal_explains``).
 * ``FRESH``: neither.  A wake-up that took more than one queued sample without overrunning is a
   *drained backlog*; it is counted, and the newest sample is the one acted on.
 
@@ -29,6 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 import enum
 
+from rbla_ros.control.realtime import steal_explains, STEAL_RESOLUTION_NS, STEAL_SETTLE_NS
 from rbla_ros.errors import check_number
 
 
@@ -75,6 +78,10 @@ class StalenessWatchdog:
         self._steal_at_last_ns: int | None = None  # the counter at the previous evaluation
         self._overrun_wait_ns = 0  # the longest wait of the overrun being judged
         self._steal_before_overrun_ns = 0
+        #: Ended episodes whose cause may still be recounted: (verdict, how late [ns], the
+        #: steal counter before it [ns], until when on the wall clock [ns]).
+        self._settling: list[tuple[Staleness, int, int, int]] = []
+        self._same_clock = True  # stamps on the wall clock (not sim time)
         self.backlogs = 0
         self.backlog_samples = 0
         self.worst_queue_wait_ns = 0
@@ -96,6 +103,7 @@ class StalenessWatchdog:
 
         """
         longest_wait = 0
+        self._same_clock = abs(now_ns - wall_now_ns) < 1_000_000_000
         before_ns, steal_before_ns = self.newest_stamp_ns, self._steal_at_newest_ns
         steal_last = steal_ns if self._steal_at_last_ns is None else self._steal_at_last_ns
         self._steal_at_last_ns = steal_ns
@@ -128,18 +136,18 @@ class StalenessWatchdog:
             if len(taken) > 1:
                 self.backlogs += 1
                 self.backlog_samples += len(taken) - 1
+        settle_until = wall_now_ns + STEAL_SETTLE_NS
         if (self.verdict is Staleness.STALE_STREAM and verdict is not Staleness.STALE_STREAM
                 and before_ns is not None):
-            # The stream is back.  A stolen virtual CPU accounts its steal only once it runs
-            # again, so the counter may have caught up only now: judge the whole silence.
-            if self._explained(now_ns - before_ns, steal_ns - steal_before_ns):
-                self.stale_streams -= 1
-                self.host_stalls += 1
+            # The stream is back: the whole silence is judged again until the steal settles.
+            self._settling.append((Staleness.STALE_STREAM, now_ns - before_ns, steal_before_ns,
+                                   settle_until))
         if self.verdict is Staleness.OWN_OVERRUN and verdict is not Staleness.OWN_OVERRUN:
             # The same late accounting for a wait in the queue.
-            if self._explained(self._overrun_wait_ns, steal_ns - self._steal_before_overrun_ns):
-                self.own_overruns -= 1
-                self.host_stalls += 1
+            self._settling.append((Staleness.OWN_OVERRUN, self._overrun_wait_ns,
+                                   self._steal_before_overrun_ns, settle_until))
+        if self._settling:
+            self._settle(wall_now_ns, steal_ns)
         if verdict is not self.verdict:
             if verdict is Staleness.STALE_STREAM:
                 self.stale_streams += 1
@@ -150,6 +158,25 @@ class StalenessWatchdog:
         self.verdict = verdict
         return verdict
 
+    def _settle(self, wall_now_ns: int, steal_ns: int) -> None:
+        """Recount as host stalls the ended episodes that the steal counted since explains.
+
+        Only within each one's settling time: steal counted later is another episode's.
+        """
+        still = []
+        for kind, late_ns, steal_before_ns, until_ns in self._settling:
+            if wall_now_ns > until_ns:
+                continue
+            if self._explained(late_ns, steal_ns - steal_before_ns):
+                if kind is Staleness.STALE_STREAM:
+                    self.stale_streams -= 1
+                else:
+                    self.own_overruns -= 1
+                self.host_stalls += 1
+            else:
+                still.append((kind, late_ns, steal_before_ns, until_ns))
+        self._settling = still
+
     def describe(self, now_ns: int, wall_now_ns: int) -> str:
         """Where the newest sample's time went, for a log line.
 
@@ -159,7 +186,11 @@ class StalenessWatchdog:
         if self.newest_stamp_ns is None:
             return 'no sample yet'
         text = f'newest sample {(now_ns - self.newest_stamp_ns) * 1e-6:.1f} ms old'
-        if self.newest_received_ns:
+        if self.newest_received_ns and not self._same_clock:
+            # Sim time: the stamps are on another clock than the delivery.
+            text += (f', taken {(self.newest_taken_ns - self.newest_received_ns) * 1e-6:.1f} ms'
+                     ' after its delivery')
+        elif self.newest_received_ns:
             text += (f', delivered {(self.newest_received_ns - self.newest_stamp_ns) * 1e-6:.1f}'
                      f' ms after its stamp and taken '
                      f'{(self.newest_taken_ns - self.newest_received_ns) * 1e-6:.1f} ms later')
@@ -168,10 +199,10 @@ class StalenessWatchdog:
     def _explained(self, late_ns: int, stolen_ns: int) -> bool:
         """True if the host explains a silence or a wait of ``late_ns``.
 
-        That is, ``stolen_ns`` of steal brings it within the timeout: the host, not the
-        stream or the consumer, was late.
+        That is, ``stolen_ns`` of steal (with one tick of the counter's rounding) brings it
+        within the timeout: the host, not the stream or the consumer, was late.
         """
-        return stolen_ns > 0 and late_ns - stolen_ns <= self.timeout_ns
+        return steal_explains(late_ns, self.timeout_ns, stolen_ns, STEAL_RESOLUTION_NS)
 
     def reset(self) -> None:
         """Forget the stream (a new run); the counts are kept."""

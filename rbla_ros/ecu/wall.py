@@ -32,10 +32,8 @@ STAMP_SLACK_NS = 1_000_000
 HOLD_POLL_S = 0.005
 #: The per-CPU steal baseline is read again after this many ticks (100 ms at 200 Hz).
 STEAL_EVERY_TICKS = 20
-#: How long after a miss its cause is judged [ns].  A descheduled virtual CPU's steal is
-#: accounted only at its next scheduler tick once it runs again, and /proc/stat shows it in
-#: whole clock ticks: read at the wake-up itself, the counter may not have moved yet.
-STEAL_SETTLE_NS = 30_000_000
+#: How long after a miss its cause is judged [ns] (realtime.STEAL_SETTLE_NS).
+STEAL_SETTLE_NS = realtime.STEAL_SETTLE_NS
 
 
 class WallLoop:

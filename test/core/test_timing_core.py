@@ -116,6 +116,13 @@ def test_watchdog_stale_stream() -> None:
         'newest sample 35.0 ms old, delivered 0.2 ms after its stamp and taken 0.1 ms later, '
         '34.7 ms ago')
     assert StalenessWatchdog(0.015).describe(0, 0) == 'no sample yet'
+    # In sim time the stamps are on another clock than the delivery (here 1e6 s apart): only
+    # the wait in the queue is said, 5 ms from delivery (wall 1000 s + 1 ms) to the take.
+    sim = StalenessWatchdog(0.015)
+    wall = 1_000 * 1_000_000_000
+    sim.evaluate(10 * MS, wall + 6 * MS, [Taken(10 * MS, wall + MS)])
+    assert sim.describe(30 * MS, wall + 26 * MS) == (
+        'newest sample 20.0 ms old, taken 5.0 ms after its delivery, 20.0 ms ago')
 
 
 def test_watchdog_own_overrun() -> None:
@@ -413,13 +420,43 @@ def test_a_queue_wait_the_host_explains_is_a_host_stall() -> None:
     assert dog.evaluate(205 * ms, 205 * ms, [Taken(205 * ms, 205 * ms)],
                         steal_ns=70 * ms) is Staleness.FRESH
     assert (dog.host_stalls, dog.own_overruns) == (1, 2)
-    # Late accounting: the wait (19 ms) is judged with no steal yet, then 10 ms show up.
-    assert dog.evaluate(225 * ms, 225 * ms, [Taken(206 * ms, 206 * ms)],
+    # Late accounting (after the 45 ms wait's settling time, 30 ms from its end at 205 ms):
+    # the 19 ms wait is judged with no steal yet, then 10 ms show up 5 ms after it ended.
+    assert dog.evaluate(300 * ms, 300 * ms, [Taken(300 * ms, 300 * ms)],
+                        steal_ns=70 * ms) is Staleness.FRESH
+    assert dog.evaluate(320 * ms, 320 * ms, [Taken(301 * ms, 301 * ms)],
                         steal_ns=70 * ms) is Staleness.OWN_OVERRUN
     assert (dog.host_stalls, dog.own_overruns) == (1, 3)
-    assert dog.evaluate(230 * ms, 230 * ms, [Taken(230 * ms, 230 * ms)],
+    assert dog.evaluate(325 * ms, 325 * ms, [Taken(325 * ms, 325 * ms)],
+                        steal_ns=70 * ms) is Staleness.FRESH
+    assert dog.evaluate(330 * ms, 330 * ms, [Taken(330 * ms, 330 * ms)],
                         steal_ns=80 * ms) is Staleness.FRESH
     assert (dog.host_stalls, dog.own_overruns) == (2, 2)
+    # Steal that shows up after the settling time (31 ms after the wait ended) is another
+    # episode's: the overrun stays the consumer's own.
+    assert dog.evaluate(420 * ms, 420 * ms, [Taken(401 * ms, 401 * ms)],
+                        steal_ns=80 * ms) is Staleness.OWN_OVERRUN
+    assert dog.evaluate(425 * ms, 425 * ms, [Taken(425 * ms, 425 * ms)],
+                        steal_ns=80 * ms) is Staleness.FRESH
+    assert dog.evaluate(456 * ms, 456 * ms, [Taken(456 * ms, 456 * ms)],
+                        steal_ns=90 * ms) is Staleness.FRESH
+    assert (dog.host_stalls, dog.own_overruns) == (2, 3)
+
+
+def test_the_counter_s_rounding_is_given_one_tick() -> None:
+    """/proc/stat counts steal in 10 ms ticks, each reading rounded down: a counter that moved
+    by one tick may stand for up to 20 ms of true steal.  15 ms timeout: a 34 ms silence is
+    19 ms beyond it; 10 ms counted (up to 20 ms true) explains it, a 36 ms silence (21 ms
+    beyond) it does not."""
+    from rbla_ros.control.realtime import STEAL_RESOLUTION_NS
+    from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+
+    assert STEAL_RESOLUTION_NS == 10 * MS  # CLK_TCK 100 on Linux
+    for silence_ms, verdict in ((34, Staleness.HOST_STALL), (36, Staleness.STALE_STREAM)):
+        dog = StalenessWatchdog(0.015)
+        dog.evaluate(100 * MS, 100 * MS, [Taken(100 * MS)], steal_ns=0)
+        assert dog.evaluate((100 + silence_ms) * MS, (100 + silence_ms) * MS, [],
+                            steal_ns=10 * MS) is verdict
 
 
 def test_sample_gaps_say_where_the_worst_gaps_time_went() -> None:

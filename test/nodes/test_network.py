@@ -155,8 +155,11 @@ def _inside() -> dict[str, object]:
                 log_path=scratch / 'plant.log') as plant:
         # The plant waits for this probe too: it sees the run from t = 0 (a probe that matched
         # late saw one sample, in a fresh-clone repeat).
+        # The command comes before the engagement, but one spin_once serves one callback, and
+        # at 200 Hz joint_states can be served first: wait for both (a loaded run stopped on
+        # the engagement with the command still unserved).
         end = time.monotonic() + 25
-        while time.monotonic() < end and BRAKE not in engaged:
+        while time.monotonic() < end and not (BRAKE in engaged and BRAKE in commanded):
             rclpy.spin_once(node, timeout_sec=0.05)
         alive = plant.alive() and ctl.alive()
     rclpy.try_shutdown()
