@@ -42,9 +42,11 @@ def test_a_sweep_on_a_local_cluster_equals_the_run_in_this_process(tmp_path: Pat
     distributed = pytest.importorskip('distributed')
     pq = pytest.importorskip('pyarrow.parquet')
     spec = tmp_path / 'sweep.yaml'
-    spec.write_text(SWEEP, encoding='utf-8')
+    # One mass: 4 points (1 mass x 2 cycles x 1 material x 2 bound sets) keep both workers
+    # busy and each of the four runs under 10 s.
+    spec.write_text(SWEEP.replace('mass_kg: [1150, 1600]', 'mass_kg: [1150]'), encoding='utf-8')
     sweep = load_sweep(spec)
-    assert len(sweep.points) == 8  # 2 masses x 2 cycles x 1 material x 2 bound sets
+    assert len(sweep.points) == 4
     from rbla_ros.evaluation.sweep import write_table
 
     here = [run_point(p) for p in sweep.points]  # in this process, one after another
@@ -55,7 +57,7 @@ def test_a_sweep_on_a_local_cluster_equals_the_run_in_this_process(tmp_path: Pat
                    str(tmp_path / 'cluster'))
         assert done.returncode == 0, done.stdout + done.stderr
         assert 'on 2 Dask workers' in done.stdout
-        assert done.stdout.count('/8] ') == 8  # progress, a line per point
+        assert done.stdout.count('/4] ') == 4  # progress, a line per point
         population = cli('sweep', str(spec), '--scheduler', cluster.scheduler_address,
                          '--parallel', 'population', '--out', str(tmp_path / 'population'))
         assert population.returncode == 0, population.stdout + population.stderr
@@ -74,7 +76,7 @@ def test_a_sweep_on_a_local_cluster_equals_the_run_in_this_process(tmp_path: Pat
     assert local.returncode == 0, local.stdout + local.stderr
     assert 'local processes' in local.stdout
     expected = rows_of(tmp_path / 'here' / 'sweep.csv')
-    assert [r['index'] for r in expected] == [str(i) for i in range(8)]
+    assert [r['index'] for r in expected] == [str(i) for i in range(4)]
     for run in ('cluster', 'population', 'local'):
         assert rows_of(tmp_path / run / 'sweep.csv') == expected, run
         assert (tmp_path / run / 'pareto.png').stat().st_size > 10_000
