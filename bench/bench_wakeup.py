@@ -75,9 +75,10 @@ def main() -> int:
             print(f'{r:>5}  {"held at 0" if hold else "halting":<12} {p50:8.1f} {p99:8.1f} '
                   f'{worst:9.1f} {steal:8.2f}')
         ratios.append((rows[True][1] / max(rows[False][1], 1e-9),
-                       rows[True][3] / max(rows[False][3], 1e-9)))
+                       rows[True][3] / rows[False][3] if rows[False][3] else float('nan')))
     for r, (p99, steal) in enumerate(ratios, 1):
-        print(f'round {r}: held / halting: p99 x{p99:.2f}, steal x{steal:.2f}')
+        print(f'round {r}: held / halting: p99 x{p99:.2f}, steal '
+              + (f'x{steal:.2f}' if steal == steal else 'n/a (none counted halting)'))
     return 0
 
 
