@@ -6,8 +6,8 @@
     ... --hog                                           with a busy loop at nice 0 on every CPU
 
 Each run gets its own ROS_DOMAIN_ID.  It prints one line per run (passed or failed, seconds,
-pytest's summary line) and the totals, and exits non-zero if any run failed.  A failed run's
-output is kept in the folder printed at the end.
+pytest's summary line, then each skip with its reason) and the totals, and exits non-zero if
+any run failed.  A failed run's output is kept in the folder printed at the end.
 """
 
 from __future__ import annotations
@@ -48,7 +48,9 @@ def main() -> int:
     try:
         print(f'{mode} x {count}{" with a busy loop on every CPU" if hog else ""}', flush=True)
         for i in range(1, count + 1):
-            env = dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 7 * i) % 100))
+            # -rs: pytest names each skip and its reason (a void comparison says why).
+            env = dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 7 * i) % 100),
+                       PYTEST_ADDOPTS=(os.environ.get('PYTEST_ADDOPTS', '') + ' -rs').strip())
             if mode == 'test':
                 argv = [str(ROOT / '.venv' / 'bin' / 'python'), '-m', 'pytest', '-q',
                         '-p', 'no:cacheprovider', *(extra or ['test'])]
@@ -67,6 +69,9 @@ def main() -> int:
             failed += not ok
             print(f'  run {i}: {"passed" if ok else "FAILED"} in {seconds:.0f} s: '
                   f'{summary_line(text)}', flush=True)
+            for line in text.splitlines():
+                if line.startswith('SKIPPED'):
+                    print(f'    {line[:400]}', flush=True)
             if not ok:
                 (out / f'run{i}.log').write_text(text, encoding='utf-8')
             if mode == 'suite':
