@@ -1,6 +1,6 @@
 """The host's own wake-up latency: a bare 1 kHz sleep loop, CPUs halting against held at 0 us.
 
-Run: .venv/bin/python bench/bench_wakeup.py [seconds=10] [rounds=2]
+Run: .venv/bin/python bench/bench_wakeup.py [seconds=10] [rounds=2] [--hog]
 
 No ROS and no project loop: one thread sleeps 1 ms at a time (``time.sleep``) and measures how
 much later than asked it woke, first with the CPUs free to halt when idle, then with the PM QoS
@@ -11,24 +11,31 @@ prints p50, p99 and max oversleep and the steal the machine counted meanwhile, a
 held / halting of the p99 and of the steal.  What it shows is the machine, not the project:
 on a VM whose idle vCPUs halt (haltpoll, ``guest_halt_poll_ns=0``) each wake-up waits for the
 host (docs/running.md, "CPU wake-up latency").
+
+With ``--hog`` a busy loop at nice 0 runs pinned to each CPU and the sleeping thread runs at
+SCHED_FIFO 80 (root): in the guest it preempts the hog at once, so what it still oversleeps,
+and the steal counted, is time the host did not run the vCPU.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 import subprocess
 import sys
 import time
 
-from common import ROOT
+from common import hog, ROOT
 
 sys.path.insert(0, str(ROOT))
 
 from rbla_ros.control import realtime  # noqa: E402
 
 
-def measure(seconds: float, hold: bool) -> tuple[float, float, float, float]:
+def measure(seconds: float, hold: bool, fifo: bool) -> tuple[float, float, float, float]:
     """In this process: (p50, p99, max oversleep [us], steal counted [s])."""
+    if fifo:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(80))
     if hold:
         why = realtime.hold_cpu_latency(0)
         if why is not None:
@@ -46,9 +53,9 @@ def measure(seconds: float, hold: bool) -> tuple[float, float, float, float]:
     return late[n // 2] * 1e-3, late[int(n * 0.99)] * 1e-3, late[-1] * 1e-3, steal
 
 
-def child(seconds: float, hold: bool) -> tuple[float, float, float, float]:
-    done = subprocess.run([sys.executable, __file__, '--child', str(seconds), str(int(hold))],
-                          capture_output=True, text=True, check=False)
+def child(seconds: float, hold: bool, fifo: bool) -> tuple[float, float, float, float]:
+    done = subprocess.run([sys.executable, __file__, '--child', str(seconds), str(int(hold)),
+                           str(int(fifo))], capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise SystemExit(done.stdout + done.stderr)
     p50, p99, worst, steal = map(float, done.stdout.split())
@@ -57,20 +64,33 @@ def child(seconds: float, hold: bool) -> tuple[float, float, float, float]:
 
 def main() -> int:
     if sys.argv[1:2] == ['--child']:
-        print(*measure(float(sys.argv[2]), sys.argv[3] == '1'))
+        print(*measure(float(sys.argv[2]), sys.argv[3] == '1', sys.argv[4] == '1'))
         return 0
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
-    rounds = int(sys.argv[2]) if len(sys.argv) > 2 else 2
+    load = '--hog' in sys.argv
+    args = [a for a in sys.argv[1:] if a != '--hog']
+    seconds = float(args[0]) if args else 10.0
+    rounds = int(args[1]) if len(args) > 1 else 2
+    burners = [hog(cpu) for cpu in sorted(os.sched_getaffinity(0))] if load else []
+    try:
+        return _rounds(seconds, rounds, load)
+    finally:
+        for burner in burners:
+            burner.kill()
+            burner.wait()
+
+
+def _rounds(seconds: float, rounds: int, load: bool) -> int:
     driver = Path('/sys/devices/system/cpu/cpuidle/current_driver')
     idle = driver.read_text(encoding='ascii').strip() if driver.exists() else '?'
-    print(f'1 kHz sleep loop, {seconds:g} s per run, {rounds} rounds; cpuidle driver {idle}')
+    print(f'1 kHz sleep loop, {seconds:g} s per run, {rounds} rounds; cpuidle driver {idle}'
+          + ('; a busy loop on every CPU, the loop at SCHED_FIFO 80' if load else ''))
     print(f'{"round":>5}  {"idle state":<12} {"p50 us":>8} {"p99 us":>8} {"max us":>9} '
           f'{"steal s":>8}')
     ratios = []
     for r in range(1, rounds + 1):
         rows = {}
         for hold in (False, True):
-            rows[hold] = child(seconds, hold)
+            rows[hold] = child(seconds, hold, load)
             p50, p99, worst, steal = rows[hold]
             print(f'{r:>5}  {"held at 0" if hold else "halting":<12} {p50:8.1f} {p99:8.1f} '
                   f'{worst:9.1f} {steal:8.2f}')

@@ -116,27 +116,33 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     controller calls it one more stale stream, not its own overrun, and sends the derailleur to
     idle (counts read 0.1 s before the kill and after it).
 
-    A run in which the controller counted a host stall (a silence that the steal of the
-    hypervisor explains: the whole machine stopped) is void for the comparison, and the test
-    skips with its figures: the controller idled as it must, so the runs cannot agree.
+    A run that the host stopped is void for the comparison, and the test skips with its
+    figures: the controller idled as it must, so the runs cannot agree.  The evidence is the
+    run's own, either of:
+
+    * the controller counted a host stall (a silence, or a wait in its queue, that the
+      hypervisor's steal explains);
+    * the rig's process was frozen by the host past what the staleness limit allows: every
+      deadline it missed was the host's (steal or time the guest never scheduled), and its
+      worst period error exceeds 15 ms - 5 ms = 10 ms.  A rig frozen F ms leaves a gap of
+      5 + F ms between samples (5 ms apart), so past F = 10 ms the newest sample is older
+      than 15 ms at the controller before the rig runs again.
+
+    Without that evidence any stale stream or own overrun fails it.
     """
     result = scenario('hil', tmp_path, timeout_s=300)
     direct, can = result['direct'], result['can']
     assert isinstance(direct, dict) and isinstance(can, dict)
+    for name, run in (('direct', direct), ('can', can)):
+        why = _host_stopped(run['nodes'])  # type: ignore[arg-type]
+        if why:
+            pytest.skip(f'the {name} run is void: {why}')
     for name, run in (('direct', direct), ('can', can)):
         control = run['nodes']['mode_controller']
         counts = {k: control[k] for k in ('stale_streams', 'own_overruns', 'host_stalls')}
         assert (counts['stale_streams'], counts['own_overruns']) == ('0', '0'), (
             name, counts, run['nodes'].get('can_bridge', {}).get('max_sample_gap'),
             run['nodes']['plant_emulator'])
-    for name, run in (('direct', direct), ('can', can)):
-        # A stall that the hypervisor's steal explains (the machine stopped, rig and all) sends
-        # the controller to idle, as it must, and then the two runs cannot be the same: that
-        # comparison is void, not failed.  Its evidence is the controller's own count.
-        control = run['nodes']['mode_controller']
-        if control['host_stalls'] != '0':
-            pytest.skip(f'the {name} run is void: the host took the CPU (host_stalls '
-                        f'{control["host_stalls"]}, plant {run["nodes"]["plant_emulator"]})')
     for run in (direct, can):
         assert run['offset_nm'] == pytest.approx(0.73, abs=0.02), run
         assert run['slope_nm_per_rad'] == pytest.approx(run['predicted_slope'], rel=0.01), run
@@ -175,6 +181,34 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
     # What the kill did: one stale stream more (the rig is gone), no overrun of the controller.
     assert killed['stale_streams'] - killed['stale_streams_before_kill'] == 1, killed
     assert killed['own_overruns'] - killed['own_overruns_before_kill'] == 0, killed
+
+
+def _rig_ms() -> tuple[float, float]:
+    """The HIL runs' staleness limit and sample period [ms], from config/rig.yaml."""
+    import yaml
+
+    rig = yaml.safe_load((ROOT / 'config' / 'rig.yaml').read_text(encoding='utf-8'))
+    stale = rig['mode_controller']['ros__parameters']['stale_timeout_s']
+    rate = rig['plant_emulator']['ros__parameters']['publish_rate_hz']
+    return 1000.0 * stale, 1000.0 / rate
+
+
+STALE_MS, SAMPLE_MS = _rig_ms()
+
+
+def _host_stopped(nodes: dict[str, dict[str, str]]) -> str:
+    """Why the host, not the graph, made a run's timing fail; '' if it did not (see above)."""
+    control, plant = nodes['mode_controller'], nodes['plant_emulator']
+    if control['host_stalls'] != '0':
+        return (f'the host took the CPU (controller host_stalls {control["host_stalls"]}, '
+                f'stale_streams {control["stale_streams"]}; plant {plant})')
+    missed = int(plant['missed_deadlines'])
+    worst_ms = float(plant['period_error_max_us']) / 1000.0
+    if missed and missed == int(plant['host_missed_deadlines']) and \
+            worst_ms > STALE_MS - SAMPLE_MS:
+        return (f'the host froze the rig {worst_ms:.1f} ms (all {missed} missed deadlines '
+                f"the host's; plant {plant})")
+    return ''
 
 
 def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -> None:
