@@ -123,6 +123,21 @@ class SpringRun:
     processes: list[tuple[str, float, float, dict[str, dict[str, str]]]]
 
 
+class IncompleteRunError(RuntimeError):
+    """A run whose recording lacks a phase that its figures need (no launch, say).
+
+    A controller that idled on every stale trip may never have launched.  The nodes' own
+    figures (``processes``, as in SpringRun) are kept, and the message gives their timing.
+    """
+
+    def __init__(self, stiffness: float, why: str,
+                 processes: list[tuple[str, float, float, dict[str, dict[str, str]]]]) -> None:
+        self.processes = processes
+        nodes = {name: v for *_, found in processes for name, v in found.items()}
+        super().__init__(f'spring k = {stiffness:g} N/mm: {why}; the nodes said:\n'
+                         + '\n'.join(timing_lines(nodes)))
+
+
 def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
                context: Context, monitor: RigMonitor, executor: SingleThreadedExecutor,
                extra: dict[str, object] | None = None, bag: Path | None = None,
@@ -199,11 +214,33 @@ def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
                            + '\n'.join(p.log() for p in nodes + ([logger] if logger else [])))
     rec = monitor.recording()
     g = config.transmission.spring_rate(config.transmission.brake_gear)
-    return SpringRun(stiffness, config.drag_torque_nm, summarize(rec, config),
-                     brake_torque_line(rec),
+    try:
+        summary, line = summarize(rec, config), brake_torque_line(rec)
+    except ValueError as err:
+        raise IncompleteRunError(stiffness, str(err), figures) from None
+    return SpringRun(stiffness, config.drag_torque_nm, summary, line,
                      config.spring.torsional_stiffness_nm_per_rad * g * g,
                      list(monitor.gear_commands), list(monitor.engaged), len(rec.t_s), rec,
                      figures)
+
+
+def timing_lines(nodes: dict[str, dict[str, str]]) -> list[str]:
+    """The run's timing as its nodes summarised it: the plant's, the stale trips, scheduling."""
+    plant = nodes.get('plant_emulator', {})
+    control = nodes.get('mode_controller', {})
+    lines = [f'  plant timing:   {plant.get("missed_deadlines", "?")} missed deadlines '
+             f'({plant.get("host_missed_deadlines", "?")} the host\'s), '
+             f'{plant.get("skipped_steps", "?")} skipped steps, period error p99 '
+             f'{plant.get("period_error_p99_us", "?")} us '
+             f'(max {plant.get("period_error_max_us", "?")}); host steal '
+             f'{plant.get("host_steal_ms", "?")} ms',
+             f'  stale trips:    {control.get("stale_streams", "?")} stale stream (plant or bus '
+             f'late), {control.get("own_overruns", "?")} own overrun (controller late), '
+             f'{control.get("host_stalls", "?")} host stall (hypervisor); '
+             f'{control.get("drained_backlogs", "?")} drained backlogs']
+    lines += [f'  scheduling:     {name:<24} {values["scheduling"]}'
+              for name, values in sorted(nodes.items()) if 'scheduling' in values]
+    return lines
 
 
 def print_run(run: SpringRun, t0: float) -> None:
@@ -234,21 +271,8 @@ def print_run(run: SpringRun, t0: float) -> None:
 def print_health(run: SpringRun) -> None:
     """Stale trips by cause, deadline misses, the scheduling obtained and each process's CPU."""
     nodes = {name: values for *_, found in run.processes for name, values in found.items()}
-    plant = nodes.get('plant_emulator', {})
-    control = nodes.get('mode_controller', {})
-    print(f'  plant timing:   {plant.get("missed_deadlines", "?")} missed deadlines '
-          f'({plant.get("host_missed_deadlines", "?")} the host\'s), '
-          f'{plant.get("skipped_steps", "?")} skipped steps, period error p99 '
-          f'{plant.get("period_error_p99_us", "?")} us '
-          f'(max {plant.get("period_error_max_us", "?")}); host steal '
-          f'{plant.get("host_steal_ms", "?")} ms')
-    print(f'  stale trips:    {control.get("stale_streams", "?")} stale stream (plant or bus '
-          f'late), {control.get("own_overruns", "?")} own overrun (controller late), '
-          f'{control.get("host_stalls", "?")} host stall (hypervisor); '
-          f'{control.get("drained_backlogs", "?")} drained backlogs')
-    for name, values in sorted(nodes.items()):
-        if 'scheduling' in values:
-            print(f'  scheduling:     {name:<24} {values["scheduling"]}')
+    for line in timing_lines(nodes):
+        print(line)
     shares = [(name, 100 * cpu / max(wall, 1e-9)) for name, cpu, wall, _ in run.processes]
     print('  CPU (of one core, start-up included): '
           + ', '.join(f'{name} {share:.0f}%' for name, share in shares)

@@ -172,7 +172,7 @@ def hil() -> dict[str, object]:
 
     from rbla_ros.apps.monitor import monitor_session, spin_until
     from rbla_ros.apps.processes import node_command, NodeProcess
-    from rbla_ros.apps.rig_demo import CanHop, run_spring
+    from rbla_ros.apps.rig_demo import CanHop, IncompleteRunError, run_spring
     from rbla_ros.evaluation.analysis import brake_torque_line, summarize
     from rbla_ros.params.specs import build_rig, load_params_file, PLANT_PARAMS
 
@@ -206,13 +206,15 @@ def hil() -> dict[str, object]:
         monitor.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.update(
             {s.name: {'message': s.message, **{kv.key: kv.value for kv in s.values}}
              for s in m.status}), 10)
-        out['direct'] = figures(run_spring(0.72, params_file=rig_yaml, out_dir=scratch / 'direct',
-                                           context=context, monitor=monitor,
-                                           executor=executor))
-        time.sleep(1.0)
-        out['can'] = figures(run_spring(0.72, params_file=rig_yaml, out_dir=scratch / 'can',
-                                        context=context, monitor=monitor, executor=executor,
-                                        hop=hop))
+        for name, via in (('direct', None), ('can', hop)):
+            try:
+                out[name] = figures(run_spring(0.72, params_file=rig_yaml,
+                                               out_dir=scratch / name, context=context,
+                                               monitor=monitor, executor=executor, hop=via))
+            except IncompleteRunError as err:  # judged by the test, with the nodes' figures
+                out[name] = {'incomplete': str(err), 'nodes': {
+                    n: v for *_, found in err.processes for n, v in found.items()}}
+            time.sleep(1.0)
         time.sleep(1.0)
         monitor.reset()
         statuses.clear()

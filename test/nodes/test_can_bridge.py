@@ -138,6 +138,7 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
         if why:
             pytest.skip(f'the {name} run is void: {why}')
     for name, run in (('direct', direct), ('can', can)):
+        assert 'incomplete' not in run, run['incomplete']  # a phase missing, host not to blame
         control = run['nodes']['mode_controller']
         counts = {k: control[k] for k in ('stale_streams', 'own_overruns', 'host_stalls')}
         assert (counts['stale_streams'], counts['own_overruns']) == ('0', '0'), (

@@ -64,6 +64,24 @@ def test_cross_process_rig_loop(ros: tuple[object, object], tmp_path: Path) -> N
     assert np.all(np.diff(rec.t_s) > 0)  # in order, no duplicates
 
 
+def test_a_run_without_a_launch_says_what_its_nodes_saw() -> None:
+    """A controller that idled on every stall may never launch: the demo's error names the
+    missing phase and gives the nodes' timing figures, which it keeps for a caller."""
+    from rbla_ros.apps.rig_demo import IncompleteRunError
+
+    plant = {'missed_deadlines': '14', 'host_missed_deadlines': '14',
+             'period_error_max_us': '19207.1'}
+    control = {'stale_streams': '1', 'own_overruns': '0', 'host_stalls': '9'}
+    processes = [('plant_emulator', 1.0, 12.0, {'plant_emulator': plant}),
+                 ('mode_controller', 1.0, 12.0, {'mode_controller': control})]
+    err = IncompleteRunError(0.72, 'the recording has no launch-gear sample', processes)
+    text = str(err)
+    assert text.startswith('spring k = 0.72 N/mm: the recording has no launch-gear sample')
+    assert "14 missed deadlines (14 the host's)" in text and '(max 19207.1)' in text
+    assert '1 stale stream' in text and '9 host stall' in text
+    assert err.processes is processes and isinstance(err, RuntimeError)
+
+
 def _refusal(executable: str, overrides: dict[str, object], scratch: Path) -> str:
     # rcl keeps the first params file's type when a later file retypes a parameter, so a
     # wrong-type override is given on its own, over the declared defaults.
