@@ -106,6 +106,10 @@ class CanHop:
         return [bridge, plant]
 
 
+#: Per process (its log's name): CPU seconds, wall seconds, and what its nodes summarised.
+Processes = list[tuple[str, float, float, dict[str, dict[str, str]]]]
+
+
 @dataclass(frozen=True)
 class SpringRun:
     """What one spring's run produced."""
@@ -119,8 +123,12 @@ class SpringRun:
     engaged_events: list[tuple[float, int]]
     samples: int
     recording: RigRecording
-    #: Per process (its log's name): CPU seconds, wall seconds, and what its nodes summarised.
-    processes: list[tuple[str, float, float, dict[str, dict[str, str]]]]
+    processes: Processes
+
+
+def node_figures(processes: Processes) -> dict[str, dict[str, str]]:
+    """What each node summarised, by node name, whichever process it ran in."""
+    return {name: values for *_, found in processes for name, values in found.items()}
 
 
 class IncompleteRunError(RuntimeError):
@@ -130,12 +138,11 @@ class IncompleteRunError(RuntimeError):
     figures (``processes``, as in SpringRun) are kept, and the message gives their timing.
     """
 
-    def __init__(self, stiffness: float, why: str,
-                 processes: list[tuple[str, float, float, dict[str, dict[str, str]]]]) -> None:
+    def __init__(self, stiffness: float, why: str, processes: Processes) -> None:
         self.processes = processes
-        nodes = {name: v for *_, found in processes for name, v in found.items()}
+        self.nodes = node_figures(processes)
         super().__init__(f'spring k = {stiffness:g} N/mm: {why}; the nodes said:\n'
-                         + '\n'.join(timing_lines(nodes)))
+                         + '\n'.join(timing_lines(self.nodes)))
 
 
 def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
@@ -270,8 +277,7 @@ def print_run(run: SpringRun, t0: float) -> None:
 
 def print_health(run: SpringRun) -> None:
     """Stale trips by cause, deadline misses, the scheduling obtained and each process's CPU."""
-    nodes = {name: values for *_, found in run.processes for name, values in found.items()}
-    for line in timing_lines(nodes):
+    for line in timing_lines(node_figures(run.processes)):
         print(line)
     shares = [(name, 100 * cpu / max(wall, 1e-9)) for name, cpu, wall, _ in run.processes]
     print('  CPU (of one core, start-up included): '

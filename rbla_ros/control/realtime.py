@@ -13,10 +13,8 @@ takes longer than that to leave; the kernel drops the request when the file clos
 included.  Bare-metal rig PCs hold it at 0 to keep CPUs out of deep C-states, as ``cyclictest``
 does.  On a virtual machine it matters more: with the ``haltpoll`` idle driver and
 ``guest_halt_poll_ns=0`` an idle virtual CPU halts, which hands its physical CPU back to the
-host, and every wake-up (a 1 ms timer) then waits for the host to run it again.  Measured on
-this project's 2-vCPU VM, a bare 1 kHz ``sleep`` loop: halting, p99 oversleep 2.1-2.6 ms, max
-7.9-9.7 ms, steal 1.2-1.5 s per 10 s; held at 0 (the CPUs poll when idle), p99 0.2-0.4 ms,
-steal 0.2-0.8 s.
+host, and every wake-up (a 1 ms timer) then waits for the host to run it again; held at 0,
+idle CPUs poll instead (measured: docs/running.md, ``bench/bench_wakeup.py``).
 
 The project's order of priorities (higher preempts lower): the plant's timing thread, then the
 CAN bridges, then the controller, then the logger.  The kernel's RT throttling

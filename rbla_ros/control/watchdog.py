@@ -34,6 +34,11 @@ import enum
 from rbla_ros.control.realtime import steal_explains, STEAL_RESOLUTION_NS, STEAL_SETTLE_NS
 from rbla_ros.errors import check_number
 
+#: A time further than this from a clock is not on it (a bag played without /clock, an
+#: unsynchronised host, sim time against the wall clock) [ns].  The controller judges such a
+#: sample by when it was taken.
+FOREIGN_STAMP_NS = 1_000_000_000
+
 
 class Staleness(enum.Enum):
     """The watchdog's verdict on one evaluation."""
@@ -81,7 +86,6 @@ class StalenessWatchdog:
         #: Ended episodes whose cause may still be recounted: (verdict, how late [ns], the
         #: steal counter before it [ns], until when on the wall clock [ns]).
         self._settling: list[tuple[Staleness, int, int, int]] = []
-        self._same_clock = True  # stamps on the wall clock (not sim time)
         self.backlogs = 0
         self.backlog_samples = 0
         self.worst_queue_wait_ns = 0
@@ -103,7 +107,6 @@ class StalenessWatchdog:
 
         """
         longest_wait = 0
-        self._same_clock = abs(now_ns - wall_now_ns) < 1_000_000_000
         before_ns, steal_before_ns = self.newest_stamp_ns, self._steal_at_newest_ns
         steal_last = steal_ns if self._steal_at_last_ns is None else self._steal_at_last_ns
         self._steal_at_last_ns = steal_ns
@@ -186,7 +189,7 @@ class StalenessWatchdog:
         if self.newest_stamp_ns is None:
             return 'no sample yet'
         text = f'newest sample {(now_ns - self.newest_stamp_ns) * 1e-6:.1f} ms old'
-        if self.newest_received_ns and not self._same_clock:
+        if self.newest_received_ns and abs(now_ns - wall_now_ns) > FOREIGN_STAMP_NS:
             # Sim time: the stamps are on another clock than the delivery.
             text += (f', taken {(self.newest_taken_ns - self.newest_received_ns) * 1e-6:.1f} ms'
                      ' after its delivery')

@@ -32,8 +32,6 @@ STAMP_SLACK_NS = 1_000_000
 HOLD_POLL_S = 0.005
 #: The per-CPU steal baseline is read again after this many ticks (100 ms at 200 Hz).
 STEAL_EVERY_TICKS = 20
-#: How long after a miss its cause is judged [ns] (realtime.STEAL_SETTLE_NS).
-STEAL_SETTLE_NS = realtime.STEAL_SETTLE_NS
 
 
 class WallLoop:
@@ -147,7 +145,7 @@ class WallLoop:
             # The wake-up was late on the CPU the loop slept on, and it may run on another
             # now: the steal of either can explain it.
             cpus = {self._last_cpu, self._cpu()} - {-1}
-            self._pending.append((now_ns + STEAL_SETTLE_NS, tick.late_ns, tick.missed,
+            self._pending.append((now_ns + realtime.STEAL_SETTLE_NS, tick.late_ns, tick.missed,
                                   {c: self._steal_base.get(c, 0) for c in cpus}))
         if self._pending and now_ns >= self._pending[0][0]:
             self.settle(now_ns)

@@ -22,7 +22,7 @@ from rbla_ros.control.lockstep import Pair, StampPairer
 from rbla_ros.control.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
 from rbla_ros.control.samples import JointReader
 from rbla_ros.control.supervision import Detection, Sample, Supervisor
-from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+from rbla_ros.control.watchdog import FOREIGN_STAMP_NS, Staleness, StalenessWatchdog, Taken
 from rbla_ros.errors import ConfigError
 from rbla_ros.model.drivetrain import Mode
 from rbla_ros.model.vehicle import VehicleConfig
@@ -59,10 +59,6 @@ quiet, before the controller announces itself (wall time)."""
 PAIRING_CAPACITY = 64
 #: joint_states samples taken per wake-up: the whole queue (STATE_QOS depth) at most.
 DRAIN = 100
-#: A stamp further than this from the controller's clock is not on it (a bag played without
-#: /clock, an unsynchronised host): such a sample is judged by when it was taken [ns].
-FOREIGN_STAMP_NS = 1_000_000_000
-
 
 class ModeController(Node):
     """Feeds joint_states and demand to :class:`~.policy.ModePolicy` and publishes the gear.

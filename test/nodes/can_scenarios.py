@@ -172,7 +172,7 @@ def hil() -> dict[str, object]:
 
     from rbla_ros.apps.monitor import monitor_session, spin_until
     from rbla_ros.apps.processes import node_command, NodeProcess
-    from rbla_ros.apps.rig_demo import CanHop, IncompleteRunError, run_spring
+    from rbla_ros.apps.rig_demo import CanHop, IncompleteRunError, node_figures, run_spring
     from rbla_ros.evaluation.analysis import brake_torque_line, summarize
     from rbla_ros.params.specs import build_rig, load_params_file, PLANT_PARAMS
 
@@ -190,8 +190,7 @@ def hil() -> dict[str, object]:
         s = summarize(rec, config)
         line = brake_torque_line(rec)
         t0 = float(rec.t_s[0])
-        nodes = {name: v for *_, found in run.processes  # type: ignore[attr-defined]
-                 for name, v in found.items()}
+        nodes = node_figures(run.processes)  # type: ignore[attr-defined]
         return {'stored_j': s.stored_j, 'released_j': s.released_j,
                 'kinetic_gain_j': s.kinetic_gain_j, 'operator_work_j': s.operator_work_brake_j,
                 'offset_nm': line.offset_nm, 'slope_nm_per_rad': line.slope_nm_per_rad,
@@ -212,10 +211,8 @@ def hil() -> dict[str, object]:
                                                out_dir=scratch / name, context=context,
                                                monitor=monitor, executor=executor, hop=via))
             except IncompleteRunError as err:  # judged by the test, with the nodes' figures
-                out[name] = {'incomplete': str(err), 'nodes': {
-                    n: v for *_, found in err.processes for n, v in found.items()}}
+                out[name] = {'incomplete': str(err), 'nodes': err.nodes}
             time.sleep(1.0)
-        time.sleep(1.0)
         monitor.reset()
         statuses.clear()
         tag = scratch / 'killed'

@@ -186,12 +186,12 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
 
 def _rig_ms() -> tuple[float, float]:
     """The HIL runs' staleness limit and sample period [ms], from config/rig.yaml."""
-    import yaml
+    from rbla_ros.params.specs import CONTROLLER_PARAMS, load_params_file, PLANT_PARAMS
 
-    rig = yaml.safe_load((ROOT / 'config' / 'rig.yaml').read_text(encoding='utf-8'))
-    stale = rig['mode_controller']['ros__parameters']['stale_timeout_s']
-    rate = rig['plant_emulator']['ros__parameters']['publish_rate_hz']
-    return 1000.0 * stale, 1000.0 / rate
+    rig = str(ROOT / 'config' / 'rig.yaml')
+    stale = load_params_file(rig, 'mode_controller', CONTROLLER_PARAMS)['stale_timeout_s']
+    rate = load_params_file(rig, 'plant_emulator', PLANT_PARAMS)['publish_rate_hz']
+    return 1000.0 * float(stale), 1000.0 / float(rate)  # type: ignore[arg-type]
 
 
 STALE_MS, SAMPLE_MS = _rig_ms()
