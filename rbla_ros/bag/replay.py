@@ -9,6 +9,13 @@ Two kinds of bag need two kinds of regression check:
 * **Wall-time bags**: decisions depend on when samples arrived, so the comparison is between
   gear *changes*: the same sequence of gears, each change within a tolerance of its recorded
   time.  The first gear (the controller's start-up idle) is compared by value only.
+
+A wall-time bag can be checked in either way of running the controller.  Played on its
+schedule to a wall-time controller, the check includes that controller's timing: a host that
+stops the controller for longer than its stale timeout makes it idle, which is a difference.
+Stepped to a lock-step controller (:func:`pair_by_log_time` makes the steps, each sample with
+the demand last logged before it), the answers depend on the data alone, and each answer's
+change is placed at its sample's log time before the changes are compared.
 """
 
 from __future__ import annotations
@@ -59,6 +66,34 @@ def pair_lockstep(samples: Iterable[tuple[int, bytes]], demands: Sequence[bytes]
         last = stamp
         steps.append(Step(stamp, demands[i], state))
     return steps
+
+
+def pair_by_log_time(samples: Iterable[tuple[int, int, bytes]],
+                     demands: Iterable[tuple[int, bytes]],
+                     before_any: bytes) -> tuple[list[Step], dict[int, int]]:
+    """Steps for a wall-time bag, and each kept stamp's log time.
+
+    Each sample ``(log, stamp, data)`` goes with the last demand ``(log, data)`` logged at or
+    before it.  Both inputs are in log-time order.  A sample before the first demand gets
+    ``before_any`` (what the controller holds before any demand arrives).  A sample whose
+    stamp is not after the last one kept is a duplicate and is left out.
+    """
+    steps: list[Step] = []
+    log_of: dict[int, int] = {}
+    pending = iter(demands)
+    upcoming = next(pending, None)
+    current = before_any
+    last = -1
+    for log_ns, stamp, state in samples:
+        while upcoming is not None and upcoming[0] <= log_ns:
+            current = upcoming[1]
+            upcoming = next(pending, None)
+        if stamp <= last:
+            continue
+        last = stamp
+        steps.append(Step(stamp, current, state))
+        log_of[stamp] = log_ns
+    return steps, log_of
 
 
 @dataclass(frozen=True)
@@ -122,8 +157,10 @@ def compare_changes(recorded: Sequence[tuple[int, int]], replayed: Sequence[tupl
             j += 1
             continue
         if g_old == g_new:
+            shift = (t_new - t_old) * 1e-6
             out.append(Difference(at(t_old), f'change to gear {g_old}',
-                                  f'the same change {(t_new - t_old) * 1e-6:+.1f} ms later'))
+                                  f'the same change {abs(shift):.1f} ms '
+                                  f'{"later" if shift > 0 else "earlier"}'))
             i += 1
             j += 1
         elif t_old <= t_new:

@@ -20,7 +20,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, UInt8
@@ -32,8 +32,10 @@ from rbla_ros.bag.replay import (
     compare_changes,
     Difference,
     gear_changes,
+    pair_by_log_time,
     pair_lockstep,
     Schedule,
+    Step,
 )
 from rbla_ros.errors import BagError, ConfigError
 from rbla_ros.nodes.common import (
@@ -228,22 +230,58 @@ class BagReplay(Node):
 
     def regress(self) -> int:
         """Feed the bag's plant topics to the live controller; report every difference."""
-        differences = self._regress_lockstep() if self.lockstep else self._regress_wall()
+        kind = self._controller_kind()
+        if kind is None:
+            print('bag_replay: no mode_controller subscribes to joint_states and to one of '
+                  f'{graph.DEMAND} (wall time) or {graph.STEP_DEMAND} (lockstep) within '
+                  f'{self.answer_timeout_s + self.start_delay_s:g} s', file=sys.stderr)
+            return 4
+        if self.lockstep and kind == 'wall':
+            print(f'bag_replay: {self.path} is a lock-step bag, whose answers are compared '
+                  'sample by sample: start mode_controller with lockstep:=true (this one runs '
+                  'on wall time)', file=sys.stderr)
+            return 4
+        differences = self._regress_wall() if kind == 'wall' else self._regress_lockstep()
         if differences is None:
             return 4
-        kind = 'lock-step answers' if self.lockstep else 'gear changes'
+        what = 'lock-step answers' if self.lockstep else 'gear changes'
         if differences:
-            print(f'bag_replay: {len(differences)} difference(s) in the {kind} of {self.path}:')
+            print(f'bag_replay: {len(differences)} difference(s) in the {what} of {self.path}:')
             for diff in differences:
                 print(f'  {diff}')
         else:
-            print(f'bag_replay: {self.compared} {kind} of {self.path} compared, no difference')
+            stepped = ', stepped in lock-step' if kind == 'lockstep' and not self.lockstep else ''
+            print(f'bag_replay: {self.compared} {what} of {self.path} compared{stepped}, '
+                  'no difference')
         sys.stdout.flush()
         if self.report_file:
             self._write_report()
         if self.bag_error is not None:
             return 3
         return 1 if differences else 0
+
+    def _controller_kind(self) -> str | None:
+        """``'lockstep'`` or ``'wall'``: how the controller that reads joint_states runs.
+
+        A lock-step controller takes its demand on rbla/step_demand, a wall-time one on
+        /demand.  A node reading both (a logger that records everything) is not a controller.
+        None if no controller showed up within the start-up allowance.
+        """
+        def nodes(topic: str) -> set[tuple[str, str]]:
+            return {(i.node_namespace, i.node_name)
+                    for i in self.get_subscriptions_info_by_topic(topic)}
+
+        deadline = time.monotonic() + self.answer_timeout_s + self.start_delay_s
+        while True:
+            readers = nodes('/' + graph.JOINT_STATES)
+            stepped = nodes('/' + graph.STEP_DEMAND)
+            timed = nodes('/' + graph.DEMAND)
+            if readers & (stepped - timed):
+                return 'lockstep'
+            if readers & (timed - stepped):
+                return 'wall'
+            if time.monotonic() > deadline or not self._wait_until(time.monotonic() + 0.01):
+                return None
 
     def _write_report(self) -> None:
         """The decisions compared, recorded and replayed, as CSV rows ``source,t_s,gear``."""
@@ -257,19 +295,58 @@ class BagReplay(Node):
                   file=sys.stderr)
 
     def _regress_lockstep(self) -> list[Difference] | None:
-        self.selected |= {'/' + graph.STEP_ACK}
+        """Step the bag's samples to a lock-step controller and compare its answers."""
+        self.selected |= {'/' + graph.STEP_ACK, '/' + graph.GEAR}
         messages, _ = self._messages()
-        samples = [(stamp_ns(deserialize_message(m.data, JointState).header), m.data)
-                   for m in messages if m.topic == '/' + graph.JOINT_STATES]
-        demands = [m.data for m in messages if m.topic == '/' + graph.DEMAND]
         recorded: dict[int, int] = {}
-        for m in messages:
-            if m.topic == '/' + graph.STEP_ACK:
-                ack = deserialize_message(m.data, Header)
-                gear = graph.decode_ack(ack.frame_id)
-                if gear is not None:
-                    recorded.setdefault(stamp_ns(ack), gear)
-        steps = pair_lockstep(samples, demands)
+        log_of: dict[int, int] = {}
+        if self.lockstep:
+            samples = [(stamp_ns(deserialize_message(m.data, JointState).header), m.data)
+                       for m in messages if m.topic == '/' + graph.JOINT_STATES]
+            demands = [m.data for m in messages if m.topic == '/' + graph.DEMAND]
+            for m in messages:
+                if m.topic == '/' + graph.STEP_ACK:
+                    ack = deserialize_message(m.data, Header)
+                    gear = graph.decode_ack(ack.frame_id)
+                    if gear is not None:
+                        recorded.setdefault(stamp_ns(ack), gear)
+            steps = pair_lockstep(samples, demands)
+        else:
+            steps, log_of = pair_by_log_time(
+                ((m.log_time_ns, stamp_ns(deserialize_message(m.data, JointState).header),
+                  m.data) for m in messages if m.topic == '/' + graph.JOINT_STATES),
+                ((m.log_time_ns, m.data) for m in messages if m.topic == '/' + graph.DEMAND),
+                serialize_message(Float64(data=0.0)))
+        answers = self._step(steps)
+        if answers is None:
+            return None
+        if not self.lockstep:
+            return self._compare_stepped_wall_bag(messages, steps, log_of, answers)
+        self.compared = sum(1 for s in steps if s.stamp_ns in recorded)
+        start = steps[0].stamp_ns if steps else 0
+        for source, gears in (('recorded', recorded), ('replayed', answers)):
+            self.decisions += [(source, s.stamp_ns - start, gears[s.stamp_ns])
+                               for s in steps if s.stamp_ns in gears]
+        return compare_answers(recorded, answers, start, (s.stamp_ns for s in steps))
+
+    def _compare_stepped_wall_bag(self, messages: list[BagMessage], steps: list[Step],
+                                  log_of: dict[int, int],
+                                  answers: dict[int, int]) -> list[Difference]:
+        """A wall-time bag's gear changes against the lock-step answers.
+
+        Each answer's change is placed at the log time of the sample it answered.
+        """
+        first = min((m.log_time_ns for m in messages), default=0)
+        recorded = gear_changes((m.log_time_ns, deserialize_message(m.data, UInt8).data)
+                                for m in messages if m.topic == '/' + graph.GEAR)
+        changes = gear_changes((log_of[s.stamp_ns], answers[s.stamp_ns]) for s in steps)
+        self.compared = max(len(recorded), len(changes))
+        for source, events in (('recorded', recorded), ('replayed', changes)):
+            self.decisions += [(source, t - first, gear) for t, gear in events]
+        return compare_changes(recorded, changes, first, self.tolerance_ns)
+
+    def _step(self, steps: list[Step]) -> dict[int, int] | None:
+        """Each step to the controller in turn, waiting for its answer: stamp -> gear."""
         answers: dict[int, int] = {}
         ready = threading.Event()
         got = threading.Condition()
@@ -292,7 +369,9 @@ class BagReplay(Node):
             print('bag_replay: no lock-step mode_controller announced itself on rbla/step_ack '
                   f'within {self.answer_timeout_s + self.start_delay_s:g} s', file=sys.stderr)
             return None
-        js_pub, demand_pub = self._pubs['/' + graph.JOINT_STATES], self._pubs['/' + graph.DEMAND]
+        js_pub = self._pubs['/' + graph.JOINT_STATES]
+        demand_pub = self._pubs.get('/' + graph.DEMAND) or self.create_publisher(
+            Float64, graph.DEMAND, STATE_QOS)
         while (js_pub.get_subscription_count() == 0
                or stamped_pub.get_subscription_count() == 0):
             if not self._wait_until(time.monotonic() + 0.01):
@@ -312,12 +391,7 @@ class BagReplay(Node):
                           f'within {self.answer_timeout_s:g} s', file=sys.stderr)
                     return None
             self.published += 1
-        self.compared = sum(1 for s in steps if s.stamp_ns in recorded)
-        start = steps[0].stamp_ns if steps else 0
-        for source, gears in (('recorded', recorded), ('replayed', answers)):
-            self.decisions += [(source, s.stamp_ns - start, gears[s.stamp_ns])
-                               for s in steps if s.stamp_ns in gears]
-        return compare_answers(recorded, answers, start, (s.stamp_ns for s in steps))
+        return answers
 
     def _regress_wall(self) -> list[Difference] | None:
         self.selected |= {'/' + graph.GEAR}

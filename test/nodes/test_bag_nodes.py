@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 import resource
 import signal
@@ -405,13 +406,19 @@ def test_replay_refuses_bad_bags(ros: tuple[Any, Any], tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(('bag', 'params', 'overrides'), [
-    ('rig_k0p72', RIG_YAML, {'spring_stiffness_n_per_mm': 0.72}),
+    ('rig_k0p72', RIG_YAML, {'spring_stiffness_n_per_mm': 0.72, 'lockstep': True}),
     ('sedan_udds_300s', SEDAN_YAML, {}),
 ])
 def test_sample_bags_replay_with_no_difference(bag: str, params: str,
                                                overrides: dict[str, object],
                                                tmp_path: Path) -> None:
-    """Each bag in bags/ replayed into a fresh mode_controller (same parameters, sim time)."""
+    """Each bag in bags/ replayed into a fresh mode_controller (same parameters, sim time).
+
+    The controller runs in lock-step for both: its answers then depend on the bag alone, so
+    a host that stops this machine's processes cannot make a difference.  (The rig bag is a
+    wall-time recording: its samples are stepped in log-time order, and the gear changes
+    compared within regression_tolerance_s.  The wall-time controller's run is the next test.)
+    """
     controller = NodeProcess(node_command('mode_controller', params_file=params, overrides={
         **overrides, 'use_sim_time': True}, scratch_dir=tmp_path), log_path=tmp_path / 'c.log')
     try:
@@ -429,6 +436,61 @@ def test_sample_bags_replay_with_no_difference(bag: str, params: str,
     rows = list(csv.DictReader(open(tmp_path / 'report.csv', encoding='utf-8')))
     gears = {s: [r['gear'] for r in rows if r['source'] == s] for s in ('recorded', 'replayed')}
     assert gears['recorded'] and gears['recorded'] == gears['replayed']
+
+
+#: The full threshold of a controller whose strap limit is 4.0 rad (config/rig.yaml margins).
+FULL_AT_4 = 4.0 - math.pi / 16 - 0.05 - 0.2
+
+
+def test_a_wall_time_controller_with_a_lower_limit_idles_where_the_bag_crosses_it(
+        tmp_path: Path) -> None:
+    """The rig bag played on its schedule to a wall-time controller whose strap limit is 4.0
+    rad, not 4.8: the recorded stop at full charge (10.34 s) is a difference, exit 1.
+
+    Where the new controller stops: its full threshold is 4.0 - pi / 16 - 0.05 - 0.2 (the
+    look-ahead, the charge and the slip margins, as for 4.8 in test_nodes.py) = 3.55 rad, so
+    it idles before the bag's spring passes 3.55 rad.  From then to the recorded launch the
+    spring only winds further or holds, so nothing brakes again: the replayed gear is idle (1)
+    throughout, from 0.1 s after the crossing (a stale-timeout idle, which a busy host can
+    cause, is idle too).
+    """
+    from rosbags.highlevel import AnyReader
+
+    controller = NodeProcess(node_command('mode_controller', params_file=RIG_YAML, overrides={
+        'spring_stiffness_n_per_mm': 0.72, 'spring_angle_max_rad': 4.0, 'use_sim_time': True},
+        scratch_dir=tmp_path), log_path=tmp_path / 'c.log')
+    try:
+        replay = NodeProcess(node_command('bag_replay', overrides={
+            'bag': str(BAGS / 'rig_k0p72'), 'mode': 'regression',
+            'report_file': str(tmp_path / 'report.csv')}, scratch_dir=tmp_path / 'r'),
+            log_path=tmp_path / 'replay.log')
+        code = finish(replay, 120)
+    finally:
+        controller.close()
+    log = replay.log()
+    assert code == 1, log + controller.log()
+    assert 'difference(s) in the gear changes' in log
+    assert 'recorded change to gear 1' in log
+    first, crossing, launch = None, None, None
+    with AnyReader([BAGS / 'rig_k0p72'], default_typestore=typestore()) as reader:
+        for conn, log_ns, raw in reader.messages():
+            first = log_ns if first is None else min(first, log_ns)
+            msg = reader.deserialize(raw, conn.msgtype)
+            if (conn.topic == '/joint_states' and crossing is None
+                    and msg.position[list(msg.name).index('spring')] >= FULL_AT_4):
+                crossing = log_ns
+            if conn.topic == '/derailleur/gear' and msg.data == 2 and launch is None:
+                launch = log_ns
+    assert first is not None and crossing is not None and launch is not None
+    window = ((crossing - first) * 1e-9 + 0.1, (launch - first) * 1e-9 - 0.1)
+    import csv
+
+    replayed = [(float(r['t_s']), int(r['gear']))
+                for r in csv.DictReader(open(tmp_path / 'report.csv', encoding='utf-8'))
+                if r['source'] == 'replayed']
+    before = [g for t, g in replayed if t <= window[0]]
+    inside = [(t, g) for t, g in replayed if window[0] < t < window[1]]
+    assert before and before[-1] == 1 and not inside, (window, replayed)
 
 
 def test_regression_reports_a_changed_controller(tmp_path: Path) -> None:
