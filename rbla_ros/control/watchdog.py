@@ -89,6 +89,9 @@ class StalenessWatchdog:
         self.backlogs = 0
         self.backlog_samples = 0
         self.worst_queue_wait_ns = 0
+        #: The stream's longest silence: the largest step between consecutive newest stamps
+        #: (a new run after reset() starts afresh) [ns].
+        self.longest_gap_ns = 0
 
     def reconfigure(self, timeout_s: float) -> None:
         """A new timeout; the counts and the newest stamp are kept."""
@@ -112,6 +115,9 @@ class StalenessWatchdog:
         self._steal_at_last_ns = steal_ns
         for sample in taken:
             if self.newest_stamp_ns is None or sample.stamp_ns > self.newest_stamp_ns:
+                if self.newest_stamp_ns is not None:
+                    self.longest_gap_ns = max(self.longest_gap_ns,
+                                              sample.stamp_ns - self.newest_stamp_ns)
                 self.newest_stamp_ns = sample.stamp_ns
                 self._steal_at_newest_ns = steal_ns
                 self.newest_received_ns, self.newest_taken_ns = sample.received_ns, wall_now_ns

@@ -116,6 +116,14 @@ def test_watchdog_stale_stream() -> None:
         'newest sample 35.0 ms old, delivered 0.2 ms after its stamp and taken 0.1 ms later, '
         '34.7 ms ago')
     assert StalenessWatchdog(0.015).describe(0, 0) == 'no sample yet'
+    assert w.longest_gap_ns == 5 * MS  # no sample has ended the silence yet
+    # The stream comes back at 90 ms: its longest silence is 90 - 20 ms; an older stamp
+    # (a re-ordered sample) is no step; after reset() a new run's first sample is none either.
+    w.evaluate(90 * MS, 0, [Taken(90 * MS), Taken(60 * MS)])
+    assert w.longest_gap_ns == 70 * MS
+    w.reset()
+    w.evaluate(500 * MS, 0, [Taken(500 * MS)])
+    assert w.longest_gap_ns == 70 * MS
     # In sim time the stamps are on another clock than the delivery (here 1e6 s apart): only
     # the wait in the queue is said, 5 ms from delivery (wall 1000 s + 1 ms) to the take.
     sim = StalenessWatchdog(0.015)

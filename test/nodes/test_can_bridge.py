@@ -242,8 +242,15 @@ def test_bus_failures_are_retried_with_backoff_and_never_crash(tmp_path: Path) -
 
 def test_a_stalled_plant_node_cannot_stall_the_rig_on_the_bus(tmp_path: Path) -> None:
     """The plant node's side blocks 300 ms in one publish (RBLA_STALL_PUBLISH): the rig's own
-    process misses no deadline of its own and skips no step, and the controller across the bus
-    counts no stale stream and no overrun of its own."""
+    process misses no deadline of its own and skips no step, and the stall reaches neither the
+    stream across the bus nor the controller.
+
+    The controller's figures say how long its stream was silent (longest_gap_ms) and how long a
+    sample waited in its queue (worst_queue_wait_ms).  Had the stall reached either, it would
+    show as 300 ms; the host's own freezes here last up to 30 ms (docs/benchmarks.md, "the
+    host under a busy loop"), and a host that freezes one vCPU can make the stream stale for
+    that long (counted, but not this test's subject).  Half the stall tells the two apart.
+    """
     result = scenario('stalled_node', tmp_path)
     assert result['alive'] == [True, True, True], result['log']
     found = result['summaries']
@@ -252,9 +259,9 @@ def test_a_stalled_plant_node_cannot_stall_the_rig_on_the_bus(tmp_path: Path) ->
     assert float(plant['middleware_blocked_max_ms']) >= 300.0, plant  # the stall happened
     assert plant['missed_deadlines'] == plant['host_missed_deadlines'], plant  # none its own
     assert plant['skipped_steps'] == '0', plant
-    # The node's stall reaches neither the stream nor the controller; a stall the hypervisor
-    # causes is counted apart (host_stalls) and is not this test's subject.
-    assert (control['stale_streams'], control['own_overruns']) == ('0', '0'), control
+    stall_ms = 300.0
+    assert float(control['longest_gap_ms']) < stall_ms / 2, control
+    assert float(control['worst_queue_wait_ms']) < stall_ms / 2, control
 
 
 def _vcan_reason() -> str | None:

@@ -34,9 +34,15 @@ def test_cross_process_rig_loop(ros: tuple[object, object], tmp_path: Path) -> N
     < 0): released 1/2 k r_d^2 (theta_a^2 - theta_b^2) equals the axle's 1/2 J (w_b^2 - w_a^2)
     plus drag 0.73 N·m x (axle_b - axle_a), within 1%.  The handle is let go (torque 0) for the
     whole launch, so no other work enters.
+
+    The charge stops at the limit (FULL) unless the controller idled on late data during the
+    brake: each such idle holds the derailleur for recovery_s (0.25 s) while the operator's
+    7 s brake phase runs on, and the brake demand may end first.  A charge short of FULL is
+    therefore a failure unless the controller counted such idles (stale streams, own overruns,
+    host stalls); the energy balance holds either way.
     """
     from rbla_ros.apps.monitor import RigMonitor
-    from rbla_ros.apps.rig_demo import run_spring
+    from rbla_ros.apps.rig_demo import node_figures, run_spring
 
     context, executor = ros
     monitor = RigMonitor(context=context)
@@ -45,7 +51,12 @@ def test_cross_process_rig_loop(ros: tuple[object, object], tmp_path: Path) -> N
                      monitor=monitor, executor=executor)
     rec = run.recording
     peak = float(np.max(rec.spring_angle))
-    assert FULL <= peak <= SPRING_MAX, peak
+    assert peak <= SPRING_MAX, peak
+    control = node_figures(run.processes)['mode_controller']
+    late = {k: int(control[k]) for k in ('stale_streams', 'own_overruns', 'host_stalls')}
+    assert peak >= FULL or sum(late.values()) > 0, (
+        f'the charge stopped at {peak:.3f} rad, short of {FULL:.3f}, with no idle on late data '
+        f'counted: {control}')
     # The gear went brake -> idle at the limit, then launch -> idle when empty.
     gears = [g for _, g in run.gear_events]
     assert gears[:1] == [1] and 0 in gears and 2 in gears
