@@ -35,11 +35,13 @@ def test_cross_process_rig_loop(ros: tuple[object, object], tmp_path: Path) -> N
     plus drag 0.73 N·m x (axle_b - axle_a), within 1%.  The handle is let go (torque 0) for the
     whole launch, so no other work enters.
 
-    The charge stops at the limit (FULL) unless the controller idled on late data during the
-    brake: each such idle holds the derailleur for recovery_s (0.25 s) while the operator's
-    7 s brake phase runs on, and the brake demand may end first.  A charge short of FULL is
-    therefore a failure unless the controller counted such idles (stale streams, own overruns,
-    host stalls); the energy balance holds either way.
+    The charge stops at the limit (FULL) and the launch empties the spring unless the
+    controller idled on late data (by requirement, within 20 ms of the data going late): each
+    such idle holds the derailleur for recovery_s (0.25 s) while the operator's brake phase
+    runs on, and the brake demand may end first; an idle in mid-launch leaves the axle faster,
+    and the policy's look-ahead may then call the spring empty early.  A short charge or an
+    unfinished launch is therefore a failure unless the controller counted such idles (stale
+    streams, own overruns, host stalls).  The energy balance of the launch holds either way.
     """
     from rbla_ros.apps.monitor import RigMonitor
     from rbla_ros.apps.rig_demo import node_figures, run_spring
@@ -54,7 +56,8 @@ def test_cross_process_rig_loop(ros: tuple[object, object], tmp_path: Path) -> N
     assert peak <= SPRING_MAX, peak
     control = node_figures(run.processes)['mode_controller']
     late = {k: int(control[k]) for k in ('stale_streams', 'own_overruns', 'host_stalls')}
-    assert peak >= FULL or sum(late.values()) > 0, (
+    on_time = sum(late.values()) == 0
+    assert peak >= FULL or not on_time, (
         f'the charge stopped at {peak:.3f} rad, short of {FULL:.3f}, with no idle on late data '
         f'counted: {control}')
     # The gear went brake -> idle at the limit, then launch -> idle when empty.
@@ -69,9 +72,10 @@ def test_cross_process_rig_loop(ros: tuple[object, object], tmp_path: Path) -> N
     released = energy(rec.spring_angle[a]) - energy(rec.spring_angle[b])
     kinetic = 0.5 * INERTIA * (rec.axle_speed[b] ** 2 - rec.axle_speed[a] ** 2)
     drag = DRAG * (rec.axle_angle[b] - rec.axle_angle[a])
-    assert released == pytest.approx(energy(peak), rel=0.01)  # launch empties the spring
     assert kinetic + drag == pytest.approx(released, rel=0.01)
-    assert rec.spring_angle[-1] <= EMPTY
+    if on_time:
+        assert released == pytest.approx(energy(peak), rel=0.01)  # launch empties the spring
+        assert rec.spring_angle[-1] <= EMPTY
     assert np.all(np.diff(rec.t_s) > 0)  # in order, no duplicates
 
 
