@@ -1,4 +1,5 @@
-"""ruff over the whole package, mypy (strict outside the ROS shells), and the layering rule."""
+"""ruff over the whole package, mypy (strict; the ROS shells may call untyped rclpy), and the
+layering rule."""
 
 from __future__ import annotations
 
@@ -43,27 +44,17 @@ def test_ruff() -> None:
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-@pytest.fixture(scope='module')
-def mypy_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int, str]]:
-    """Both mypy runs at once, each with a cache of its own (10 s each, one per core)."""
-    argv = {'strict_core': ['--strict'] + [str(p.relative_to(ROOT)) for p in CORE],
-            'package': ['rbla_ros']}
-    procs = {name: subprocess.Popen(
-        [str(BIN / 'mypy'), '--cache-dir', str(tmp_path_factory.mktemp(f'mypy_{name}')), *args],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        for name, args in argv.items()}
-    outputs = {name: p.communicate(timeout=600)[0] for name, p in procs.items()}
-    return {name: (procs[name].returncode, out) for name, out in outputs.items()}
+def test_mypy() -> None:
+    """One mypy run over the package, with setup.cfg's options: strict everywhere, except that
+    the ROS shells (nodes/, apps/) may call rclpy's untyped functions."""
+    done = _run([str(BIN / 'mypy'), 'rbla_ros'])
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
-def test_mypy_strict_core(mypy_runs: dict[str, tuple[int, str]]) -> None:
-    code, out = mypy_runs['strict_core']
-    assert code == 0, out
-
-
-def test_mypy_package(mypy_runs: dict[str, tuple[int, str]]) -> None:
-    code, out = mypy_runs['package']
-    assert code == 0, out
+def test_mypy_is_strict_by_configuration() -> None:
+    """The options the run above uses are strict: an untyped function is an error."""
+    done = _run([str(BIN / 'mypy'), '-c', 'def f(x): return x'])
+    assert done.returncode == 1 and 'no-untyped-def' in done.stdout, done.stdout
 
 
 def test_the_layers_are_the_folders() -> None:
