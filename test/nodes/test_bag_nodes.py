@@ -452,7 +452,7 @@ def test_a_wall_time_controller_with_a_lower_limit_idles_where_the_bag_crosses_i
     it idles before the bag's spring passes 3.55 rad.  From then to the recorded launch the
     spring only winds further or holds, so nothing brakes again: the replayed gear is idle (1)
     throughout, from 0.1 s after the crossing (a stale-timeout idle, which a busy host can
-    cause, is idle too).
+    cause, is idle too).  Played at twice the recorded speed; the controller is on sim time.
     """
     from rosbags.highlevel import AnyReader
 
@@ -461,7 +461,7 @@ def test_a_wall_time_controller_with_a_lower_limit_idles_where_the_bag_crosses_i
         scratch_dir=tmp_path), log_path=tmp_path / 'c.log')
     try:
         replay = NodeProcess(node_command('bag_replay', overrides={
-            'bag': str(BAGS / 'rig_k0p72'), 'mode': 'regression',
+            'bag': str(BAGS / 'rig_k0p72'), 'mode': 'regression', 'rate': 2.0,
             'report_file': str(tmp_path / 'report.csv')}, scratch_dir=tmp_path / 'r'),
             log_path=tmp_path / 'replay.log')
         code = finish(replay, 120)
