@@ -149,10 +149,20 @@ def skip_bus_test(kind: str, reason: str) -> NoReturn:
 
 @pytest.fixture()
 def ros() -> Iterator[object]:
-    """A fresh rclpy context with an executor: ``(context, executor)``."""
+    """A fresh rclpy context with an executor: ``(context, executor)``.
+
+    At the end every node made in the context is destroyed, whether the test did or not.  A
+    context's shutdown alone leaves its nodes' DDS endpoints alive as long as the node objects
+    are: a reader the test forgot would count as a joint_states reader of every later plant
+    in this process (a plant told to wait for 2 readers then starts before its logger listens),
+    and would receive every later stream.
+    """
+    import gc
+
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
 
     context = Context()
     rclpy.init(context=context)
@@ -160,6 +170,11 @@ def ros() -> Iterator[object]:
     try:
         yield context, executor
     finally:
+        for node in executor.get_nodes():
+            executor.remove_node(node)
+        for obj in gc.get_objects():
+            if isinstance(obj, Node) and obj.context is context:
+                obj.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
 

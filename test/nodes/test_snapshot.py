@@ -31,6 +31,14 @@ def call(node: object, executor: object, name: str) -> tuple[bool, str]:
     return bool(result.success), str(result.message)
 
 
+def _logged_at(log: str, fragment: str) -> float:
+    """The ROS log time [s] of the first line that holds ``fragment``."""
+    line = next(ln for ln in log.splitlines() if fragment in ln)
+    found = re.search(r'\[(\d+\.\d+)\]', line)
+    assert found is not None, line
+    return float(found.group(1))
+
+
 def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
         tmp_path: Path, ros: tuple[object, object]) -> None:
     from rclpy.node import Node
@@ -70,6 +78,11 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
         plant.close()
         assert logger.close() == 0, logger.log()
     assert 'snapshot to' in logger.log() and 'spring broken' in logger.log(), logger.log()
+    # The plant starts on 2 joint_states readers: they must be the controller and the logger
+    # (a reader left in this process by an earlier test would start it before the logger
+    # listens, and the window's first second would be missing).
+    listening = _logged_at(logger.log(), 'recording /joint_states')
+    assert listening <= _logged_at(plant.log(), 'starting:'), logger.log() + plant.log()
     first = next(line for line in logger.log().splitlines() if 'snapshot_000/ at' in line)
     trigger = float(first.split(' at ', 1)[1].split(' s ', 1)[0])
 
