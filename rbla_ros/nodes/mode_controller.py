@@ -380,6 +380,14 @@ class ModeController(Node):
         self._gear_pub.publish(UInt8(data=self._transmission.gear_for(mode)))
         self._mode_pub.publish(String(data=mode.value))
 
+    def _staleness_figures(self) -> dict[str, object]:
+        """The watchdog's counts by cause, and how long, for /diagnostics and the summary."""
+        w = self._staleness
+        return {'stale_streams': w.stale_streams, 'own_overruns': w.own_overruns,
+                'host_stalls': w.host_stalls, 'drained_backlogs': w.backlogs,
+                'worst_queue_wait_ms': f'{w.worst_queue_wait_ns * 1e-6:.2f}',
+                'longest_gap_ms': f'{w.longest_gap_ns * 1e-6:.2f}'}
+
     def _publish_diagnostics(self) -> None:
         decision = self._decision
         fault = decision.reason in FAULT_REASONS
@@ -398,13 +406,8 @@ class ModeController(Node):
             'sample_age_ms': age,
             'spring_angle_rad': f'{self._spring:.5f}',
             'full_threshold_rad': f'{self._policy.config.full_threshold_rad:.5f}',
-            'stale_streams': self._staleness.stale_streams,
-            'own_overruns': self._staleness.own_overruns,
-            'host_stalls': self._staleness.host_stalls,
-            'drained_backlogs': self._staleness.backlogs,
+            **self._staleness_figures(),
             'backlog_samples': self._staleness.backlog_samples,
-            'worst_queue_wait_ms': f'{self._staleness.worst_queue_wait_ns * 1e-6:.2f}',
-            'longest_gap_ms': f'{self._staleness.longest_gap_ns * 1e-6:.2f}',
             'unconvertible_messages': Unconvertible.count,
             'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
@@ -421,12 +424,7 @@ class ModeController(Node):
     def destroy_node(self) -> None:
         """Log the run's staleness figures before the node goes."""
         log_summary(self, {
-            'stale_streams': self._staleness.stale_streams,
-            'own_overruns': self._staleness.own_overruns,
-            'host_stalls': self._staleness.host_stalls,
-            'drained_backlogs': self._staleness.backlogs,
-            'worst_queue_wait_ms': f'{self._staleness.worst_queue_wait_ns * 1e-6:.2f}',
-            'longest_gap_ms': f'{self._staleness.longest_gap_ns * 1e-6:.2f}',
+            **self._staleness_figures(),
             'mode_changes': self._counts['mode_changes'],
             'gc_pauses': realtime.GC.describe(),
             'unconvertible_messages': Unconvertible.count,
