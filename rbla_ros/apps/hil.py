@@ -36,6 +36,7 @@ import time
 
 import yaml
 
+from rbla_ros import graph
 from rbla_ros.apps.hil_bag import read_recording, TOPICS
 from rbla_ros.apps.processes import (
     netns_command,
@@ -152,7 +153,8 @@ class Runner:
         try:
             env = self.env
             procs.append(NodeProcess(node_command('mcap_logger', overrides={
-                'output': str(bag), 'topics': list(TOPICS)}, scratch_dir=folder / 'logger'),
+                'output': str(bag), 'topics': list(TOPICS),
+                'start_publishers': start_publishers(sc)}, scratch_dir=folder / 'logger'),
                 log_path=folder / 'mcap_logger.log', env=env))
             procs.append(NodeProcess(node_command('mode_controller', params_file=params_file,
                                                   overrides=controller,
@@ -194,6 +196,21 @@ class Runner:
                 outcome.error = str(err)
         outcome.wall_s = time.monotonic() - started
         return outcome
+
+
+def start_publishers(sc: Scenario) -> list[str]:
+    """The writers the logger must hear before the plant may start (its ``start_publishers``).
+
+    Every writer that exists before the plant starts: each node's /diagnostics (the controller,
+    the plant and, over CAN, the controller-side bridge), the controller's latched gear and
+    mode, and the plant's truth and faults (a scenario always gives it a fault file).  The plant
+    waits for the logger's joint_states reader (over CAN the bridge does), which the logger
+    creates only then; so a check never reads a recording that missed a writer's first messages
+    to slow discovery.
+    """
+    nodes = 3 if sc.topology == 'can' else 2
+    return [f'{graph.DIAGNOSTICS}={nodes}', f'/{graph.GEAR}=1', f'/{graph.MODE}=1',
+            f'/{graph.TRUTH}=1', f'/{graph.FAULTS}=1']
 
 
 def last_error(proc: NodeProcess) -> str:

@@ -117,6 +117,14 @@ class McapLogger(Node):
         self._selection = TopicSelection.build((self._absolute(t) for t in s.topics), s.regex,
                                                s.exclude_regex, s.include_hidden_topics)
         self._depth = s.queue_depth
+        #: Topics whose publishers must be heard before any other is subscribed to (see
+        #: ``start_publishers``); emptied once they are.
+        self._gate = {self._absolute(t): n for t, n in s.start_counts().items()}
+        unwanted = [t for t in self._gate if not self._selection.wanted(t)]
+        if unwanted:
+            raise ConfigError('start_publishers', f'{", ".join(unwanted)}: not recorded by '
+                              'this logger (topics, regex, exclude_regex), so never counted')
+        self._subs: dict[str, Any] = {}
         output = s.output or default_bag_name()
         self._snapshots: SnapshotRecorder | None = None
         try:
@@ -176,9 +184,10 @@ class McapLogger(Node):
     def _discover(self) -> None:
         if self._bag is None:
             return
+        gate = self._gate
         for topic, types in self.get_topic_names_and_types():
             known = topic in self._indexes or topic in self._skipped
-            if known or not self._selection.wanted(topic):
+            if known or not self._selection.wanted(topic) or (gate and topic not in gate):
                 continue
             if len(types) != 1:
                 self._skip(topic, f'more than one type ({", ".join(types)})')
@@ -187,6 +196,22 @@ class McapLogger(Node):
             if not publishers:
                 continue  # taken once someone publishes it: then its QoS is known
             self._start(topic, types[0], publishers)
+        if gate and self._heard(gate):
+            self._gate = {}
+            self.get_logger().info('heard ' + ', '.join(f'{t} ({n})' for t, n in gate.items())
+                                   + '; recording every topic')
+            self._discover()
+
+    def _heard(self, gate: dict[str, int]) -> bool:
+        """Each gate topic's recording is matched to its publishers besides the logger's.
+
+        DDS's matching on this reader's side, not the graph's: a writer the graph lists is not
+        yet one whose messages this reader takes.
+        """
+        own = self._absolute(graph.DIAGNOSTICS)
+        return all(topic in self._subs
+                   and self._subs[topic].get_publisher_count() - (topic == own) >= wanted
+                   for topic, wanted in gate.items())
 
     def _skip(self, topic: str, why: str) -> None:
         self._skipped[topic] = why
@@ -230,6 +255,7 @@ class McapLogger(Node):
             raw=True, event_callbacks=events, callback_group=self._polled)
         holder.append(sub)
         self._recorders.append(sub)
+        self._subs[topic] = sub
         self.get_logger().info(f'recording {topic} [{type_name}]')
 
     def _lost_counter(self, topic: str) -> Callable[[QoSMessageLostInfo], None]:
@@ -360,6 +386,7 @@ class McapLogger(Node):
         for sub in self._recorders:
             self.destroy_subscription(sub)
         self._recorders.clear()
+        self._subs.clear()
         self._publish_diagnostics()
         self.context.try_shutdown()  # run() then returns exit_status()
 
@@ -380,6 +407,9 @@ class McapLogger(Node):
         item.values = [KeyValue(key='bag', value=str(self.bag_path)),
                        KeyValue(key='paused', value=str(self._paused)),
                        KeyValue(key='paused_drops', value=str(self._paused_drops))]
+        if self._gate:
+            item.values.append(KeyValue(key='waiting_for_publishers', value=', '.join(
+                f'{t}={n}' for t, n in self._gate.items())))
         snaps = self._snapshots
         if snaps is not None:
             item.values += [KeyValue(key='ring_bytes', value=str(snaps.bytes))] + [
@@ -408,6 +438,7 @@ class McapLogger(Node):
         for sub in self._recorders:
             self.destroy_subscription(sub)
         self._recorders.clear()
+        self._subs.clear()
         if self._bag is None:
             return
         bag, self._bag = self._bag, None

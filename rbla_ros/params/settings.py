@@ -190,6 +190,7 @@ class LoggerSettings:
     regex: str
     exclude_regex: str
     include_hidden_topics: bool
+    start_publishers: tuple[str, ...]
     discovery_period_s: float
     queue_depth: int
     chunk_size_bytes: int
@@ -203,6 +204,26 @@ class LoggerSettings:
     snapshot_after_s: float
     snapshot_max_bytes: int
     snapshot_on_error: bool
+
+    def start_counts(self) -> dict[str, int]:
+        """``start_publishers`` as topic -> publishers wanted.
+
+        Raises:
+            ConfigError: naming an entry that is not ``topic=N`` with N >= 1.
+
+        """
+        counts: dict[str, int] = {}
+        for entry in self.start_publishers:
+            topic, sep, count = entry.rpartition('=')
+            try:
+                wanted = int(count)
+            except ValueError:
+                wanted = 0
+            if not sep or not topic.strip() or wanted < 1:
+                raise ConfigError('start_publishers', f'{entry!r} is not topic=N with N >= 1, '
+                                  'for example /diagnostics=2')
+            counts[topic.strip()] = wanted
+        return counts
 
 
 @dataclass(frozen=True)

@@ -289,6 +289,10 @@ LOGGER_PARAMS = (
     _spec('exclude_regex', '', '-', 'never record the topics this regular expression matches'),
     _spec('include_hidden_topics', False, '-', 'also record hidden topics (a part starting '
           'with _)'),
+    _spec('start_publishers', [], '-', "entries 'topic=N': subscribe to no other topic until "
+          "the recording of each of these topics is matched to N publishers besides the "
+          "logger's own, so a node that starts on its readers (the plant) waits until the "
+          "logger hears the graph"),
     _spec('discovery_period_s', 0.1, 's', 'how often the graph is searched for new topics',
           0.01, 60.0),
     _spec('queue_depth', 1000, 'messages', 'subscription history depth (keep last)', 1, 1000000),

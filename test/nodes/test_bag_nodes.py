@@ -261,6 +261,71 @@ def test_unusable_output_is_refused(tmp_path: Path) -> None:
         assert 'invalid parameter output' in proc.log() and reason in proc.log()
 
 
+def test_start_publishers_holds_every_other_topic_until_its_writers_are_heard(
+        ros: tuple[Any, Any], tmp_path: Path) -> None:
+    """With ``start_publishers: ['/gate=2']`` the logger does not subscribe to /data, which a
+    writer here offers from the start, while /gate has one writer; a second writer on /gate
+    (another node, as a second process of the graph would be) opens it, and the bag then holds
+    both topics.  Its /diagnostics says what it waits for meanwhile."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from rbla_ros.nodes.common import DIAGNOSTICS_QOS, STATE_QOS
+
+    context, executor = ros
+    node = Node('gate_source', context=context)
+    executor.add_node(node)
+    data = node.create_publisher(Float64, '/data', STATE_QOS)
+    first = node.create_publisher(Float64, '/gate', STATE_QOS)
+    waiting: list[str] = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: waiting.extend(
+        kv.value for st in m.status if 'mcap_logger' in st.name for kv in st.values
+        if kv.key == 'waiting_for_publishers'), DIAGNOSTICS_QOS)
+    bag = tmp_path / 'bag'
+    logger = NodeProcess(node_command('mcap_logger', overrides={
+        'output': str(bag), 'topics': ['/data', '/gate'], 'start_publishers': ['/gate=2'],
+        'diagnostics_period_s': 0.2}, scratch_dir=tmp_path), log_path=tmp_path / 'logger.log')
+    try:
+        assert wait_matched(executor, [first]), logger.log()
+        # Held: the logger hears /gate's one writer and keeps /data for 2 s of polls at 10 Hz.
+        assert not spin_until(executor, lambda: data.get_subscription_count() > 0, 2.0)
+        assert spin_until(executor, lambda: bool(waiting), 5.0)
+        assert waiting[-1] == '/gate=2'
+        other = Node('gate_source_2', context=context)
+        executor.add_node(other)
+        second = other.create_publisher(Float64, '/gate', STATE_QOS)
+        assert wait_matched(executor, [data, second]), logger.log()
+        for value in (1.0, 2.0):
+            data.publish(Float64(data=value))
+            second.publish(Float64(data=-value))
+        executor.spin_once(timeout_sec=0.5)
+    finally:
+        assert logger.close() == 0
+    messages = rosbags_messages(bag)
+    assert [m.data for m in messages['/data']] == [1.0, 2.0]
+    assert [m.data for m in messages['/gate']] == [-1.0, -2.0]
+    assert 'heard /gate (2); recording every topic' in logger.log()
+
+
+@pytest.mark.parametrize('entry', ['/gate', '/gate=0', '=2', '/gate=two'])
+def test_a_bad_start_publishers_entry_is_refused(entry: str, tmp_path: Path) -> None:
+    proc = NodeProcess(node_command('mcap_logger', overrides={
+        'output': str(tmp_path / 'bag'), 'topics': ['/gate'], 'start_publishers': [entry]},
+        scratch_dir=tmp_path), log_path=tmp_path / 'l.log')
+    assert finish(proc, 20) == 2
+    assert 'invalid parameter start_publishers' in proc.log() and repr(entry) in proc.log()
+    assert not (tmp_path / 'bag').exists()
+
+
+def test_a_start_publishers_topic_that_is_not_recorded_is_refused(tmp_path: Path) -> None:
+    proc = NodeProcess(node_command('mcap_logger', overrides={
+        'output': str(tmp_path / 'bag'), 'topics': ['/data'], 'start_publishers': ['/gate=1']},
+        scratch_dir=tmp_path), log_path=tmp_path / 'l.log')
+    assert finish(proc, 20) == 2
+    assert '/gate: not recorded by this logger' in proc.log()
+
+
 def _foreign_bag(path: Path) -> list[tuple[int, float]]:
     """A bag written by rosbags' own rosbag2 writer (MCAP storage, metadata v9)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
