@@ -179,6 +179,23 @@ def request(priority: int, *, cpus: list[int] | None = None, lock_memory: bool =
                          cpu_latency_us=latency)
 
 
+def relinquish(*, unlock_memory: bool) -> None:
+    """Give up what :func:`request` got for the calling thread, before a real-time task ends.
+
+    An ending process still has work to do (Python's finalization, freeing every page, a
+    locked one page by page), and at SCHED_FIFO it does it ahead of every task of lower
+    priority on its CPU: the controller and the bridges, at the moment they have to notice
+    that the rig is gone.  Normal scheduling, and with ``unlock_memory`` munlockall (only for
+    a process of its own: in a node's thread, the node's memory stays as the node locked it).
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pass
+    if unlock_memory:
+        ctypes.CDLL(None, use_errno=True).munlockall()
+
+
 class GcPauses:
     """The garbage collector's pauses in this process: a real-time thread waits them out.
 

@@ -258,6 +258,7 @@ class Ecu:
             finally:
                 self.samples.close()
                 self.commands.close()
+                realtime.relinquish(unlock_memory=not self.in_process)
         return code
 
 

@@ -16,7 +16,7 @@ import pytest
 from rbla_ros.can.codec import CanCodec, RigState, split_turns, StateAssembler
 from rbla_ros.can.link import CanLink
 from rbla_ros.control.policy import Mode, ModePolicy, PolicyConfig, PolicyInput, Reason
-from rbla_ros.control.realtime import CPU_LATENCY_DEVICE, hold_cpu_latency, request
+from rbla_ros.control.realtime import CPU_LATENCY_DEVICE, hold_cpu_latency, relinquish, request
 from rbla_ros.control.timing import BlockedCalls, DeadlineSchedule, PeriodHistogram, wait_until
 from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
 
@@ -202,6 +202,30 @@ def test_realtime_request_reports_what_it_got() -> None:
     bad = request(0, cpus=[4096], lock_memory=False, whole_process=False)
     assert bad.refused and 'cpu affinity [4096]' in bad.refused[0]
     assert bad.cpus == grant.cpus
+
+
+def test_a_real_time_thread_ends_at_normal_priority() -> None:
+    """What request() gave a thread, relinquish() takes back: the thread that asked for
+    SCHED_FIFO 5 is at SCHED_OTHER after it, so its process's teardown waits behind the tasks it
+    would otherwise starve.  (Without the right to real-time scheduling there is nothing to
+    take back, and the test says so.)"""
+    import threading
+
+    seen: list[object] = []
+
+    def body() -> None:
+        grant = request(5, lock_memory=False, whole_process=False)
+        seen.append(grant.priority)
+        seen.append(os.sched_getscheduler(0))
+        relinquish(unlock_memory=False)
+        seen.append(os.sched_getscheduler(0))
+
+    thread = threading.Thread(target=body)
+    thread.start()
+    thread.join()
+    if seen[0] == 0:
+        pytest.skip('no right to SCHED_FIFO here')
+    assert seen[1:] == [os.SCHED_FIFO, os.SCHED_OTHER]
 
 
 def test_a_cpu_latency_request_writes_the_bound_and_holds_it(tmp_path: Path) -> None:
