@@ -59,9 +59,6 @@ quiet, before the controller announces itself (wall time)."""
 PAIRING_CAPACITY = 64
 #: joint_states samples taken per wake-up: the whole queue (STATE_QOS depth) at most.
 DRAIN = 100
-#: The watchdog's shortest re-arm [ns]: a sample that comes in already stale is judged as it
-#: is taken, and the timer only has to follow up.
-WATCHDOG_MIN_NS = 1_000_000
 
 class ModeController(Node):
     """Feeds joint_states and demand to :class:`~.policy.ModePolicy` and publishes the gear.
@@ -73,11 +70,9 @@ class ModeController(Node):
     drained, by :class:`~.watchdog.StalenessWatchdog`, which names the cause: a stale
     stream (the stamps stopped: the plant or the bus is late) or the controller's own overrun
     (a sample waited in its queue for longer than ``stale_timeout_s``).  Both mean idle, and
-    each is counted on /diagnostics.  A watchdog timer is re-armed by every valid sample to
-    fire when the newest sample's *stamp* is ``stale_timeout_s`` old (not a whole timeout after
-    the sample was taken: the sample's way here would add to the reaction), and every
-    ``stale_timeout_s`` after that while the stream stays silent; it costs nothing while
-    samples keep coming.  A stamp more than 1 s away from the
+    each is counted on /diagnostics.  A watchdog timer with period ``stale_timeout_s`` is
+    re-armed by every valid sample, so it fires only when the stream has been silent for the
+    whole timeout, at no cost while samples keep coming.  A stamp more than 1 s away from the
     controller's clock is not on it (a bag played without /clock); such samples are judged by
     when they were taken, and counted as ``foreign_stamps``.
 
@@ -209,21 +204,8 @@ class ModeController(Node):
         self._drain(taken)
         self._judge(taken)
 
-    def _arm_watchdog(self, now_ns: int) -> None:
-        """The watchdog fires when the newest stamp is a timeout old (at least 1 ms from now)."""
-        watchdog, newest = self._watchdog, self._sample_ns
-        if watchdog is None or newest is None:
-            return
-        timeout_ns = int(self._policy.config.stale_timeout_s * 1e9)
-        watchdog.timer_period_ns = min(max(newest + timeout_ns - now_ns, WATCHDOG_MIN_NS),
-                                       timeout_ns)
-        watchdog.reset()  # next call: now + that period
-
     def _on_watchdog(self) -> None:
-        """The newest stamp is a timeout old: take what is queued, then judge the newest."""
-        if self._watchdog is not None:  # silent from here on: one judgment per timeout
-            self._watchdog.timer_period_ns = int(self._policy.config.stale_timeout_s * 1e9)
-            self._watchdog.reset()
+        """Silence for a whole timeout: take what is queued, then judge the newest sample."""
         taken: list[Taken] = []
         self._drain(taken)
         self._judge(taken)
@@ -264,7 +246,8 @@ class ModeController(Node):
         if self._sample_ns is None or stamp >= self._sample_ns:
             self._speed, self._spring, self._sample_ns = speed, angle, stamp
         taken.append(Taken(stamp, int(info.get('received_timestamp', 0) or 0)))
-        self._arm_watchdog(now_ns)
+        if self._watchdog is not None:
+            self._watchdog.reset()
 
     def _judge(self, taken: list[Taken]) -> None:
         now_ns = self.get_clock().now().nanoseconds
