@@ -124,7 +124,6 @@ class McapLogger(Node):
         if unwanted:
             raise ConfigError('start_publishers', f'{", ".join(unwanted)}: not recorded by '
                               'this logger (topics, regex, exclude_regex), so never counted')
-        self._subs: dict[str, Any] = {}
         output = s.output or default_bag_name()
         self._snapshots: SnapshotRecorder | None = None
         try:
@@ -153,7 +152,7 @@ class McapLogger(Node):
         self._counts: dict[str, int] = {}
         self._lost: dict[str, int] = {}
         self._skipped: dict[str, str] = {}
-        self._recorders: list[Any] = []
+        self._recorders: dict[str, Any] = {}  # topic -> its raw subscription
         self.error: BagError | None = None
         self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._grant = request_realtime(self, settings.build(RealtimeSettings, values))
@@ -209,8 +208,8 @@ class McapLogger(Node):
         yet one whose messages this reader takes.
         """
         own = self._absolute(graph.DIAGNOSTICS)
-        return all(topic in self._subs
-                   and self._subs[topic].get_publisher_count() - (topic == own) >= wanted
+        subs = self._recorders
+        return all(topic in subs and subs[topic].get_publisher_count() - (topic == own) >= wanted
                    for topic, wanted in gate.items())
 
     def _skip(self, topic: str, why: str) -> None:
@@ -254,8 +253,7 @@ class McapLogger(Node):
             cls, topic, cast(Any, self._writer_for(topic, index, holder)), qos,  # raw: bytes
             raw=True, event_callbacks=events, callback_group=self._polled)
         holder.append(sub)
-        self._recorders.append(sub)
-        self._subs[topic] = sub
+        self._recorders[topic] = sub
         self.get_logger().info(f'recording {topic} [{type_name}]')
 
     def _lost_counter(self, topic: str) -> Callable[[QoSMessageLostInfo], None]:
@@ -311,7 +309,7 @@ class McapLogger(Node):
 
     def _drain_all(self) -> None:
         """Polled recording: write what every subscription has queued, oldest first."""
-        for sub in list(self._recorders):
+        for sub in list(self._recorders.values()):
             for taken in take_queued(sub, 1 << 62):
                 if self._bag is None:
                     return
@@ -383,10 +381,9 @@ class McapLogger(Node):
         if self._bag is not None:
             self._bag.abandon()
             self._bag = None
-        for sub in self._recorders:
+        for sub in self._recorders.values():
             self.destroy_subscription(sub)
         self._recorders.clear()
-        self._subs.clear()
         self._publish_diagnostics()
         self.context.try_shutdown()  # run() then returns exit_status()
 
@@ -430,15 +427,14 @@ class McapLogger(Node):
         What the middleware has already received but the executor has not handed over yet is
         taken and written first, so a SIGINT right after a burst loses nothing of it.
         """
-        for sub in self._recorders:
+        for sub in self._recorders.values():
             for taken in take_queued(sub, 1 << 62):
                 if self._bag is None:
                     break
                 sub.callback(*taken)
-        for sub in self._recorders:
+        for sub in self._recorders.values():
             self.destroy_subscription(sub)
         self._recorders.clear()
-        self._subs.clear()
         if self._bag is None:
             return
         bag, self._bag = self._bag, None
