@@ -23,7 +23,7 @@ CAN bridges, then the controller, then the logger.  The kernel's RT throttling
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 import ctypes
 from dataclasses import dataclass, field
 import gc
@@ -320,6 +320,77 @@ def steal_explains(late_ns: int, period_ns: int, stolen_ns: int, resolution_ns: 
     return min(stolen_ns + resolution_ns, late_ns) >= late_ns - period_ns
 
 
+def stolen_on(cpus: Iterable[int], before: Mapping[int, int], after: Mapping[int, int]) -> int:
+    """The steal that ``cpus`` were counted between two readings of :func:`steal_by_cpu` [ns].
+
+    The largest of theirs, not their sum: a thread runs on one CPU at a time, so steal on two
+    CPUs at once explains no more of its silence than the larger of the two.  Unknown CPUs
+    (none given, or -1) stand for every CPU that both readings have.
+    """
+    known = {c for c in cpus if c >= 0} or set(after)
+    return max((after.get(c, 0) - before.get(c, 0) for c in known if c in before), default=0)
+
+
+@dataclass(frozen=True)
+class HostView:
+    """What one thread can know of the machine at one moment: cheap enough for every sample.
+
+    Attributes:
+        at_ns: when it was read (wall clock) [ns].
+        steal_ns: each CPU's steal since boot (:func:`steal_by_cpu`) [ns].
+        cpu: the CPU the thread ran on (-1: unknown).
+        ran_ns: the thread's time on a CPU since it started (:class:`ThreadSchedstat`) [ns].
+        queued_ns: its time runnable in a run queue, waiting for a CPU [ns].
+
+    """
+
+    at_ns: int
+    steal_ns: Mapping[int, int]
+    cpu: int = -1
+    ran_ns: int = 0
+    queued_ns: int = 0
+
+    def since(self, then: HostView) -> WaitSplit:
+        """How the thread spent the time from ``then`` to this reading."""
+        return WaitSplit(elapsed_ns=max(self.at_ns - then.at_ns, 0),
+                         ran_ns=max(self.ran_ns - then.ran_ns, 0),
+                         queued_ns=max(self.queued_ns - then.queued_ns, 0),
+                         stolen_ns=stolen_on({then.cpu, self.cpu}, then.steal_ns, self.steal_ns))
+
+
+@dataclass(frozen=True)
+class WaitSplit:
+    """Where the time between two :class:`HostView` readings of one thread went.
+
+    ``ran_ns`` the thread spent on a CPU (its own work), ``queued_ns`` runnable waiting for a
+    CPU (a task the guest put first, or the host: a queued task's wait includes the steal of
+    its CPU), and the rest asleep or not seen at all: a wake-up the guest delivered late, or a
+    running task whose virtual CPU the host had taken (the guest counts neither).
+    ``stolen_ns`` is the steal of the CPUs it ran on (:func:`stolen_on`), capped at the
+    elapsed time: no CPU loses more than the time that passed (the counter's rounding can say
+    so).
+    """
+
+    elapsed_ns: int
+    ran_ns: int
+    queued_ns: int
+    stolen_ns: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'stolen_ns', min(max(self.stolen_ns, 0), self.elapsed_ns))
+
+    @property
+    def unseen_ns(self) -> int:
+        """Neither on a CPU nor in a run queue [ns]."""
+        return max(self.elapsed_ns - self.ran_ns - self.queued_ns, 0)
+
+    def describe(self) -> str:
+        """For a log line: ``ran 1.2 ms, queued 0.3 ms, neither 20.5 ms, steal 0 ms``."""
+        return (f'ran {self.ran_ns * 1e-6:.1f} ms, queued {self.queued_ns * 1e-6:.1f} ms, '
+                f'neither {self.unseen_ns * 1e-6:.1f} ms, steal of its CPUs '
+                f'{self.stolen_ns * 1e-6:.0f} ms')
+
+
 #: The steal counter's resolution: one clock tick of /proc/stat [ns].
 STEAL_RESOLUTION_NS = 1_000_000_000 // os.sysconf('SC_CLK_TCK')
 #: How long after a late event its cause is judged [ns].  A descheduled virtual CPU's steal is
@@ -351,6 +422,18 @@ class ThreadSchedstat:
             return int(fields[0]), int(fields[1])
         except (OSError, ValueError, IndexError):
             return 0, 0
+
+
+def host_view(schedstat: ThreadSchedstat | None = None, *,
+              steal: Callable[[], dict[int, int]] = steal_by_cpu,
+              cpu: Callable[[], int] = current_cpu,
+              wall_ns: Callable[[], int] = time.time_ns) -> HostView:
+    """Read a :class:`HostView` now, for the thread that owns ``schedstat`` (None: no schedstat).
+
+    About 40 us, nearly all of it /proc/stat.
+    """
+    ran, queued = schedstat() if schedstat is not None else (0, 0)
+    return HostView(at_ns=wall_ns(), steal_ns=steal(), cpu=cpu(), ran_ns=ran, queued_ns=queued)
 
 
 # -- the kernel's softirq threads ----------------------------------------------------------------

@@ -10,9 +10,12 @@ it) and its reception time (when the transport delivered it to this process).  T
   it was taken: the data were there, the consumer was late.
 * ``HOST_STALL``: a stale stream, or a queue wait, that the hypervisor explains.  On a virtual
   machine the host can deschedule a virtual CPU whatever the guest's priorities; the guest
-  sees that time as *steal*.  If the machine's steal counter rose over the silence (or since
-  the consumer last ran, for a wait in its queue) by enough to bring it within the timeout,
-  neither the plant, the bus nor the consumer was late: the machine was.  A stolen CPU
+  sees that time as *steal*.  If the steal of the CPUs the consumer ran on (at the start and
+  at the end, the larger of the two: :func:`~rbla_ros.control.realtime.stolen_on`) rose over
+  the silence (or since the consumer last ran, for a wait in its queue) by enough to bring it
+  within the timeout, neither the plant, the bus nor the consumer was late: the machine was.
+  Steal on another CPU explains nothing, and no steal explains more than the time that
+  passed (:class:`~rbla_ros.control.realtime.WaitSplit`).  A stolen CPU
   accounts its steal only at its next scheduler tick once it runs again, in whole clock ticks
   rounded down, so an episode first counted as a stale stream or an own overrun is counted
   again, as a host stall, if the counter catches up within ``realtime.STEAL_SETTLE_NS`` of
@@ -31,7 +34,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 import enum
 
-from rbla_ros.control.realtime import steal_explains, STEAL_RESOLUTION_NS, STEAL_SETTLE_NS
+from rbla_ros.control.realtime import (
+    HostView,
+    steal_explains,
+    STEAL_RESOLUTION_NS,
+    STEAL_SETTLE_NS,
+    WaitSplit,
+)
 from rbla_ros.errors import check_number
 
 #: A time further than this from a clock is not on it (a bag played without /clock, an
@@ -79,13 +88,16 @@ class StalenessWatchdog:
         self.stale_streams = 0
         self.own_overruns = 0
         self.host_stalls = 0
-        self._steal_at_newest_ns = 0
-        self._steal_at_last_ns: int | None = None  # the counter at the previous evaluation
+        self._host_at_newest = HostView(0, {})
+        self._host_at_last: HostView | None = None  # at the previous evaluation
         self._overrun_wait_ns = 0  # the longest wait of the overrun being judged
-        self._steal_before_overrun_ns = 0
+        self._host_before_overrun = HostView(0, {})
+        #: Where the consumer's time went between its last evaluation before the newest own
+        #: overrun and that overrun (None: none yet).
+        self.overrun_split: WaitSplit | None = None
         #: Ended episodes whose cause may still be recounted: (verdict, how late [ns], the
-        #: steal counter before it [ns], until when on the wall clock [ns]).
-        self._settling: list[tuple[Staleness, int, int, int]] = []
+        #: host before it, until when on the wall clock [ns]).
+        self._settling: list[tuple[Staleness, int, HostView, int]] = []
         self.backlogs = 0
         self.backlog_samples = 0
         self.worst_queue_wait_ns = 0
@@ -99,27 +111,31 @@ class StalenessWatchdog:
         self.timeout_ns = round(timeout_s * 1e9)
 
     def evaluate(self, now_ns: int, wall_now_ns: int, taken: Sequence[Taken], *,
-                 steal_ns: int = 0) -> Staleness:
+                 steal_ns: int = 0, host: HostView | None = None) -> Staleness:
         """The verdict after a drain that took ``taken`` (oldest first; may be empty).
 
         Args:
             now_ns: the consumer's clock (the clock the stamps are on) [ns].
             wall_now_ns: the wall clock that reception times are on [ns].
             taken: the samples taken on this wake-up.
-            steal_ns: the machine's steal counter now [ns] (0 where there is none).
+            steal_ns: for a machine of one CPU, its steal counter now [ns] (0 where there is
+                none); ignored if ``host`` is given.
+            host: the consumer thread's view of the machine now
+                (:func:`~rbla_ros.control.realtime.host_view`).
 
         """
+        view = host if host is not None else HostView(wall_now_ns, {0: steal_ns}, 0)
         longest_wait = 0
-        before_ns, steal_before_ns = self.newest_stamp_ns, self._steal_at_newest_ns
-        steal_last = steal_ns if self._steal_at_last_ns is None else self._steal_at_last_ns
-        self._steal_at_last_ns = steal_ns
+        before_ns, host_before = self.newest_stamp_ns, self._host_at_newest
+        last = view if self._host_at_last is None else self._host_at_last
+        self._host_at_last = view
         for sample in taken:
             if self.newest_stamp_ns is None or sample.stamp_ns > self.newest_stamp_ns:
                 if self.newest_stamp_ns is not None:
                     self.longest_gap_ns = max(self.longest_gap_ns,
                                               sample.stamp_ns - self.newest_stamp_ns)
                 self.newest_stamp_ns = sample.stamp_ns
-                self._steal_at_newest_ns = steal_ns
+                self._host_at_newest = view
                 self.newest_received_ns, self.newest_taken_ns = sample.received_ns, wall_now_ns
             if sample.received_ns:
                 wait = wall_now_ns - sample.received_ns
@@ -128,17 +144,19 @@ class StalenessWatchdog:
         if longest_wait > self.timeout_ns:
             # The data were here and waited: the consumer was late, unless the host took its
             # CPU for long enough since it last ran to explain the wait.
-            if self._explained(longest_wait, steal_ns - steal_last):
+            split = view.since(last)
+            if self._explained(longest_wait, split.stolen_ns):
                 verdict = Staleness.HOST_STALL
             else:
                 verdict = Staleness.OWN_OVERRUN
                 self._overrun_wait_ns = longest_wait
-                self._steal_before_overrun_ns = steal_last
+                self._host_before_overrun = last
+                self.overrun_split = split
         elif (self.newest_stamp_ns is not None
               and now_ns - self.newest_stamp_ns > self.timeout_ns):
             verdict = (Staleness.HOST_STALL
                        if self._explained(now_ns - self.newest_stamp_ns,
-                                          steal_ns - self._steal_at_newest_ns)
+                                          view.since(self._host_at_newest).stolen_ns)
                        else Staleness.STALE_STREAM)
         else:
             verdict = Staleness.FRESH
@@ -149,14 +167,14 @@ class StalenessWatchdog:
         if (self.verdict is Staleness.STALE_STREAM and verdict is not Staleness.STALE_STREAM
                 and before_ns is not None):
             # The stream is back: the whole silence is judged again until the steal settles.
-            self._settling.append((Staleness.STALE_STREAM, now_ns - before_ns, steal_before_ns,
+            self._settling.append((Staleness.STALE_STREAM, now_ns - before_ns, host_before,
                                    settle_until))
         if self.verdict is Staleness.OWN_OVERRUN and verdict is not Staleness.OWN_OVERRUN:
             # The same late accounting for a wait in the queue.
             self._settling.append((Staleness.OWN_OVERRUN, self._overrun_wait_ns,
-                                   self._steal_before_overrun_ns, settle_until))
+                                   self._host_before_overrun, settle_until))
         if self._settling:
-            self._settle(wall_now_ns, steal_ns)
+            self._settle(wall_now_ns, view)
         if verdict is not self.verdict:
             if verdict is Staleness.STALE_STREAM:
                 self.stale_streams += 1
@@ -167,23 +185,23 @@ class StalenessWatchdog:
         self.verdict = verdict
         return verdict
 
-    def _settle(self, wall_now_ns: int, steal_ns: int) -> None:
+    def _settle(self, wall_now_ns: int, view: HostView) -> None:
         """Recount as host stalls the ended episodes that the steal counted since explains.
 
         Only within each one's settling time: steal counted later is another episode's.
         """
         still = []
-        for kind, late_ns, steal_before_ns, until_ns in self._settling:
+        for kind, late_ns, before, until_ns in self._settling:
             if wall_now_ns > until_ns:
                 continue
-            if self._explained(late_ns, steal_ns - steal_before_ns):
+            if self._explained(late_ns, view.since(before).stolen_ns):
                 if kind is Staleness.STALE_STREAM:
                     self.stale_streams -= 1
                 else:
                     self.own_overruns -= 1
                 self.host_stalls += 1
             else:
-                still.append((kind, late_ns, steal_before_ns, until_ns))
+                still.append((kind, late_ns, before, until_ns))
         self._settling = still
 
     def describe(self, now_ns: int, wall_now_ns: int) -> str:
@@ -203,7 +221,10 @@ class StalenessWatchdog:
             text += (f', delivered {(self.newest_received_ns - self.newest_stamp_ns) * 1e-6:.1f}'
                      f' ms after its stamp and taken '
                      f'{(self.newest_taken_ns - self.newest_received_ns) * 1e-6:.1f} ms later')
-        return text + f', {(wall_now_ns - self.newest_taken_ns) * 1e-6:.1f} ms ago'
+        text += f', {(wall_now_ns - self.newest_taken_ns) * 1e-6:.1f} ms ago'
+        if self.verdict is Staleness.OWN_OVERRUN and self.overrun_split is not None:
+            text += f'; since the consumer last ran it {self.overrun_split.describe()}'
+        return text
 
     def _explained(self, late_ns: int, stolen_ns: int) -> bool:
         """True if the host explains a silence or a wait of ``late_ns``.

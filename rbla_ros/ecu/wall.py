@@ -202,7 +202,7 @@ class WallLoop:
             if now_ns is not None and judge_at > now_ns:
                 keep.append((judge_at, late_ns, missed, bases))
                 continue
-            stolen = max((steal.get(c, 0) - base for c, base in bases.items()), default=0)
+            stolen = realtime.stolen_on(bases, bases, steal)
             if realtime.steal_explains(late_ns, self.tick_ns, stolen,
                                        realtime.STEAL_RESOLUTION_NS):
                 self.host_missed += missed

@@ -123,6 +123,8 @@ class ModeController(Node):
                                          cpu_latency_us=-1)
         self._grant = request_realtime(self, wanted)
         self._staleness = StalenessWatchdog(self._policy.config.stale_timeout_s)
+        #: The executor thread's accounting (opened by its first read, in that thread).
+        self._schedstat = realtime.ThreadSchedstat()
         self._supervisor = Supervisor(*build_supervision(self._values))
         self._fault: Detection | None = None
         self._reported_fault: Detection | None = None
@@ -252,7 +254,7 @@ class ModeController(Node):
     def _judge(self, taken: list[Taken]) -> None:
         now_ns = self.get_clock().now().nanoseconds
         verdict = self._staleness.evaluate(now_ns, time.time_ns(), taken,
-                                           steal_ns=realtime.host_steal_ns())
+                                           host=realtime.host_view(self._schedstat))
         # Late data mean idle whoever was late: the controller, or the host that took its CPU.
         self._overrun = verdict in (Staleness.OWN_OVERRUN, Staleness.HOST_STALL)
         self._decide(now_ns)

@@ -379,13 +379,13 @@ def test_a_stale_stream_the_host_explains_is_a_host_stall() -> None:
 
     ms = 1_000_000
     dog = StalenessWatchdog(0.015)
-    assert dog.evaluate(100 * ms, 0, [Taken(100 * ms)], steal_ns=50 * ms) is Staleness.FRESH
-    assert dog.evaluate(122_500_000, 0, [], steal_ns=60 * ms) is Staleness.HOST_STALL
+    assert dog.evaluate(100 * ms, 100 * ms, [Taken(100 * ms)], steal_ns=50 * ms) is Staleness.FRESH
+    assert dog.evaluate(122_500_000, 122_500_000, [], steal_ns=60 * ms) is Staleness.HOST_STALL
     assert (dog.host_stalls, dog.stale_streams) == (1, 0)
-    assert dog.evaluate(200 * ms, 0, [Taken(200 * ms)], steal_ns=60 * ms) is Staleness.FRESH
-    assert dog.evaluate(222_500_000, 0, [], steal_ns=60 * ms) is Staleness.STALE_STREAM
-    assert dog.evaluate(300 * ms, 0, [Taken(300 * ms)], steal_ns=60 * ms) is Staleness.FRESH
-    assert dog.evaluate(2_300 * ms, 0, [], steal_ns=70 * ms) is Staleness.STALE_STREAM
+    assert dog.evaluate(200 * ms, 200 * ms, [Taken(200 * ms)], steal_ns=60 * ms) is Staleness.FRESH
+    assert dog.evaluate(222_500_000, 222_500_000, [], steal_ns=60 * ms) is Staleness.STALE_STREAM
+    assert dog.evaluate(300 * ms, 300 * ms, [Taken(300 * ms)], steal_ns=60 * ms) is Staleness.FRESH
+    assert dog.evaluate(2_300 * ms, 2_300 * ms, [], steal_ns=70 * ms) is Staleness.STALE_STREAM
     assert (dog.host_stalls, dog.stale_streams, dog.own_overruns) == (1, 2, 0)
 
 
@@ -417,10 +417,10 @@ def test_a_stale_stream_is_recounted_when_the_steal_shows_up_late() -> None:
 
     ms = 1_000_000
     dog = StalenessWatchdog(0.015)
-    dog.evaluate(100 * ms, 0, [Taken(100 * ms)], steal_ns=50 * ms)
-    assert dog.evaluate(115_500_000, 0, [], steal_ns=50 * ms) is Staleness.STALE_STREAM
+    dog.evaluate(100 * ms, 100 * ms, [Taken(100 * ms)], steal_ns=50 * ms)
+    assert dog.evaluate(115_500_000, 115_500_000, [], steal_ns=50 * ms) is Staleness.STALE_STREAM
     assert (dog.stale_streams, dog.host_stalls) == (1, 0)
-    assert dog.evaluate(125 * ms, 0, [Taken(125 * ms)], steal_ns=60 * ms) is Staleness.FRESH
+    assert dog.evaluate(125 * ms, 125 * ms, [Taken(125 * ms)], steal_ns=60 * ms) is Staleness.FRESH
     assert (dog.stale_streams, dog.host_stalls) == (0, 1)
 
 
@@ -510,3 +510,60 @@ def test_sample_gaps_say_where_the_worst_gaps_time_went() -> None:
     gaps.pause()
     gaps.add(t + 1000 * MS, 0, 0, 0)  # after a time-out: the next sample starts afresh
     assert gaps.worst_ns == 18 * MS
+
+
+def test_only_the_consumers_own_cpus_steal_explains_its_silence() -> None:
+    """A two-CPU machine, 15 ms timeout, the consumer on CPU 0 throughout.  A 40 ms silence
+    (25 ms beyond the timeout): 30 ms of steal on CPU 1 explains nothing of it (a stale
+    stream); the same 30 ms on CPU 0 does (a host stall).  When the consumer moved from CPU 0
+    to CPU 1 and each stole 12 ms, the larger one counts, not their sum: 12 ms plus the
+    counter's 10 ms of rounding is 22 ms, short of 25 ms (a stale stream), where the sum,
+    34 ms, would have excused it."""
+    from rbla_ros.control.realtime import HostView
+    from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+
+    def silence(steal_after: dict[int, int], cpu_after: int) -> Staleness:
+        dog = StalenessWatchdog(0.015)
+        dog.evaluate(100 * MS, 100 * MS, [Taken(100 * MS)],
+                     host=HostView(100 * MS, {0: 0, 1: 0}, cpu=0))
+        return dog.evaluate(140 * MS, 140 * MS, [],
+                            host=HostView(140 * MS, steal_after, cpu=cpu_after))
+
+    assert silence({0: 0, 1: 30 * MS}, 0) is Staleness.STALE_STREAM
+    assert silence({0: 30 * MS, 1: 0}, 0) is Staleness.HOST_STALL
+    assert silence({0: 12 * MS, 1: 12 * MS}, 1) is Staleness.STALE_STREAM
+
+
+def test_no_steal_explains_more_than_the_time_that_passed() -> None:
+    """Between two readings 10 ms apart a CPU cannot lose more than 10 ms: a counter that says
+    30 ms (its rounding, or steal from before the first reading) is capped at 10 ms.  The split
+    of the thread's time: 10 ms elapsed, 2 ms on a CPU, 3 ms queued, so 5 ms neither."""
+    from rbla_ros.control.realtime import HostView, stolen_on
+
+    before = HostView(100 * MS, {0: 0, 1: 0}, cpu=0, ran_ns=50 * MS, queued_ns=7 * MS)
+    after = HostView(110 * MS, {0: 30 * MS, 1: 4 * MS}, cpu=0, ran_ns=52 * MS, queued_ns=10 * MS)
+    split = after.since(before)
+    assert (split.elapsed_ns, split.ran_ns, split.queued_ns, split.unseen_ns) == (
+        10 * MS, 2 * MS, 3 * MS, 5 * MS)
+    assert split.stolen_ns == 10 * MS
+    assert split.describe() == 'ran 2.0 ms, queued 3.0 ms, neither 5.0 ms, steal of its CPUs 10 ms'
+    assert stolen_on([1], before.steal_ns, after.steal_ns) == 4 * MS
+    assert stolen_on([-1], before.steal_ns, after.steal_ns) == 30 * MS  # unknown: any CPU
+
+
+def test_an_own_overrun_says_where_the_consumers_time_went() -> None:
+    """The consumer evaluated at 100 ms; at 125 ms it takes a sample received at 101 ms (24 ms
+    in its queue, past the 15 ms timeout, no steal: its own overrun).  Its thread was on a CPU
+    for 20 ms of those 25 and queued for 1 ms, so 4 ms were neither; the log line says so."""
+    from rbla_ros.control.realtime import HostView
+    from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+
+    dog = StalenessWatchdog(0.015)
+    dog.evaluate(100 * MS, 100 * MS, [Taken(100 * MS, 100 * MS)],
+                 host=HostView(100 * MS, {0: 0}, cpu=0, ran_ns=0, queued_ns=0))
+    assert dog.evaluate(125 * MS, 125 * MS, [Taken(101 * MS, 101 * MS)],
+                        host=HostView(125 * MS, {0: 0}, cpu=0, ran_ns=20 * MS,
+                                      queued_ns=MS)) is Staleness.OWN_OVERRUN
+    assert dog.describe(125 * MS, 125 * MS).endswith(
+        '; since the consumer last ran it ran 20.0 ms, queued 1.0 ms, neither 4.0 ms, '
+        'steal of its CPUs 0 ms')
