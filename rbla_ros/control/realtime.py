@@ -210,6 +210,8 @@ class GcPauses:
     def __init__(self) -> None:
         self.worst_ns = 0
         self.full_collections = 0
+        #: Every pause since the process started, summed [ns]: what a timed call subtracts.
+        self.total_ns = 0
         self._started = 0
         gc.callbacks.append(self._on)
 
@@ -218,6 +220,7 @@ class GcPauses:
             self._started = time.perf_counter_ns()
             return
         pause = time.perf_counter_ns() - self._started
+        self.total_ns += pause
         self.worst_ns = max(self.worst_ns, pause)
         if info.get('generation') == 2:
             self.full_collections += 1

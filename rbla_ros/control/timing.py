@@ -16,6 +16,7 @@ from typing import TypeVar
 
 import numpy as np
 
+from rbla_ros.control import realtime
 from rbla_ros.errors import ConfigError
 
 T = TypeVar('T')
@@ -135,58 +136,57 @@ def wait_until(deadline_ns: int, *, spin_margin_ns: int,
     return now
 
 
-#: An overrun is a middleware stall if the calls since the last wake-up took at least its
-#: lateness less this [ns] (the tick's own work and the wake-up, well under a period).
-MIDDLEWARE_SLACK_NS = 1_000_000
 #: A call into the middleware longer than this is counted as slow [ns]: a whole 200 Hz sample
 #: period is 5 ms.
 SLOW_CALL_NS = 5_000_000
 
 
 class BlockedCalls:
-    """Time a real-time loop lost inside calls into the middleware, and the stalls that explains.
+    """Calls into the middleware (publishes) that took long, and what held them.
 
     rclpy keeps the GIL through ``Publisher.publish()``, so a publish that blocks inside Fast DDS
-    stops every Python thread of the process, the timing thread among them.  Fast DDS 2.14's
-    shared-memory transport does that: when it opens or regenerates a port whose listeners
-    have not answered, it sleeps a third of the port's 1 s health-check timeout while it holds
-    the participant's send lock (docs/timing.md has the trace).  Each call's duration goes to
-    :meth:`add`; :meth:`judge` then tells, at the next wake-up, whether its lateness is those
-    calls' doing.  An overrun they explain is a middleware stall, not the emulator's own.
+    stops every Python thread of the process.  Fast DDS 2.14's shared-memory transport does
+    that: when it opens or regenerates a port whose listeners have not answered, it sleeps a
+    third of the port's 1 s health-check timeout while it holds the participant's send lock
+    (docs/timing.md has the trace).  Each call's duration goes to :meth:`add`, with the time the
+    garbage collector paused the process inside it (:class:`~rbla_ros.control.realtime.GcPauses`
+    counts every collection; one that falls due during the call runs in it and holds the GIL).
+
+    * ``slow_calls``: calls over ``slow_ns``, whatever held them.
+    * ``gc_slowed``: slow calls that the collector's pauses inside them bring back under
+      ``slow_ns``: the collector's doing, not the middleware's.
+    * ``stalls``: the other slow calls.  Their time less the collector's was spent inside the
+      middleware: waiting on a lock or a sleep of its own, or off the CPU (preempted, or, between
+      the wrapper's bytecodes, the GIL handed to another Python thread of the process).
+    * ``worst_ns``: the longest call, less the collector's pauses inside it.
     """
 
-    def __init__(self, *, slack_ns: int = MIDDLEWARE_SLACK_NS,
-                 slow_ns: int = SLOW_CALL_NS) -> None:
-        self.slack_ns = slack_ns
+    def __init__(self, *, slow_ns: int = SLOW_CALL_NS,
+                 gc_total_ns: Callable[[], int] = lambda: realtime.GC.total_ns) -> None:
         self.slow_ns = slow_ns
         self.stalls = 0
         self.slow_calls = 0
+        self.gc_slowed = 0
         self.worst_ns = 0
-        self._since_ns = 0
+        self._gc_total_ns = gc_total_ns
 
-    def add(self, duration_ns: int) -> None:
-        """One call into the middleware took ``duration_ns`` (over ``slow_ns``: a slow call)."""
-        self._since_ns += duration_ns
-        self.worst_ns = max(self.worst_ns, duration_ns)
-        self.slow_calls += duration_ns > self.slow_ns
+    def add(self, duration_ns: int, gc_ns: int = 0) -> None:
+        """One call took ``duration_ns``, ``gc_ns`` of it in garbage collections."""
+        held = max(duration_ns - gc_ns, 0)
+        self.worst_ns = max(self.worst_ns, held)
+        if duration_ns > self.slow_ns:
+            self.slow_calls += 1
+            if held > self.slow_ns:
+                self.stalls += 1
+            else:
+                self.gc_slowed += 1
 
     def call(self, fn: Callable[[T], object], arg: T) -> None:
         """``fn(arg)`` (a publisher's ``publish`` and its message), timed."""
+        gc0 = self._gc_total_ns()
         start = time.monotonic_ns()
         fn(arg)
-        self.add(time.monotonic_ns() - start)
-
-    def judge(self, late_ns: int, period_ns: int) -> bool:
-        """Whether a wake-up ``late_ns`` after its deadline is a stall the calls explain.
-
-        That is an overrun (at least a period late) that the calls since the last wake-up took
-        at least the lateness of, give or take ``slack_ns``.  It counts such stalls and starts
-        the next interval.
-        """
-        blocked, self._since_ns = self._since_ns, 0
-        stall = late_ns >= period_ns and late_ns <= blocked + self.slack_ns
-        self.stalls += stall
-        return stall
+        self.add(time.monotonic_ns() - start, self._gc_total_ns() - gc0)
 
 
 class StampAnchor:

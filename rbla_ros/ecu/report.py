@@ -48,5 +48,5 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
                     '(use the UDPv4 loopback profile: docs/running.md)')
     if slow_publishes:
         message += (f'; {slow_publishes} DDS publish(es) blocked over one sample period, the '
-                    f'longest {blocked_max_ms:.0f} ms (middleware_stalls)')
+                    f'longest {blocked_max_ms:.0f} ms, collections excluded (middleware_stalls)')
     return level, message

@@ -403,6 +403,8 @@ class CanBridge(ThreadGuard, Node):
         values['max_sample_gap_ms'] = f'{self._gaps.worst_ns * 1e-6:.2f}'
         values['max_sample_gap'] = self._gaps.describe()
         values['middleware_blocked_max_ms'] = f'{self._dds.worst_ns * 1e-6:.1f}'
+        values['middleware_stalls'] = self._dds.stalls
+        values['gc_slowed_publishes'] = self._dds.gc_slowed
         values['scheduling'] = self._grant.describe()
         values['gc_pauses'] = realtime.GC.describe()
         if self._side == 'controller':
@@ -417,6 +419,7 @@ class CanBridge(ThreadGuard, Node):
                            'max_sample_gap_ms': f'{self._gaps.worst_ns * 1e-6:.2f}',
                            'max_sample_gap': self._gaps.describe(),
                            'middleware_blocked_max_ms': f'{self._dds.worst_ns * 1e-6:.1f}',
+                           'middleware_stalls': self._dds.stalls,
                            'scheduling': self._grant.describe(),
                            'failure': str(self._failure) if self._failure else 'none'})
         self._running = False

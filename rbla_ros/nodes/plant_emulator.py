@@ -202,7 +202,7 @@ class PlantEmulator(ThreadGuard, Node):
         level, message = plant_level(
             st, failure=str(self._failure or ''), waiting_for=self._waiting_for(), lost=lost,
             shared_memory=self._timing == 'wall' and dds_transports().shared_memory,
-            slow_publishes=dds.slow_calls, blocked_max_ms=dds.worst_ns / 1e6,
+            slow_publishes=dds.stalls, blocked_max_ms=dds.worst_ns / 1e6,
             lockstep_timeouts=_count(st, 'lockstep_timeouts'))
         values = self._out.values(st, timing=self._timing, controller_publishers=controllers,
                                   node_scheduling=self._grant.describe())

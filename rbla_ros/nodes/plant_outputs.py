@@ -160,8 +160,9 @@ class PlantOutputs:
     def values(self, st: dict[str, object], **node: object) -> dict[str, object]:
         """/diagnostics values: the rig's status, the node's figures, the slow publishes."""
         values = {k: v for k, v in st.items() if k not in ('type', 'final', 'failure')}
-        values.update(node, middleware_stalls=self.dds.slow_calls,
+        values.update(node, middleware_stalls=self.dds.stalls,
                       middleware_slow_publishes=self.dds.slow_calls,
+                      gc_slowed_publishes=self.dds.gc_slowed,
                       middleware_blocked_max_ms=f'{self.dds.worst_ns / 1e6:.1f}',
                       published_states=self.published_states)
         return values
@@ -174,8 +175,9 @@ class PlantOutputs:
         return {**{k: st.get(k, 0) for k in keys},
                 'period_error_p99_us': st.get('period_error_p99_us', '0.0'),
                 'period_error_max_us': st.get('period_error_max_us', '0.0'),
-                'middleware_stalls': self.dds.slow_calls,
+                'middleware_stalls': self.dds.stalls,
                 'middleware_slow_publishes': self.dds.slow_calls,
+                'gc_slowed_publishes': self.dds.gc_slowed,
                 'middleware_blocked_max_ms': f'{self.dds.worst_ns / 1e6:.1f}',
                 'scheduling': st.get('scheduling', scheduling),
                 'gc_pauses': st.get('gc_pauses', realtime.GC.describe()), 'failure': failure}

@@ -5,10 +5,12 @@ Every clock here is a fake one: plain integers of nanoseconds chosen in the test
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 from pathlib import Path
 import struct
+import time
 
 from conftest import ROOT
 import pytest
@@ -43,33 +45,32 @@ def test_schedule_late_wake_up_catches_up_then_skips() -> None:
     assert (s.overrun_ticks, s.missed_deadlines, s.skipped_ticks) == (1, 7, 4)
 
 
-def test_an_overrun_a_blocked_publish_explains_is_a_middleware_stall() -> None:
-    """The 5 ms tick of the rig: its publishes took 50 us, then one blocked 330 ms.
-
-    The wake-up after the block is 325 ms late (330 ms less the 5 ms the tick had left), which
-    the 330.05 ms in calls explains; the same lateness with only the usual 50 us in calls is the
-    loop's own; a 0.4 ms late wake-up is no overrun at all, and each judgement starts afresh.
-    """
-    period, ms = 5_000_000, 1_000_000
-    calls = BlockedCalls(slack_ns=1 * ms)
-    calls.add(50_000)
-    assert not calls.judge(400_000, period)          # on time, give or take
+def test_a_slow_publish_is_the_middlewares_only_if_the_collector_does_not_explain_it() -> None:
+    """5 ms threshold.  Calls of 50 us are not slow; a 330 ms call with no collection in it is a
+    middleware stall; a 12 ms call with 9 ms of collection in it is slowed by the collector
+    (3 ms left, under 5 ms), and one with 6 ms of collection (6 ms left) is a stall; exactly
+    5 ms is not over it.  The worst is the longest time less the collector's: 330 ms.  A timed
+    call runs once and reads the collector's total before and after it."""
+    ms = 1_000_000
+    calls = BlockedCalls(slow_ns=5 * ms)
     calls.add(50_000)
     calls.add(330 * ms)
-    assert calls.judge(325 * ms, period)             # the block explains the overrun
-    assert not calls.judge(325 * ms, period)         # nothing blocked since: the loop's own
-    calls.add(50_000)
-    assert not calls.judge(12 * ms, period)          # 12 ms late, 0.05 ms in calls
-    calls.add(11_500_000)
-    assert calls.judge(12 * ms, period)              # within the 1 ms slack
-    assert calls.stalls == 2 and calls.worst_ns == 330 * ms
-    # Slow: over 5 ms each, the 330 ms and the 11.5 ms calls; the 50 us ones are not.
-    assert calls.slow_calls == 2
-    calls.add(5 * ms)                                # exactly the threshold is not over it
-    assert calls.slow_calls == 2
+    calls.add(12 * ms, 9 * ms)
+    calls.add(12 * ms, 6 * ms)
+    calls.add(5 * ms)
+    assert (calls.slow_calls, calls.stalls, calls.gc_slowed) == (3, 2, 1)
+    assert calls.worst_ns == 330 * ms
+    gc_total = iter([100 * ms, 108 * ms])  # a collection of 8 ms inside the call
+    timed = BlockedCalls(slow_ns=5 * ms, gc_total_ns=lambda: next(gc_total))
     sent: list[str] = []
-    calls.call(sent.append, 'sample')  # a publish, timed: it runs once, and counts
-    assert sent == ['sample'] and calls.worst_ns == 330 * ms
+    timed.call(lambda m: (sent.append(m), time.sleep(0.010)), 'sample')
+    assert sent == ['sample'] and timed.slow_calls == 1
+    assert (timed.stalls, timed.gc_slowed) == (0, 1)  # 10 ms less 8 ms of collection
+    # The process's collector counts its pauses: a real collection adds to the total.
+    from rbla_ros.control.realtime import GC
+    before = GC.total_ns
+    gc.collect()
+    assert GC.total_ns > before
 
 
 def test_histogram_quantiles() -> None:

@@ -48,9 +48,14 @@ def test_a_stalled_node_loses_no_step_and_no_sample(ros: tuple[object, object],
         plant.close()
     summary = summaries(plant.log())['plant_emulator']
     figures = {k: summary.get(k) for k in (
-        'middleware_blocked_max_ms', 'missed_deadlines', 'host_missed_deadlines',
-        'skipped_steps', 'ring_overflows', 'host_steal_ms', 'period_error_max_us')}
+        'middleware_blocked_max_ms', 'middleware_stalls', 'missed_deadlines',
+        'host_missed_deadlines', 'skipped_steps', 'ring_overflows', 'host_steal_ms',
+        'period_error_max_us')}
     assert float(summary['middleware_blocked_max_ms']) >= 300.0, figures  # it did stall
+    # The 300 ms sleep inside the timed call is a blocked publish, not a collection: one
+    # middleware stall at least (the plant's own publishes may add some), none put on the GC.
+    assert int(summary['middleware_stalls']) >= 1, summary
+    assert int(summary['gc_slowed_publishes']) == 0, summary
     # No miss of the rig's own: a miss the host's steal on the loop's CPU explains is named as
     # the host's (host_missed_deadlines), and none may skip a step.
     assert summary['missed_deadlines'] == summary['host_missed_deadlines'], figures
