@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 import functools
 import os
-from typing import Any, TypeVar
+from typing import Any, cast, TypeVar
 
 F = TypeVar('F', bound=Callable[..., Any])
 
@@ -41,4 +41,4 @@ def _compile(func: Callable[..., Any]) -> Callable[..., Any]:
 
 def compiled(func: F) -> F:
     """``func`` compiled with numba (nopython, cached), or ``func`` itself if not enabled."""
-    return _compile(func) if enabled() else func  # type: ignore[return-value]
+    return cast(F, _compile(func)) if enabled() else func

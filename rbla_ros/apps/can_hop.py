@@ -17,6 +17,7 @@ parameters, 1 if a node's thread died.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import signal
 import sys
 import threading
@@ -82,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     threads: list[threading.Thread] = []
     bus = {'interface': 'virtual', 'channel': args.channel}
 
-    def start(domain: int, make: type[Node] | None, ros_args: list[str] | None = None,
+    def start(domain: int, make: Callable[..., Node] | None, ros_args: list[str] | None = None,
               **values: object) -> None:
         context = Context()
         rclpy.init(args=['can_hop'] + (ros_args or []), context=context, domain_id=domain,
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             node: Node = CanBridge(context=context, name=f'can_bridge_{values["side"]}',
                                    parameter_overrides=overrides)
         else:
-            node = make(context=context, parameter_overrides=overrides)  # type: ignore[call-arg]
+            node = make(context=context, parameter_overrides=overrides)
         nodes.append(node)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)

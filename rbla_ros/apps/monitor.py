@@ -6,6 +6,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 import math
 import time
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -30,8 +31,8 @@ class RigMonitor(Node):
     """
 
     def __init__(self, name: str = 'rig_monitor', *, namespace: str = '',
-                 **kwargs: object) -> None:
-        super().__init__(name, namespace=namespace, **kwargs)  # type: ignore[arg-type]
+                 **kwargs: Any) -> None:
+        super().__init__(name, namespace=namespace, **kwargs)
         self.rows: list[tuple[float, ...]] = []
         self.gear_commands: list[tuple[float, int]] = []
         self.engaged: list[tuple[float, int]] = []

@@ -434,7 +434,7 @@ class BagWriter:
         self._check()
         assert self._writer is not None
         try:
-            self._writer.flush()  # type: ignore[no-untyped-call]
+            self._writer.flush()
         except OSError as err:
             raise self._guard('flushing', err) from err
 
@@ -446,7 +446,7 @@ class BagWriter:
         assert self._writer is not None and self._stream is not None
         self._writer.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
             self.metadata(), sort_keys=False, default_flow_style=False)})
-        self._writer.finish()  # type: ignore[no-untyped-call]
+        self._writer.finish()
         self._stream.close()
         self._writer = None
         self._stream = None

@@ -143,7 +143,9 @@ class CanCodec:
                 raise FrameError('crc', f'{message.name}: E2E CRC does not match')
         decoded = message.decode(data, scaling=True, decode_choices=False)
         assert isinstance(decoded, dict)
-        return message.name, {k: float(v) for k, v in decoded.items()}  # type: ignore[arg-type]
+        # decode_choices=False: every value is a number.
+        return message.name, {k: float(v) for k, v in decoded.items()
+                              if isinstance(v, (int, float))}
 
 
 class CounterCheck:

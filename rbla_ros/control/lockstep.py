@@ -18,6 +18,7 @@ from typing import Generic, TypeVar
 from rbla_ros.errors import ConfigError
 
 S = TypeVar('S')
+V = TypeVar('V')
 
 
 @dataclass(frozen=True)
@@ -68,8 +69,8 @@ class StampPairer(Generic[S]):
         """Unmatched halves held now."""
         return len(self._states) + len(self._demands)
 
-    def _keep(self, side: dict[int, S] | dict[int, float], stamp_ns: int, value: object) -> None:
-        side[stamp_ns] = value  # type: ignore[assignment]
+    def _keep(self, side: dict[int, V], stamp_ns: int, value: V) -> None:
+        side[stamp_ns] = value
         if len(side) > self.capacity:
             del side[min(side)]
             self.overflow += 1

@@ -155,8 +155,9 @@ class EcuLink:
             _, lines = self.wait(0.1)
             if not lines and self.final is None:
                 self._status_r_closed()
-        if getattr(self.process, 'stdin', None) is not None:
-            self.process.stdin.close()  # type: ignore[union-attr]
+        stdin = getattr(self.process, 'stdin', None)
+        if stdin is not None:
+            stdin.close()
         for fd in (self._notify_r, self._status_r):
             os.close(fd)
         self.samples.close()

@@ -13,7 +13,7 @@ keep following the clock they started on.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Protocol
 
 import numpy as np
@@ -218,7 +218,7 @@ class PlantRunner:
 class OneRow:
     """A sink of one reusable row that hands each committed row to ``emit`` at once."""
 
-    def __init__(self, emit: object) -> None:
+    def __init__(self, emit: Callable[[int, np.ndarray], object]) -> None:
         self.row = np.zeros(rec.WIDTH)
         self._emit = emit
 
@@ -228,5 +228,5 @@ class OneRow:
 
     def commit(self, stamp_ns: int) -> bool:
         """Hand the row over now."""
-        self._emit(stamp_ns, self.row)  # type: ignore[operator]
+        self._emit(stamp_ns, self.row)
         return True

@@ -28,11 +28,11 @@ from rbla_ros.evaluation.constraints import (
     Constraint,
     paper_constraints,
 )
+from rbla_ros.evaluation.design_file import load_design
 from rbla_ros.evaluation.epa import (
     A228,
     Design,
     evaluate,
-    load_design,
     Material,
     MATERIALS,
     size_spring,

@@ -43,20 +43,20 @@ def connect(scheduler: str | None = None, workers: int | None = None) -> Iterato
                           ) from err
     if scheduler:
         try:
-            client = Client(scheduler, timeout='10s')  # type: ignore[no-untyped-call]
+            client = Client(scheduler, timeout='10s')
         except (OSError, TimeoutError) as err:
             raise ConfigError('scheduler', f'cannot reach {scheduler}: {err}') from err
         try:
             yield client
         finally:
-            client.close()  # type: ignore[no-untyped-call]
+            client.close()
         return
     count = workers if workers is not None else (os.cpu_count() or 1)
     if count < 1:
         raise ConfigError('workers', f'{count} must be >= 1')
-    with (LocalCluster(n_workers=count, threads_per_worker=1,  # type: ignore[no-untyped-call]
+    with (LocalCluster(n_workers=count, threads_per_worker=1,
                        processes=True, host='127.0.0.1', dashboard_address=None) as cluster,
-          Client(cluster) as client):  # type: ignore[no-untyped-call]
+          Client(cluster) as client):
         yield client
 
 
@@ -73,7 +73,7 @@ def run_points(client: Any, points: list[Point],
 
     point_of = {client.submit(run_point, point, pure=False): point for point in points}
     rows = []
-    for done, future in enumerate(as_completed(point_of), start=1):  # type: ignore[no-untyped-call]
+    for done, future in enumerate(as_completed(point_of), start=1):
         row = future.result()
         rows.append(row)
         if progress is not None:

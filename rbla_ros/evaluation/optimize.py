@@ -19,7 +19,7 @@ import time
 from typing import Any
 
 import numpy as np
-from scipy.optimize import differential_evolution
+from scipy.optimize import differential_evolution, OptimizeResult
 
 from rbla_ros.errors import ConfigError
 from rbla_ros.evaluation.constraints import (
@@ -217,8 +217,8 @@ def optimize(problem: Problem, *, maxiter: int = 200, popsize: int = 15, seed: i
         count[0] += len(batch)
         return list(mapper(func, batch))
 
-    def callback(intermediate_result: object) -> None:
-        best = float(intermediate_result.fun)  # type: ignore[attr-defined]
+    def callback(intermediate_result: OptimizeResult) -> None:
+        best = float(intermediate_result['fun'])  # an OptimizeResult is a dict
         history.append(best)
         if progress is not None:
             progress(len(history), best, count[0])

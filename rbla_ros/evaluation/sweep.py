@@ -34,10 +34,10 @@ from typing import Any
 
 from rbla_ros.errors import ConfigError
 from rbla_ros.evaluation.constraints import BuildLimits
+from rbla_ros.evaluation.design_file import load_design
 from rbla_ros.evaluation.epa import (
     Design,
     evaluate,
-    load_design,
     MATERIALS,
     NAMES,
     TABLE1,
@@ -252,8 +252,8 @@ def write_table(rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
             writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
     written = [path]
     try:
-        import pyarrow as pa  # type: ignore[import-untyped, unused-ignore]
-        import pyarrow.parquet as pq  # type: ignore[import-untyped, unused-ignore]
+        import pyarrow as pa
+        import pyarrow.parquet as pq
     except ImportError:
         return written
     table = pa.table({c: [r[c] for r in rows] for c in COLUMNS})

@@ -10,10 +10,10 @@ import pytest
 
 from rbla_ros.errors import ConfigError
 from rbla_ros.evaluation.constraints import check_design
+from rbla_ros.evaluation.design_file import load_design
 from rbla_ros.evaluation.epa import (
     Design,
     evaluate,
-    load_design,
     size_spring,
     TABLE1,
     Vehicle,

@@ -96,3 +96,54 @@ def test_no_layer_imports_a_node() -> None:
                     'rbla_ros.nodes.'):
                 assert node.module not in NODE_ENTRIES, (
                     f'{path.relative_to(ROOT)} imports {node.module}')
+
+
+def _imports(path: Path) -> set[str]:
+    """The rbla_ros modules ``path`` imports, at any depth of its code (a deferred import in a
+    function is an edge too)."""
+    modules = {'.'.join(p.relative_to(ROOT).with_suffix('').parts) for p in PACKAGE.rglob('*.py')}
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name in modules}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            for alias in node.names:  # `from rbla_ros.control import realtime`: a module
+                sub = f'{node.module}.{alias.name}'
+                found.add(sub if sub in modules else node.module)
+    return {m for m in found if m in modules and not m.endswith('__init__')}
+
+
+def test_no_import_cycle_between_modules() -> None:
+    """No module imports, at any depth and by any path, one that imports it back (a cycle
+    makes the import order decide what exists; issue 19 found evaluation.epa and
+    evaluation.constraints importing each other).  A depth-first walk of the import graph."""
+    graph = {'.'.join(p.relative_to(ROOT).with_suffix('').parts): _imports(p)
+             for p in PACKAGE.rglob('*.py') if p.name != '__init__.py'}
+    state: dict[str, int] = {}  # 1: on the walk's path, 2: done
+    path: list[str] = []
+
+    def walk(module: str) -> None:
+        state[module] = 1
+        path.append(module)
+        for target in sorted(graph.get(module, ())):
+            if state.get(target) == 1:
+                cycle = path[path.index(target):] + [target]
+                raise AssertionError('import cycle: ' + ' -> '.join(cycle))
+            if target not in state:
+                walk(target)
+        path.pop()
+        state[module] = 2
+
+    for module in sorted(graph):
+        if module not in state:
+            walk(module)
+
+
+def test_few_type_ignores() -> None:
+    """At most 10 ``type: ignore`` comments in the package (issue 19 counted 20): each is a
+    place where the types say less than the code, and an untyped library's calls are excluded
+    in setup.cfg (``untyped_calls_exclude``) instead of at every call."""
+    found = [f'{p.relative_to(ROOT)}:{n}' for p in PACKAGE.rglob('*.py')
+             for n, line in enumerate(p.read_text(encoding='utf-8').splitlines(), 1)
+             if '# type: ignore' in line]
+    assert len(found) <= 10, found
