@@ -39,7 +39,9 @@ setup(
         # Independent readers for the bag tests: rosbags, and mcap's own ROS 2 decoder.
         'test': ['pytest==9.2.0', 'ruff==0.17.7', 'mypy==2.4.1',
                  'colcon-common-extensions==0.3.0', 'rosbags==0.11.9',
-                 'mcap-ros2-support==0.6.0'],
+                 'mcap-ros2-support==0.6.0',
+                 # An independent reader of rbla_hil's junit.xml.
+                 'junitparser==5.0.3'],
     },
     zip_safe=True,
     maintainer='rbla_ros maintainers',

@@ -58,23 +58,36 @@ def summary_table(outcomes: Sequence[Outcome]) -> str:
 
 
 def junit_xml(outcomes: Sequence[Outcome], *, suite: str = 'rbla_hil') -> str:
-    """JUnit XML: one testcase per scenario, a failure per failed check."""
-    root = ElementTree.Element('testsuite', name=suite, tests=str(len(outcomes)),
-                               failures=str(sum(not o.passed and not o.error for o in outcomes)),
-                               errors=str(sum(bool(o.error) for o in outcomes)),
-                               time=f'{sum(o.wall_s for o in outcomes):.3f}')
+    """JUnit XML: a test suite per scenario, a test case per check (its classname the scenario).
+
+    A failed check is a failed case, so the counts are the checks': a scenario with two failed
+    checks is two failures.  A scenario that did not run (an error) is one case, ``run``, with
+    the error.  Each suite has the scenario's wall time and its checks' log; the root
+    ``testsuites`` has the totals.
+    """
+    root = ElementTree.Element('testsuites', name=suite)
+    totals = {'tests': 0, 'failures': 0, 'errors': 0}
     for o in outcomes:
-        case = ElementTree.SubElement(root, 'testcase', classname=f'{suite}.scenarios',
-                                      name=o.name, time=f'{o.wall_s:.3f}')
-        if o.error:
-            ElementTree.SubElement(case, 'error', message=o.error).text = o.error
-        for c in o.checks:
-            if not c.passed:
-                ElementTree.SubElement(case, 'failure', message=c.label).text = c.detail
+        cases: list[tuple[str, str | None, str]] = (  # (name, failure or error, detail)
+            [('run', 'error', o.error)] if o.error else
+            [(c.label, None if c.passed else 'failure', c.detail) for c in o.checks])
+        counts = {'tests': len(cases), 'failures': sum(k == 'failure' for _, k, _ in cases),
+                  'errors': sum(k == 'error' for _, k, _ in cases)}
+        node = ElementTree.SubElement(root, 'testsuite', name=o.name, time=f'{o.wall_s:.3f}',
+                                      **{k: str(v) for k, v in counts.items()})
+        for name, kind, detail in cases:
+            case = ElementTree.SubElement(node, 'testcase', classname=o.name, name=name,
+                                          time='0.000')
+            if kind is not None:
+                ElementTree.SubElement(case, kind, message=detail[:200]).text = detail
         out = '\n'.join(f'{"PASS" if c.passed else "FAIL"} {c.label}: {c.detail}'
                         for c in o.checks)
-        ElementTree.SubElement(case, 'system-out').text = out + (f'\nbag: {o.bag}' if o.bag
+        ElementTree.SubElement(node, 'system-out').text = out + (f'\nbag: {o.bag}' if o.bag
                                                                  else '')
+        for k, v in counts.items():
+            totals[k] += v
+    root.attrib.update({k: str(v) for k, v in totals.items()},
+                       time=f'{sum(o.wall_s for o in outcomes):.3f}')
     ElementTree.indent(root)
     return '<?xml version="1.0" encoding="utf-8"?>\n' + ElementTree.tostring(
         root, encoding='unicode') + '\n'

@@ -130,11 +130,28 @@ def test_the_reports_and_the_comparison(tmp_path: Path) -> None:
          report.Outcome('s2', 'd', [CheckResult('spring_limit', False, 'over')], 4.0)]
     table = report.summary_table(a)
     assert 's1' in table and 'FAIL' in table and '1 of 2 scenarios passed' in table
-    from xml.etree import ElementTree
+    # junit.xml, read by junitparser (not this project's code): one case per check, named by
+    # its scenario.  s3 has two failed checks of three: two failures, not one; s4 did not run.
+    from junitparser import Error, Failure, JUnitXml
 
-    suite = ElementTree.fromstring(report.junit_xml(a).split('\n', 1)[1])
-    assert suite.get('tests') == '2' and suite.get('failures') == '1'
-    assert [c.get('name') for c in suite.iter('testcase')] == ['s1', 's2']
+    c = [report.Outcome('s3', 'd', [CheckResult('spring_limit', False, 'over'),
+                                    CheckResult('idle_while_faulted', False, 'brake at 2.1 s'),
+                                    CheckResult('diagnostics_error', True, 'ok')], 5.0),
+         report.Outcome('s4', 'd', [], 1.0, error='plant exited 2')]
+    (tmp_path / 'junit.xml').write_text(report.junit_xml(a + c), encoding='utf-8')
+    xml = JUnitXml.fromfile(str(tmp_path / 'junit.xml'))
+    cases = [(case.classname, case.name, [type(r).__name__ for r in case.result])
+             for suite in xml for case in suite]
+    assert cases == [('s1', 'spring_limit', []), ('s2', 'spring_limit', ['Failure']),
+                     ('s3', 'spring_limit', ['Failure']),
+                     ('s3', 'idle_while_faulted', ['Failure']), ('s3', 'diagnostics_error', []),
+                     ('s4', 'run', ['Error'])]
+    failed = sum(isinstance(r, Failure) for suite in xml for case in suite for r in case.result)
+    errors = sum(isinstance(r, Error) for suite in xml for case in suite for r in case.result)
+    # The file's own counts agree with its cases, at the root and per scenario.
+    assert (xml.tests, xml.failures, xml.errors) == (6, failed, errors) == (6, 3, 1)
+    assert [(s.name, s.tests, s.failures) for s in xml] == [
+        ('s1', 1, 0), ('s2', 1, 1), ('s3', 3, 2), ('s4', 1, 0)]
     report.save(a, tmp_path / 'a.json', label='A')
     report.save(b, tmp_path / 'b.json', label='B')
     result = report.compare(tmp_path / 'a.json', tmp_path / 'b.json')

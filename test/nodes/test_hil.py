@@ -73,7 +73,7 @@ def unsafe_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, Path
 
 def test_the_lockstep_library_passes_with_a_report_per_run(library: Path) -> None:
     suite = ElementTree.parse(library / 'junit.xml').getroot()
-    names = [c.get('name') for c in suite.iter('testcase')]
+    names = {c.get('classname') for c in suite.iter('testcase')}  # a case per check
     lockstep = sorted(p.stem for p in SCENARIOS.glob('*.yaml')
                       if 'timing: lockstep' in p.read_text(encoding='utf-8'))
     assert sorted(names) == lockstep and suite.get('failures') == '0'
