@@ -73,8 +73,8 @@ def junit_xml(outcomes: Sequence[Outcome], *, suite: str = 'rbla_hil') -> str:
             [(c.label, None if c.passed else 'failure', c.detail) for c in o.checks])
         counts = {'tests': len(cases), 'failures': sum(k == 'failure' for _, k, _ in cases),
                   'errors': sum(k == 'error' for _, k, _ in cases)}
-        node = ElementTree.SubElement(root, 'testsuite', name=o.name, time=f'{o.wall_s:.3f}',
-                                      **{k: str(v) for k, v in counts.items()})
+        node = ElementTree.SubElement(root, 'testsuite', {
+            'name': o.name, 'time': f'{o.wall_s:.3f}', **{k: str(v) for k, v in counts.items()}})
         for name, kind, detail in cases:
             case = ElementTree.SubElement(node, 'testcase', classname=o.name, name=name,
                                           time='0.000')
