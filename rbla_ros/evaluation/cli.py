@@ -15,6 +15,7 @@ design, sweep or limits file or argument.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 import sys
@@ -40,8 +41,8 @@ from rbla_ros.evaluation.epa import (
     VARIABLES,
     Vehicle,
 )
-from rbla_ros.model.cycle import cycle_label, load_cycle
-from rbla_ros.model.design import LaunchResponse
+from rbla_ros.model.cycle import cycle_label, DriveCycle, load_cycle
+from rbla_ros.model.design import INERTIA_MODELS, LaunchResponse
 from rbla_ros.model.sedan import SEDAN
 
 if TYPE_CHECKING:
@@ -76,7 +77,28 @@ def _design_from(args: argparse.Namespace) -> tuple[Design, Material, Vehicle]:
     if getattr(args, 'material', None):
         material = MATERIALS[args.material]
         check_design(design, material)
+    if getattr(args, 'inertia', None):
+        vehicle = dataclasses.replace(vehicle, inertia_model=args.inertia)
     return design, material, vehicle
+
+
+def inertia_lines(designs: list[tuple[str, Design]], cycle: DriveCycle,
+                  vehicle: Vehicle) -> list[str]:
+    """Each design's J in its brake and launch gears, and what the cycle gives, both ways.
+
+    ``printed`` sizes the variable pair's output sheave as §5 prints it (d_B2 = d_B1 R_B),
+    ``kinematic`` as a belt needs it (d_B2 = d_B1 / R_B); docs/paper-notes.md.
+    """
+    lines = ['Eq. (32) both ways (J at R_BB / R_BL; the mass with B2 sized the same way):']
+    for label, design in designs:
+        for model in INERTIA_MODELS:
+            v = dataclasses.replace(vehicle, inertia_model=model)
+            r = evaluate(design, cycle, v)
+            lines.append(f'  {label:28s} {model:9s} J {v.inertia_at(design, design.rb_b):6.3f}'
+                         f' / {v.inertia_at(design, design.rb_l):6.3f} kg·m^2, (30) '
+                         f'{r.eta_mpg:.3f} mpg, m_d {r.m_d_kg:.1f} kg, (31) physical '
+                         f'{r.eta_released_mpg:.2f} mpg')
+    return lines
 
 
 def _spring(args: argparse.Namespace) -> int:
@@ -137,6 +159,9 @@ def _cycle(args: argparse.Namespace) -> int:
     rows = (('cycle', f'{cycle_label(args.cycle)}: {cycle.distance_m() / 1e3:.2f} km in '
                       f'{cycle.duration_s:.0f} s'),
             ('E, cycle energy (19)', f'{r.e_j / 1e3:.2f} kJ'),
+            (f'J (32) at R_BB / R_BL, {vehicle.inertia_model}',
+             f'{vehicle.inertia_at(design, design.rb_b):.3f} / '
+             f'{vehicle.inertia_at(design, design.rb_l):.3f} kg·m^2'),
             ('E_L, KE attributed to the spring (29)', f'{r.e_l_j / 1e3:.2f} kJ '
              f'({100 * r.e_l_j / r.e_j:.2f}% of E)'),
             ('spring energy released, 1/2 k (th_i-1^2 - th_i^2)',
@@ -255,19 +280,24 @@ def _report(args: argparse.Namespace) -> int:
     from rbla_ros.evaluation.optimize import optimize, Problem
     from rbla_ros.evaluation.reproduction import markdown, rows, urban_claim
 
-    vehicle = Vehicle()
+    vehicle = _design_from(args)[2]
     table = rows(load_cycle(args.cycle))
     per_cycle = {}
+    optima: dict[str, Design] = {}
     for name in ('udds', 'hwfet'):
         cycle = load_cycle(name)
         print(f'optimizing for the {name} (physical objective, builder constraints, '
               f'{args.maxiter} generations) ...', flush=True)
         out = optimize(Problem(cycle, vehicle), maxiter=args.maxiter, seed=1)
         per_cycle[name] = (evaluate(TABLE1, cycle, vehicle), out.result, cycle.distance_m())
+        optima[name] = out.design
     table.append(urban_claim(per_cycle))
     for row in table:
         print(f'* {row.item}\n    paper: {row.paper}\n    here:  {row.ours}\n'
               f'    diff:  {row.difference}\n    why:   {row.reason}')
+    print('\n'.join(inertia_lines([('Table 1', TABLE1),
+                                   ('default optimum (udds)', optima['udds'])],
+                                  load_cycle(args.cycle), vehicle)))
     if args.markdown:
         Path(args.markdown).write_text(markdown(table), encoding='utf-8')
         print(f'table: {args.markdown}')
@@ -358,6 +388,7 @@ def parser() -> argparse.ArgumentParser:
     cyc.add_argument('--rb-attributed', choices=('hold', 'zero'), default='hold',
                      help='x_c (28) during RB, which §5 leaves open (default: %(default)s)')
     cyc.add_argument('--png', help='write the Fig. 7 plot to this PNG')
+    _inertia_argument(cyc)
     opt = sub.add_parser('optimize', help="the eight variables under Table 1's bounds (§5)")
     opt.add_argument('--material', choices=sorted(MATERIALS), default='A228')
     _cycle_argument(opt)
@@ -369,6 +400,7 @@ def parser() -> argparse.ArgumentParser:
                      help="§5's and the builder's (the default with released), or §5's only "
                           '(the default with paper)')
     opt.add_argument('--limits', help='YAML with a `constraints:` mapping of build limits')
+    _inertia_argument(opt)
     opt.add_argument('--scheduler', help='evaluate each generation on this Dask scheduler, '
                                          'tcp://HOST:PORT')
     opt.add_argument('--workers', type=int,
@@ -384,6 +416,7 @@ def parser() -> argparse.ArgumentParser:
                      help="generations of each cycle's own optimization (default: %(default)s)")
     rep.add_argument('--markdown', help='also write the table as Markdown to this file')
     rep.add_argument('--png', help="write the Table 1 fuel economies, the paper's and these")
+    _inertia_argument(rep)
     sw = sub.add_parser('sweep', help='evaluate or optimize over a grid, on Dask workers')
     sw.add_argument('sweep', help='sweep file, e.g. config/sweeps/vehicle_classes.yaml')
     sw.add_argument('--out', default='out/sweep', help='folder for the table and the plot')
@@ -394,6 +427,14 @@ def parser() -> argparse.ArgumentParser:
                     help="a task per grid point (default), or each optimization's generations "
                          'spread over the workers')
     return p
+
+
+def _inertia_argument(sub: argparse.ArgumentParser) -> None:
+    sub.add_argument('--inertia', choices=INERTIA_MODELS,
+                     help="J of Eq. (32) and the mass: the variable pair's output sheave d_B2 = "
+                          'd_B1 R_B as §5 prints it (printed, reproduces Table 1: the design '
+                          "file's, else the default), or d_B2 = d_B1 / R_B as a belt needs it "
+                          '(kinematic); docs/paper-notes.md')
 
 
 def _cycle_argument(sub: argparse.ArgumentParser) -> None:

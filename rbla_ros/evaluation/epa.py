@@ -47,6 +47,7 @@ from rbla_ros.model.design import (
     bending_stress,
     effective_inertia_kinetic,
     InertiaInputs,
+    sheave_b2,
     spring_index,
     spring_length,
     spring_mass_paper,
@@ -149,6 +150,14 @@ class Vehicle:
         density=SEDAN.steel_density_kg_m3))
     #: fuel-economy penalty per kg of RBLA [mpg/kg]; None: Reynolds and Kandlikar at eta0.
     epsilon_mpg_per_kg: float | None = None
+    #: How the variable pair's output sheave is sized for J and the mass
+    #: (:data:`~rbla_ros.model.design.INERTIA_MODELS`).
+    inertia_model: str = 'printed'
+
+    def inertia_at(self, design: Design, rb: float) -> float:
+        """J of Eq. (32), parts reflected by kinetic energy, at variable ratio ``rb``."""
+        return effective_inertia_kinetic(self.inertia, design.ra, rb, design.rs,
+                                         self.inertia_model)
 
     @property
     def epsilon(self) -> float:
@@ -233,12 +242,14 @@ def size_tube(length_m: float, od_m: float, id_m: float, material: Material = CN
 def gear_masses(design: Design, vehicle: Vehicle) -> dict[str, float]:
     """The six gears and sheaves as solid steel discs 25 mm wide (§5) [kg].
 
-    A1, A2 = A1/R_A, B1, B2 = B1 R_B at the larger of R_BB and R_BL (the sheave must fit
-    both), s1 and s2 = s1/R_s.
+    A1, A2 = A1/R_A, B1, B2 by the vehicle's inertia model (B1 R_B as printed, B1 / R_B by the
+    kinematics) at whichever of R_BB and R_BL makes it larger (the sheave must fit both), s1
+    and s2 = s1/R_s.
     """
     inp = vehicle.inertia
+    b2 = max(sheave_b2(inp.d_b1, rb, vehicle.inertia_model) for rb in (design.rb_b, design.rb_l))
     diameters = {'A1': inp.d_a1, 'A2': inp.d_a1 / design.ra, 'B1': inp.d_b1,
-                 'B2': inp.d_b1 * max(design.rb_b, design.rb_l), 's1': inp.d_s1,
+                 'B2': b2, 's1': inp.d_s1,
                  's2': inp.d_s1 / design.rs}
     return {k: inp.density * inp.width * math.pi * d * d / 4.0 for k, d in diameters.items()}
 
@@ -397,8 +408,8 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
     # acceleration per rad of deflection, R_s (R_A - R_B) r_w k / (2 (J + m r_w^2)), by gear.
     gain_b = design.rs * (design.ra - design.rb_b) / (2.0 * r)
     gain_l = design.rs * (design.ra - design.rb_l) / (2.0 * r)
-    j_b = effective_inertia_kinetic(vehicle.inertia, design.ra, design.rb_b, design.rs)
-    j_l = effective_inertia_kinetic(vehicle.inertia, design.ra, design.rb_l, design.rs)
+    j_b = vehicle.inertia_at(design, design.rb_b)
+    j_l = vehicle.inertia_at(design, design.rb_l)
     acc_b = design.rs * (design.ra - design.rb_b) * r * k / (2.0 * (j_b + m * r * r))
     acc_l = design.rs * (design.ra - design.rb_l) * r * k / (2.0 * (j_l + m * r * r))
     n = cycle.t_s.size

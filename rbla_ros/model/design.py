@@ -249,16 +249,43 @@ def effective_inertia_paper(inp: InertiaInputs, ra: float, rb: float, rs: float)
     return inp.j_w + 2.0 * inp.j_d / dr2 + math.pi / 32.0 * inp.density * inp.width * gears
 
 
-def effective_inertia_kinetic(inp: InertiaInputs, ra: float, rb: float, rs: float) -> float:
+#: How the variable pair's output sheave is sized (``rbla_design --inertia``):
+#: ``printed``, d_B2 = d_B1 R_B as §5 prints it (reproduces Table 1, the default);
+#: ``kinematic``, d_B2 = d_B1 / R_B, what a belt turning B2 at R_B times the axle needs.
+INERTIA_MODELS = ('printed', 'kinematic')
+
+
+def sheave_b2(d_b1: float, rb: float, model: str = 'printed') -> float:
+    """The variable pair's output sheave diameter d_B2 at ratio ``rb`` [m]; see INERTIA_MODELS.
+
+    A belt turns the output at d_B1 / d_B2 times the input, and B2 turns at R_B = theta_B /
+    theta_w, so the kinematics ask for d_B2 = d_B1 / R_B, as for the fixed pair
+    (d_A2 = d_A1 / R_A); §5 prints d_B2 = d_B1 R_B.
+
+    Raises:
+        ConfigError: for a model not in INERTIA_MODELS.
+
+    """
+    if model == 'printed':
+        return d_b1 * rb
+    if model == 'kinematic':
+        return d_b1 / rb
+    raise ConfigError('inertia', f'{model!r} is not one of {", ".join(INERTIA_MODELS)}')
+
+
+def effective_inertia_kinetic(inp: InertiaInputs, ra: float, rb: float, rs: float,
+                              model: str = 'printed') -> float:
     """Eq. (32)'s components reflected to the axle by kinetic energy [kg·m^2].
 
-    Solid discs of diameter d and width w have J = pi rho w d^4 / 32.  Speeds relative to the
-    axle: A1 and B1 turn with the axle, A2 at R_A, B2 at R_B, the carrier (with its gear s1) at
-    (R_A - R_B) / 2 and the spring gear s2 at R_s (R_A - R_B) / 2.
+    Solid discs of diameter d and width w have J = pi rho w d^4 / 32; a part turning at n times
+    the axle stores 1/2 J n^2 omega_w^2, so it adds J n^2.  Speeds relative to the axle: A1 and
+    B1 turn with the axle, A2 at R_A, B2 at R_B, the carrier (with its gear s1) at
+    (R_A - R_B) / 2 and the spring gear s2 at R_s (R_A - R_B) / 2.  The sizes: d_A2 = d_A1 / R_A,
+    d_s2 = d_s1 / R_s, and d_B2 by ``model`` (:func:`sheave_b2`).
     """
     disc = math.pi / 32.0 * inp.density * inp.width
     d_a2 = inp.d_a1 / ra
-    d_b2 = inp.d_b1 * rb
+    d_b2 = sheave_b2(inp.d_b1, rb, model)
     d_s2 = inp.d_s1 / rs
     carrier = 0.5 * (ra - rb)
     return (inp.j_w + inp.j_d * carrier ** 2

@@ -163,6 +163,55 @@ def test_effective_inertia_32() -> None:
         design.effective_inertia_paper(inp, ra, ra, rs)
 
 
+def test_the_kinematic_inertia_sizes_the_output_sheave_by_the_belt() -> None:
+    """Eq. (32) both ways, by hand, at R_B = 0.5 (where the two sizings differ).  Units chosen
+    so that pi/32 rho w_g = 1 (a disc of diameter d is d^4).  R_A = 2, R_s = 0.5, J_w = 1,
+    J_D = 0.02, d_A1 = 0.2, d_B1 = d_s1 = 0.1.
+
+    Speeds relative to the axle: A1, B1 at 1; A2 at R_A = 2 (d_A2 = d_A1 / R_A = 0.1); B2 at
+    R_B = 0.5; the carrier and s1 at (R_A - R_B)/2 = 0.75; s2 at R_s * 0.75 = 0.375
+    (d_s2 = d_s1 / R_s = 0.2).  Common part: J_w + J_D 0.75^2 = 1.01125, and the discs other
+    than B2, 0.2^4 + 0.1^4 + 0.1^4 * 4 + 0.1^4 * 0.5625 + 0.2^4 * 0.140625
+    = 0.0016 + 0.0001 + 0.0004 + 0.00005625 + 0.000225 = 0.00238125.
+
+    Kinematic, d_B2 = d_B1 / R_B = 0.2: B2 adds 0.2^4 * 0.25 = 0.0004, J = 1.01403125.
+    Printed, d_B2 = d_B1 R_B = 0.05: B2 adds 0.05^4 * 0.25 = 0.0000015625, J = 1.0136328125.
+    """
+    inp = design.InertiaInputs(j_w=1.0, j_d=0.02, d_a1=0.2, d_b1=0.1, d_s1=0.1, width=0.025,
+                               density=32.0 / (math.pi * 0.025))
+    ra, rb, rs = 2.0, 0.5, 0.5
+    assert design.effective_inertia_kinetic(inp, ra, rb, rs, 'kinematic') == pytest.approx(
+        1.01403125, rel=1e-12)
+    assert design.effective_inertia_kinetic(inp, ra, rb, rs, 'printed') == pytest.approx(
+        1.0136328125, rel=1e-12)
+    assert design.sheave_b2(0.1, 0.5, 'kinematic') == pytest.approx(0.2)
+    with pytest.raises(ConfigError, match='inertia'):
+        design.effective_inertia_kinetic(inp, ra, rb, rs, 'divided')
+
+
+def test_rbla_design_shows_eq32_both_ways_for_table1() -> None:
+    """`rbla_design cycle --inertia kinematic` evaluates with the belt's sizing, and the report's
+    lines give both models for each design.  Table 1 at R_BB = 3.35 with §5's estimates
+    (d_B1 = 0.1 m, 25 mm steel discs, pi/32 rho w_g = 19.757 kg/m^3): B2 printed
+    (d_B2 = 0.335 m) adds 19.757 * 0.335^4 * 3.35^2 = 2.792 kg·m^2, kinematic
+    (d_B2 = 0.02985 m) 19.757 * 0.02985^4 * 3.35^2 = 0.000176 kg·m^2: the printed J at R_BB is
+    2.792 kg·m^2 larger: the issue's "about 2.8"."""
+    from rbla_ros.evaluation.cli import inertia_lines
+    from rbla_ros.evaluation.epa import TABLE1, Vehicle
+    from rbla_ros.model.cycle import load_cycle
+
+    disc = math.pi / 32.0 * 8050.0 * 0.025
+    b2_printed = disc * (0.1 * 3.35) ** 4 * 3.35 ** 2
+    b2_kinematic = disc * (0.1 / 3.35) ** 4 * 3.35 ** 2
+    printed, kinematic = (Vehicle(inertia_model=m).inertia_at(TABLE1, TABLE1.rb_b)
+                          for m in ('printed', 'kinematic'))
+    assert printed - kinematic == pytest.approx(b2_printed - b2_kinematic, rel=1e-9)
+    assert printed - kinematic == pytest.approx(2.792, abs=0.001)
+    lines = inertia_lines([('Table 1', TABLE1)], load_cycle('udds'), Vehicle())
+    assert len(lines) == 3 and 'printed' in lines[1] and 'kinematic' in lines[2]
+    assert f'J {printed:6.3f}' in lines[1] and f'J {kinematic:6.3f}' in lines[2]
+
+
 @pytest.mark.parametrize(('kwargs', 'name'), [
     ({'rb': 1.0}, 'rb'), ({'k_theta': -1.0}, 'k_theta'), ({'m_c': 0.0}, 'm_c'),
 ])
