@@ -358,40 +358,68 @@ class HostView:
         return WaitSplit(elapsed_ns=max(self.at_ns - then.at_ns, 0),
                          ran_ns=max(self.ran_ns - then.ran_ns, 0),
                          queued_ns=max(self.queued_ns - then.queued_ns, 0),
-                         stolen_ns=stolen_on({then.cpu, self.cpu}, then.steal_ns, self.steal_ns))
+                         stolen_ns=stolen_on({then.cpu, self.cpu}, then.steal_ns, self.steal_ns),
+                         stolen_any_ns=stolen_on((), then.steal_ns, self.steal_ns))
 
 
 @dataclass(frozen=True)
 class WaitSplit:
-    """Where the time between two :class:`HostView` readings of one thread went.
+    """Where one thread's time between two :class:`HostView` readings went; the host's part.
 
     ``ran_ns`` the thread spent on a CPU (its own work), ``queued_ns`` runnable waiting for a
-    CPU (a task the guest put first, or the host: a queued task's wait includes the steal of
-    its CPU), and the rest asleep or not seen at all: a wake-up the guest delivered late, or a
-    running task whose virtual CPU the host had taken (the guest counts neither).
-    ``stolen_ns`` is the steal of the CPUs it ran on (:func:`stolen_on`), capped at the
-    elapsed time: no CPU loses more than the time that passed (the counter's rounding can say
-    so).
+    CPU, and the rest (``unseen_ns``) asleep or not seen at all: a wake-up the guest delivered
+    late, or a running task whose virtual CPU the host had taken (the guest counts neither).
+    ``stolen_ns`` is the steal of the CPUs the thread ran on (:func:`stolen_on`), and
+    ``stolen_any_ns`` the largest steal of any one CPU; both are capped at the elapsed time:
+    no CPU loses more than the time that passed (the counter's rounding can say so).
+
+    :meth:`host_ns` is the part the host explains.  Steal of the thread's own CPUs explains
+    time it was not seen (its CPU was taken while it ran, or its wake-up waited for the CPU to
+    run again).  Steal of *another* CPU explains only time it spent queued: the tasks of a
+    stolen CPU are pulled onto this one (the RT scheduler pulls a queued task of higher
+    priority to a CPU running a lower one), and they run ahead of it.  Another CPU's steal
+    explains nothing of a thread that was running or asleep meanwhile.
     """
 
     elapsed_ns: int
     ran_ns: int
     queued_ns: int
     stolen_ns: int
+    stolen_any_ns: int = 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, 'stolen_ns', min(max(self.stolen_ns, 0), self.elapsed_ns))
+        for name in ('stolen_ns', 'stolen_any_ns'):
+            object.__setattr__(self, name, min(max(getattr(self, name), 0), self.elapsed_ns))
 
     @property
     def unseen_ns(self) -> int:
         """Neither on a CPU nor in a run queue [ns]."""
         return max(self.elapsed_ns - self.ran_ns - self.queued_ns, 0)
 
+    def host_ns(self, resolution_ns: int = 0) -> int:
+        """The host's part [ns]: own-CPU steal up to the unseen time, any CPU's up to the queued.
+
+        Capped at the elapsed time.  A counter that moved at all is given ``resolution_ns`` for
+        its rounding (see :func:`steal_explains`).
+        """
+        own = self.stolen_ns + resolution_ns if self.stolen_ns > 0 else 0
+        any_cpu = self.stolen_any_ns + resolution_ns if self.stolen_any_ns > 0 else 0
+        return min(min(self.unseen_ns, own) + min(self.queued_ns, any_cpu), self.elapsed_ns)
+
+    def with_steal(self, later: WaitSplit) -> WaitSplit:
+        """The split with the steal that ``later`` counted (same start, read after the episode).
+
+        The steal of a stolen CPU is accounted late; the thread's own times stay the episode's.
+        """
+        return WaitSplit(self.elapsed_ns, self.ran_ns, self.queued_ns,
+                         max(self.stolen_ns, later.stolen_ns),
+                         max(self.stolen_any_ns, later.stolen_any_ns))
+
     def describe(self) -> str:
-        """For a log line: ``ran 1.2 ms, queued 0.3 ms, neither 20.5 ms, steal 0 ms``."""
+        """For a log line: ``ran 1.2 ms, queued 0.3 ms, neither 20.5 ms, steal 0 / 10 ms``."""
         return (f'ran {self.ran_ns * 1e-6:.1f} ms, queued {self.queued_ns * 1e-6:.1f} ms, '
                 f'neither {self.unseen_ns * 1e-6:.1f} ms, steal of its CPUs '
-                f'{self.stolen_ns * 1e-6:.0f} ms')
+                f'{self.stolen_ns * 1e-6:.0f} ms, of any CPU {self.stolen_any_ns * 1e-6:.0f} ms')
 
 
 #: The steal counter's resolution: one clock tick of /proc/stat [ns].

@@ -162,8 +162,10 @@ class BlockedCalls:
     """
 
     def __init__(self, *, slow_ns: int = SLOW_CALL_NS,
-                 gc_total_ns: Callable[[], int] = lambda: realtime.GC.total_ns) -> None:
+                 gc_total_ns: Callable[[], int] = lambda: realtime.GC.total_ns,
+                 now_ns: Callable[[], int] = time.monotonic_ns) -> None:
         self.slow_ns = slow_ns
+        self._now_ns = now_ns
         self.stalls = 0
         self.slow_calls = 0
         self.gc_slowed = 0
@@ -184,9 +186,9 @@ class BlockedCalls:
     def call(self, fn: Callable[[T], object], arg: T) -> None:
         """``fn(arg)`` (a publisher's ``publish`` and its message), timed."""
         gc0 = self._gc_total_ns()
-        start = time.monotonic_ns()
+        start = self._now_ns()
         fn(arg)
-        self.add(time.monotonic_ns() - start, self._gc_total_ns() - gc0)
+        self.add(self._now_ns() - start, self._gc_total_ns() - gc0)
 
 
 class StampAnchor:

@@ -10,12 +10,15 @@ it) and its reception time (when the transport delivered it to this process).  T
   it was taken: the data were there, the consumer was late.
 * ``HOST_STALL``: a stale stream, or a queue wait, that the hypervisor explains.  On a virtual
   machine the host can deschedule a virtual CPU whatever the guest's priorities; the guest
-  sees that time as *steal*.  If the steal of the CPUs the consumer ran on (at the start and
-  at the end, the larger of the two: :func:`~rbla_ros.control.realtime.stolen_on`) rose over
-  the silence (or since the consumer last ran, for a wait in its queue) by enough to bring it
-  within the timeout, neither the plant, the bus nor the consumer was late: the machine was.
-  Steal on another CPU explains nothing, and no steal explains more than the time that
-  passed (:class:`~rbla_ros.control.realtime.WaitSplit`).  A stolen CPU
+  sees that time as *steal*, per CPU in /proc/stat.  If the host's part brings the silence,
+  or the wait, within the timeout, neither the plant, the bus nor the consumer was late: the
+  machine was.  For a silence of the stream, the host's part is the largest steal of any one
+  CPU over it (the writers run on any CPU; never the CPUs' sum).  For a wait in the queue it
+  comes from the consumer thread's own accounting since it last ran
+  (:class:`~rbla_ros.control.realtime.WaitSplit`): the steal of its own CPUs explains the time
+  it was not seen, another CPU's steal only the time it was queued (the stolen CPU's tasks
+  pulled onto its CPU ran first); what it spent running is its own.  No steal explains more
+  than the time that passed.  A stolen CPU
   accounts its steal only at its next scheduler tick once it runs again, in whole clock ticks
   rounded down, so an episode first counted as a stale stream or an own overrun is counted
   again, as a host stall, if the counter catches up within ``realtime.STEAL_SETTLE_NS`` of
@@ -96,8 +99,9 @@ class StalenessWatchdog:
         #: overrun and that overrun (None: none yet).
         self.overrun_split: WaitSplit | None = None
         #: Ended episodes whose cause may still be recounted: (verdict, how late [ns], the
-        #: host before it, until when on the wall clock [ns]).
-        self._settling: list[tuple[Staleness, int, HostView, int]] = []
+        #: host before it, the consumer's split for a wait (None: a silence), until when on
+        #: the wall clock [ns]).
+        self._settling: list[tuple[Staleness, int, HostView, WaitSplit | None, int]] = []
         self.backlogs = 0
         self.backlog_samples = 0
         self.worst_queue_wait_ns = 0
@@ -145,7 +149,7 @@ class StalenessWatchdog:
             # The data were here and waited: the consumer was late, unless the host took its
             # CPU for long enough since it last ran to explain the wait.
             split = view.since(last)
-            if self._explained(longest_wait, split.stolen_ns):
+            if self._explained(longest_wait, split.host_ns(STEAL_RESOLUTION_NS)):
                 verdict = Staleness.HOST_STALL
             else:
                 verdict = Staleness.OWN_OVERRUN
@@ -156,7 +160,7 @@ class StalenessWatchdog:
               and now_ns - self.newest_stamp_ns > self.timeout_ns):
             verdict = (Staleness.HOST_STALL
                        if self._explained(now_ns - self.newest_stamp_ns,
-                                          view.since(self._host_at_newest).stolen_ns)
+                                          _silence_share(view.since(self._host_at_newest)))
                        else Staleness.STALE_STREAM)
         else:
             verdict = Staleness.FRESH
@@ -168,11 +172,11 @@ class StalenessWatchdog:
                 and before_ns is not None):
             # The stream is back: the whole silence is judged again until the steal settles.
             self._settling.append((Staleness.STALE_STREAM, now_ns - before_ns, host_before,
-                                   settle_until))
+                                   None, settle_until))
         if self.verdict is Staleness.OWN_OVERRUN and verdict is not Staleness.OWN_OVERRUN:
             # The same late accounting for a wait in the queue.
             self._settling.append((Staleness.OWN_OVERRUN, self._overrun_wait_ns,
-                                   self._host_before_overrun, settle_until))
+                                   self._host_before_overrun, self.overrun_split, settle_until))
         if self._settling:
             self._settle(wall_now_ns, view)
         if verdict is not self.verdict:
@@ -191,17 +195,20 @@ class StalenessWatchdog:
         Only within each one's settling time: steal counted later is another episode's.
         """
         still = []
-        for kind, late_ns, before, until_ns in self._settling:
+        for kind, late_ns, before, split, until_ns in self._settling:
             if wall_now_ns > until_ns:
                 continue
-            if self._explained(late_ns, view.since(before).stolen_ns):
+            later = view.since(before)
+            share = (_silence_share(later) if split is None
+                     else split.with_steal(later).host_ns(STEAL_RESOLUTION_NS))
+            if self._explained(late_ns, share):
                 if kind is Staleness.STALE_STREAM:
                     self.stale_streams -= 1
                 else:
                     self.own_overruns -= 1
                 self.host_stalls += 1
             else:
-                still.append((kind, late_ns, before, until_ns))
+                still.append((kind, late_ns, before, split, until_ns))
         self._settling = still
 
     def describe(self, now_ns: int, wall_now_ns: int) -> str:
@@ -226,15 +233,27 @@ class StalenessWatchdog:
             text += f'; since the consumer last ran it {self.overrun_split.describe()}'
         return text
 
-    def _explained(self, late_ns: int, stolen_ns: int) -> bool:
-        """True if the host explains a silence or a wait of ``late_ns``.
+    def _explained(self, late_ns: int, host_ns: int) -> bool:
+        """True if the host's part ``host_ns`` brings a silence or wait within the timeout.
 
-        That is, ``stolen_ns`` of steal (with one tick of the counter's rounding) brings it
-        within the timeout: the host, not the stream or the consumer, was late.
+        ``host_ns`` includes the counter's rounding; then the host, not the stream or the
+        consumer, was late.
         """
-        return steal_explains(late_ns, self.timeout_ns, stolen_ns, STEAL_RESOLUTION_NS)
+        return steal_explains(late_ns, self.timeout_ns, host_ns)
 
     def reset(self) -> None:
         """Forget the stream (a new run); the counts are kept."""
         self.newest_stamp_ns = None
         self.verdict = Staleness.FRESH
+
+
+def _silence_share(split: WaitSplit) -> int:
+    """The host's part of a silence of the stream [ns].
+
+    The largest steal of any one CPU (the stream's writers, the plant and a bridge, run on
+    any), never the CPUs' sum, with one tick of the counter's rounding, capped at the time that
+    passed.
+    """
+    if split.stolen_any_ns <= 0:
+        return 0
+    return min(split.stolen_any_ns + STEAL_RESOLUTION_NS, split.elapsed_ns)

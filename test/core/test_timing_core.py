@@ -10,7 +10,6 @@ import math
 import os
 from pathlib import Path
 import struct
-import time
 
 from conftest import ROOT
 import pytest
@@ -61,9 +60,11 @@ def test_a_slow_publish_is_the_middlewares_only_if_the_collector_does_not_explai
     assert (calls.slow_calls, calls.stalls, calls.gc_slowed) == (3, 2, 1)
     assert calls.worst_ns == 330 * ms
     gc_total = iter([100 * ms, 108 * ms])  # a collection of 8 ms inside the call
-    timed = BlockedCalls(slow_ns=5 * ms, gc_total_ns=lambda: next(gc_total))
+    clock = iter([0, 10 * ms])  # the call takes 10 ms
+    timed = BlockedCalls(slow_ns=5 * ms, gc_total_ns=lambda: next(gc_total),
+                         now_ns=lambda: next(clock))
     sent: list[str] = []
-    timed.call(lambda m: (sent.append(m), time.sleep(0.010)), 'sample')
+    timed.call(sent.append, 'sample')
     assert sent == ['sample'] and timed.slow_calls == 1
     assert (timed.stalls, timed.gc_slowed) == (0, 1)  # 10 ms less 8 ms of collection
     # The process's collector counts its pauses: a real collection adds to the total.
@@ -513,26 +514,46 @@ def test_sample_gaps_say_where_the_worst_gaps_time_went() -> None:
     assert gaps.worst_ns == 18 * MS
 
 
-def test_only_the_consumers_own_cpus_steal_explains_its_silence() -> None:
-    """A two-CPU machine, 15 ms timeout, the consumer on CPU 0 throughout.  A 40 ms silence
-    (25 ms beyond the timeout): 30 ms of steal on CPU 1 explains nothing of it (a stale
-    stream); the same 30 ms on CPU 0 does (a host stall).  When the consumer moved from CPU 0
-    to CPU 1 and each stole 12 ms, the larger one counts, not their sum: 12 ms plus the
-    counter's 10 ms of rounding is 22 ms, short of 25 ms (a stale stream), where the sum,
-    34 ms, would have excused it."""
+def test_another_cpus_steal_explains_a_wait_only_while_the_consumer_was_queued() -> None:
+    """A two-CPU machine, 15 ms timeout.  The consumer last ran at 100 ms on CPU 0; at 140 ms
+    it takes a sample received at 101 ms: 39 ms in its queue, 24 ms beyond the timeout.
+
+    * 30 ms of steal on CPU 1 while the consumer was not queued (1 ms on a CPU, the rest
+      unseen): another CPU's steal explains none of it: its own overrun.
+    * The same 30 ms on its own CPU 0: it explains the unseen time (30 + 10 ms of counter
+      rounding >= 24 ms): a host stall.
+    * 30 ms on CPU 1 while it was queued 30 ms: a stolen CPU's tasks ran ahead of it here, so
+      the queued time is explained: a host stall.
+    * It moved from CPU 0 to CPU 1, each stole 12 ms, and it was never queued: the larger
+      counts, not the sum, 12 + 10 = 22 ms < 24 ms: its own overrun (the sum, 34 ms, would
+      have excused it).
+    A 40 ms silence of the stream (25 ms beyond): its writers run on any CPU, so 30 ms of
+    steal on CPU 1 explains it; 12 ms on each CPU (22 ms with the rounding) does not.
+    """
     from rbla_ros.control.realtime import HostView
     from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
 
-    def silence(steal_after: dict[int, int], cpu_after: int) -> Staleness:
+    def wait(steal: dict[int, int], cpu: int, ran: int, queued: int) -> Staleness:
+        dog = StalenessWatchdog(0.015)
+        dog.evaluate(100 * MS, 100 * MS, [Taken(100 * MS, 100 * MS)],
+                     host=HostView(100 * MS, {0: 0, 1: 0}, cpu=0))
+        return dog.evaluate(140 * MS, 140 * MS, [Taken(101 * MS, 101 * MS)],
+                            host=HostView(140 * MS, steal, cpu=cpu, ran_ns=ran,
+                                          queued_ns=queued))
+
+    assert wait({0: 0, 1: 30 * MS}, 0, MS, 0) is Staleness.OWN_OVERRUN
+    assert wait({0: 30 * MS, 1: 0}, 0, MS, 0) is Staleness.HOST_STALL
+    assert wait({0: 0, 1: 30 * MS}, 0, MS, 30 * MS) is Staleness.HOST_STALL
+    assert wait({0: 12 * MS, 1: 12 * MS}, 1, MS, 0) is Staleness.OWN_OVERRUN
+
+    def silence(steal: dict[int, int]) -> Staleness:
         dog = StalenessWatchdog(0.015)
         dog.evaluate(100 * MS, 100 * MS, [Taken(100 * MS)],
                      host=HostView(100 * MS, {0: 0, 1: 0}, cpu=0))
-        return dog.evaluate(140 * MS, 140 * MS, [],
-                            host=HostView(140 * MS, steal_after, cpu=cpu_after))
+        return dog.evaluate(140 * MS, 140 * MS, [], host=HostView(140 * MS, steal, cpu=0))
 
-    assert silence({0: 0, 1: 30 * MS}, 0) is Staleness.STALE_STREAM
-    assert silence({0: 30 * MS, 1: 0}, 0) is Staleness.HOST_STALL
-    assert silence({0: 12 * MS, 1: 12 * MS}, 1) is Staleness.STALE_STREAM
+    assert silence({0: 0, 1: 30 * MS}) is Staleness.HOST_STALL
+    assert silence({0: 12 * MS, 1: 12 * MS}) is Staleness.STALE_STREAM
 
 
 def test_no_steal_explains_more_than_the_time_that_passed() -> None:
@@ -546,8 +567,11 @@ def test_no_steal_explains_more_than_the_time_that_passed() -> None:
     split = after.since(before)
     assert (split.elapsed_ns, split.ran_ns, split.queued_ns, split.unseen_ns) == (
         10 * MS, 2 * MS, 3 * MS, 5 * MS)
-    assert split.stolen_ns == 10 * MS
-    assert split.describe() == 'ran 2.0 ms, queued 3.0 ms, neither 5.0 ms, steal of its CPUs 10 ms'
+    assert (split.stolen_ns, split.stolen_any_ns) == (10 * MS, 10 * MS)
+    assert split.describe() == ('ran 2.0 ms, queued 3.0 ms, neither 5.0 ms, steal of its CPUs '
+                                '10 ms, of any CPU 10 ms')
+    # The host's part: own-CPU steal up to the unseen 5 ms, any CPU's up to the queued 3 ms.
+    assert split.host_ns() == 8 * MS
     assert stolen_on([1], before.steal_ns, after.steal_ns) == 4 * MS
     assert stolen_on([-1], before.steal_ns, after.steal_ns) == 30 * MS  # unknown: any CPU
 
@@ -567,4 +591,4 @@ def test_an_own_overrun_says_where_the_consumers_time_went() -> None:
                                       queued_ns=MS)) is Staleness.OWN_OVERRUN
     assert dog.describe(125 * MS, 125 * MS).endswith(
         '; since the consumer last ran it ran 20.0 ms, queued 1.0 ms, neither 4.0 ms, '
-        'steal of its CPUs 0 ms')
+        'steal of its CPUs 0 ms, of any CPU 0 ms')

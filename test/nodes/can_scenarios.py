@@ -212,6 +212,12 @@ def hil() -> dict[str, object]:
                                                monitor=monitor, executor=executor, hop=via))
             except IncompleteRunError as err:  # judged by the test, with the nodes' figures
                 out[name] = {'incomplete': str(err), 'nodes': err.nodes}
+            # The controller's WARN on each idle for lateness: where the newest sample's time
+            # went and, for an overrun, its thread's time (the evidence a red run carries).
+            out[name]['idle_lines'] = [
+                line.strip()[-400:] for log in sorted((scratch / name).rglob('*.log'))
+                for line in log.read_text(encoding='utf-8', errors='replace').splitlines()
+                if 'derailleur to idle: ' in line and ('stale' in line or 'overrun' in line)]
             time.sleep(1.0)
         monitor.reset()
         statuses.clear()

@@ -143,7 +143,7 @@ def test_hil_over_can_matches_the_direct_run_and_times_out(tmp_path: Path) -> No
         counts = {k: control[k] for k in ('stale_streams', 'own_overruns', 'host_stalls')}
         assert (counts['stale_streams'], counts['own_overruns']) == ('0', '0'), (
             name, counts, run['nodes'].get('can_bridge', {}).get('max_sample_gap'),
-            run['nodes']['plant_emulator'])
+            run['nodes']['plant_emulator'], run.get('idle_lines'))
     for run in (direct, can):
         assert run['offset_nm'] == pytest.approx(0.73, abs=0.02), run
         assert run['slope_nm_per_rad'] == pytest.approx(run['predicted_slope'], rel=0.01), run
