@@ -82,6 +82,8 @@ mode_controller:
     supervision: true                     # sensor, spring and derailleur checks (docs/faults.md)
     torque_tolerance_nm: 0.5
     kinematic_tolerance_rad: 0.05
+    agreement_threshold_rad: 0.01
+    agreement_drift: 0.1
     engage_timeout_s: 0.5
     fault_confirm_s: 0.02
     fault_hold_s: 1.0

@@ -19,6 +19,36 @@ each sample against what the rest of the sample says, and names what it found:
   |rate * int(omega dt)|`` (a frozen or sign-flipped axle speed, or spring angle, while the
   spring moves).  Judged only on windows without a shift, and without a gap in the samples of
   more than ``stream_gap_s``: across a gap the axle's motion is not known.
+* ``sensor disagreement``: the two sensors disagree persistently, by more than the kinematic
+  check's coarse window can see (a bias or a scale error of 20 % on either).  Each
+  ``agreement_window_s`` (50 ms) gives a residual r = dtheta_s - rate * int(omega dt) and a
+  size p = min(|dtheta_s|, |rate * int(omega dt)|); a two-sided CUSUM sums them,
+  ``g+ = max(0, g+ + r - drift p - noise)`` and ``g- = max(0, g- - r - drift p - noise)``,
+  and the finding is ``max(g+, g-) > agreement_threshold_rad``.  Why it finds 20 % and stays
+  quiet otherwise:
+
+  - A scale error s on either sensor, or a bias worth s of the reading, makes |r| >= s p
+    with p the smaller of the two (the moved angle 0.8 of the prediction is r = 0.25 p; a
+    prediction 1.2 of the motion is r = 0.2 p).  With ``agreement_drift`` = 0.1 (half the
+    smallest error to find, the classic CUSUM choice) a 20 % error adds at least
+    0.1 p - noise per window, and a healthy stream, whose |r| is only its quantization,
+    adds nothing: its sums stay at 0.
+  - ``agreement_noise_rad`` is that quantization over one window: each of the two angle
+    readings is rounded to 0.2 mrad (the CAN signal's step; 0.1 mrad each way), and the axle
+    speed to 0.01 rad/s (0.005 rad/s each way) times the rate (|rate| <= 0.25 on the rig, the
+    sedan's is smaller) over 50 ms, 0.06 mrad: 0.2 + 0.06 mrad, rounded up to 0.4 mrad.
+  - It is the catch-all for what the specific checks cannot see, so it confirms only after
+    ``confirm_s`` plus ``window_s``: a gross fault (a frozen sensor) is named first by the
+    check that says which sensor it is (the torque, or the kinematic window).
+  - Reaction: a 20 % error while the spring moves at v rad/s adds 0.1 v 0.05 - 0.0004 per
+    window, so the sum crosses 10 mrad after 0.01 / (0.005 v - 0.0004) windows: 3 (0.15 s)
+    on the rig's brake (v = 0.0625 * 12.57 = 0.79 rad/s), confirmed 0.12 s later; within
+    0.5 s (one window of granularity, 0.12 s to confirm: 6 windows) for any v >= 0.41 rad/s.
+  - Not judged where the motion is not known or not the gear's: across a gap in the stream,
+    a shift or a change of gear (the sums restart), nor with the spring within
+    ``min_angle_rad`` of empty, where the strap goes slack and the spool stops with the axle
+    still turning.  Latched: a biased sensor stays biased, and in idle the spring stops
+    moving, so the evidence would fade while the fault stays.
 * ``derailleur no engage``: the engaged gear is not the commanded one ``engage_timeout_s``
   after the command *and* after ``engage_travel_rad`` of axle rotation (a shift needs the
   chain to run), whether or not it reports shifting.  After a gap in the samples of more
@@ -47,11 +77,12 @@ DROPOUT = 'sensor dropout'
 SPRING_BROKEN = 'spring broken'
 SPRING_SENSOR = 'spring sensor'
 KINEMATICS = 'kinematics'
+DISAGREEMENT = 'sensor disagreement'
 NO_ENGAGE = 'derailleur no engage'
 SLIP = 'derailleur slip'
 #: Findings that hold until :meth:`Supervisor.clear` (or a new run): hardware that broke or
 #: misbehaved stays suspect, so the RBLA stays in idle rather than trying again.
-LATCHED = frozenset({SPRING_BROKEN, NO_ENGAGE, SLIP})
+LATCHED = frozenset({SPRING_BROKEN, NO_ENGAGE, SLIP, DISAGREEMENT})
 
 
 @dataclass(frozen=True)
@@ -66,6 +97,10 @@ class SupervisionConfig:
     kinematic_tolerance_rad: float = 0.05
     kinematic_tolerance: float = 0.1
     window_s: float = 0.1
+    agreement_window_s: float = 0.05
+    agreement_drift: float = 0.1
+    agreement_noise_rad: float = 0.0004
+    agreement_threshold_rad: float = 0.01
     engage_timeout_s: float = 0.5
     engage_travel_rad: float = 2.0 * math.pi
     command_latency_s: float = 0.1
@@ -79,9 +114,10 @@ class SupervisionConfig:
         for name in ('torque_tolerance_nm', 'torque_tolerance', 'broken_fraction',
                      'min_angle_rad', 'kinematic_tolerance_rad', 'kinematic_tolerance',
                      'engage_travel_rad', 'command_latency_s', 'confirm_s', 'hold_s',
-                     'stream_gap_s'):
+                     'stream_gap_s', 'agreement_drift', 'agreement_noise_rad'):
             check_number(name, getattr(self, name), minimum=0.0, strict=False)
-        for name in ('window_s', 'engage_timeout_s'):
+        for name in ('window_s', 'engage_timeout_s', 'agreement_window_s',
+                     'agreement_threshold_rad'):
             check_number(name, getattr(self, name), minimum=0.0)
 
 
@@ -131,6 +167,9 @@ class Supervisor:
         self._prev: Sample | None = None
         self._window: tuple[int, float, float] | None = None  # start, theta_s, predicted
         self._kinematic: list[tuple[str, str]] = []  # the last window's verdict, until the next
+        #: The agreement test's window (start, theta_s, predicted) and its two sums [rad].
+        self._agree_window: tuple[int, float, float] | None = None
+        self._sums = [0.0, 0.0]
         self._commanded: int | None = None
         self._commanded_ns = 0
         self._previous_command: int | None = None
@@ -167,7 +206,8 @@ class Supervisor:
         confirmed: tuple[str, str] | None = None
         for finding, detail in found:
             first = self._pending.setdefault(finding, now)
-            if now - first >= cfg.confirm_s * 1e9 and confirmed is None:
+            confirm_s = cfg.confirm_s + (cfg.window_s if finding == DISAGREEMENT else 0.0)
+            if now - first >= confirm_s * 1e9 and confirmed is None:
                 confirmed = (finding, detail)
         if confirmed is not None:
             self._last_seen_ns = now
@@ -192,6 +232,8 @@ class Supervisor:
             found.append((DROPOUT, f'{which} reads {speed if which == "axle speed" else angle}'))
             self._window = None
             self._kinematic = []
+            self._agree_window = None
+            self._sums = [0.0, 0.0]
             self._prev = None
             return found
         # A gap in the stream (a bus that was down, a plant that skipped steps): the motion
@@ -200,6 +242,7 @@ class Supervisor:
                and s.stamp_ns - self._last_ns > self.config.stream_gap_s * 1e9)
         self._last_ns = s.stamp_ns
         found += self._torque_check(s)
+        found += self._agreement(s, gap)
         found += self._kinematics(s, gap)
         found += self._derailleur(s, gap)
         return found
@@ -247,6 +290,41 @@ class Supervisor:
                                             f's, the axle speed says {predicted:.3g} rad in '
                                             f'gear {s.engaged}')]
         return self._kinematic
+
+    def _agreement(self, s: Sample, gap: bool) -> list[tuple[str, str]]:
+        """The CUSUM of the two sensors' disagreement (module docstring)."""
+        cfg = self.config
+        prev = self._prev
+        if (gap or s.engaged is None or s.shifting or prev is None or prev.engaged != s.engaged
+                or not math.isfinite(prev.axle_speed_rad_s)
+                or not 0 <= s.engaged < len(cfg.spring_rates)):
+            self._agree_window = None
+            self._sums = [0.0, 0.0]
+            return []
+        rate = cfg.spring_rates[s.engaged]
+        dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
+        if self._agree_window is None:
+            self._agree_window = (prev.stamp_ns, prev.spring_angle_rad, 0.0)
+        start, theta0, predicted = self._agree_window
+        predicted += rate * 0.5 * (prev.axle_speed_rad_s + s.axle_speed_rad_s) * dt
+        self._agree_window = (start, theta0, predicted)
+        if (s.stamp_ns - start) * 1e-9 >= cfg.agreement_window_s:
+            self._agree_window = (s.stamp_ns, s.spring_angle_rad, 0.0)
+            if min(theta0, s.spring_angle_rad) > cfg.min_angle_rad:
+                moved = s.spring_angle_rad - theta0
+                residual = moved - predicted
+                allowed = cfg.agreement_drift * min(abs(moved), abs(predicted))
+                allowed += cfg.agreement_noise_rad
+                self._sums = [max(0.0, self._sums[0] + residual - allowed),
+                              max(0.0, self._sums[1] - residual - allowed)]
+        worst = max(self._sums)
+        if worst <= cfg.agreement_threshold_rad:
+            return []
+        sign = 'more' if self._sums[0] >= self._sums[1] else 'less'
+        return [(DISAGREEMENT, f'the spring angle moved {worst * 1e3:.0f} mrad {sign} than '
+                               f'the axle speed says in gear {s.engaged} (CUSUM over '
+                               f'{cfg.agreement_window_s * 1e3:g} ms windows; a biased or '
+                               'mis-scaled sensor)')]
 
     def _derailleur(self, s: Sample, gap: bool) -> list[tuple[str, str]]:
         cfg = self.config

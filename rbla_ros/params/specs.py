@@ -269,6 +269,12 @@ CONTROLLER_ONLY = (
           'plus 3 % of the expected torque', 0.0, 1e6),
     _spec('kinematic_tolerance_rad', 0.05, 'rad', 'spring angle against integrated axle speed '
           'over 0.1 s: allowed mismatch, plus 10 % of the predicted change', 0.0, 1e4),
+    _spec('agreement_threshold_rad', 0.01, 'rad', 'sensor disagreement: the CUSUM of the '
+          'spring angle against the integrated axle speed (50 ms windows, 10 % drift) that '
+          'idles and latches (a 20 % bias or scale error within 0.5 s; docs/faults.md)',
+          1e-6, 10.0),
+    _spec('agreement_drift', 0.1, '-', "sensor disagreement: the part of each window's "
+          'motion that is not evidence (half the smallest error to find)', 0.0, 1.0),
     _spec('engage_timeout_s', 0.5, 's', 'a commanded gear not engaged after this long (and '
           'twice shift_travel_rad of axle rotation) is a derailleur fault', 0.001, 60.0),
     _spec('fault_confirm_s', 0.02, 's', 'a finding must persist this long to count as a fault',
@@ -600,6 +606,8 @@ def build_supervision(v: Mapping[str, ParamValue]) -> tuple[SupervisionConfig,
         spring_rates=trans.spring_rates,
         torque_tolerance_nm=_float(v, 'torque_tolerance_nm'),
         kinematic_tolerance_rad=_float(v, 'kinematic_tolerance_rad'),
+        agreement_threshold_rad=_float(v, 'agreement_threshold_rad'),
+        agreement_drift=_float(v, 'agreement_drift'),
         engage_timeout_s=_float(v, 'engage_timeout_s'),
         engage_travel_rad=2.0 * _float(v, 'shift_travel_rad'),
         confirm_s=_float(v, 'fault_confirm_s'),

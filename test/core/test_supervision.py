@@ -13,6 +13,7 @@ import pytest
 
 from rbla_ros.control.policy import ModePolicy, PolicyConfig, PolicyInput, Reason
 from rbla_ros.control.supervision import (
+    DISAGREEMENT,
     KINEMATICS,
     NO_ENGAGE,
     Sample,
@@ -155,3 +156,80 @@ def test_a_gap_in_the_stream_is_not_a_kinematic_fault() -> None:
     after = braking(60, t0=last.stamp_ns + 300 * MS,
                     theta0=last.spring_angle_rad + RATES[0] * 4 * math.pi * 0.005)
     assert all(d is None for d in run(sup, before + after))
+
+
+def _quantized(samples: list[Sample]) -> list[Sample]:
+    """As the CAN signals carry them: the angle to 0.2 mrad, the axle speed to 0.01 rad/s."""
+    return [Sample(x.stamp_ns, round(x.axle_speed_rad_s / 0.01) * 0.01,
+                   round(x.spring_angle_rad / 0.0002) * 0.0002, x.spring_torque_nm, x.engaged,
+                   x.shifting) for x in samples]
+
+
+def _first(found: list[object]) -> tuple[int, str]:
+    i = next(i for i, d in enumerate(found) if d is not None)
+    return i, found[i].finding  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(('sensor', 'error'), [
+    ('axle', 1.2), ('axle', 0.8), ('axle', 1.32), ('angle', 1.2), ('angle', 0.8)])
+def test_a_persistent_20_percent_disagreement_is_found_within_half_a_second(
+        sensor: str, error: float) -> None:
+    """The rig braking at 4 pi rad/s (the spring winds at 0.785 rad/s), quantized as on the
+    bus, no torque sensor (so only the kinematics can tell).  From 1 s on one sensor reads
+    ``error`` times its true change (the axle speed, or the angle's motion since the fault).
+    The old 0.1 s window allows 0.05 rad + 10 %, and 20 % of 0.0785 rad is 0.016 rad: it
+    cannot see this.  The CUSUM adds at least 0.1 p - 0.4 mrad a 50 ms window (p >= 0.8 *
+    39.3 mrad = 31.4 mrad: 2.7 mrad), so it crosses 10 mrad within 4 windows (0.2 s) and is
+    confirmed 0.12 s later: within 0.5 s of the fault, named as the sensors' disagreement."""
+    sup = supervisor()
+    healthy = braking(400, torque=math.nan)
+    onset = 200
+    samples = []
+    for i, x in enumerate(healthy):
+        if i < onset:
+            samples.append(x)
+        elif sensor == 'axle':
+            samples.append(Sample(x.stamp_ns, x.axle_speed_rad_s * error, x.spring_angle_rad,
+                                  math.nan, 0, False))
+        else:
+            base = healthy[onset].spring_angle_rad
+            samples.append(Sample(x.stamp_ns, x.axle_speed_rad_s,
+                                  base + error * (x.spring_angle_rad - base), math.nan, 0,
+                                  False))
+    i, finding = _first(run(sup, _quantized(samples)))
+    assert finding == DISAGREEMENT
+    assert onset * 0.005 < i * 0.005 <= onset * 0.005 + 0.5
+    assert sup.detection is not None and sup.detection.finding == DISAGREEMENT  # latched
+
+
+def test_a_bias_on_the_axle_speed_is_found_where_the_old_window_missed_it() -> None:
+    """Issue 19's trial: +4 rad/s on 12.57 rad/s (+32 %) mid-brake, with the torque sensor
+    (which agrees with the angle: both are true).  Found, as a disagreement, within 0.5 s."""
+    sup = supervisor()
+    samples = [x if i < 200 else Sample(x.stamp_ns, x.axle_speed_rad_s + 4.0,
+                                        x.spring_angle_rad, x.spring_torque_nm, 0, False)
+               for i, x in enumerate(braking(400))]
+    i, finding = _first(run(sup, _quantized(samples)))
+    assert finding == DISAGREEMENT and 1.0 < i * 0.005 <= 1.5
+
+
+def test_a_healthy_quantized_stream_with_gaps_and_shifts_raises_nothing() -> None:
+    """60 s of braking and launching, quantized, with a 100 ms gap every 2 s and a gear
+    change every 5 s: the sums stay under the threshold (a healthy stream's residual is its
+    quantization, inside the noise allowance)."""
+    sup = supervisor()
+    t, theta, found = 0, 1.0, []
+    samples: list[Sample] = []
+    for k in range(60 * 200):
+        gear = 0 if (k // 1000) % 2 == 0 else 2
+        omega = 4 * math.pi * (1.0 + 0.3 * math.sin(k * 0.005))
+        if k % 400 == 0 and k:
+            t += 100 * MS  # a gap
+        theta += RATES[gear] * omega * 0.005
+        samples.append(Sample(t, omega, theta, K * theta, gear, False))
+        t += 5 * MS
+    for x in _quantized(samples):
+        sup.command(x.engaged or 0, x.stamp_ns)  # the controller's command, then its sample
+        found.append(sup.update(x))
+    assert all(d is None for d in found), next(d for d in found if d is not None)
+    assert min(x.spring_angle_rad for x in samples) > 0.8  # never near empty
