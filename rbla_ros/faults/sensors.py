@@ -61,6 +61,8 @@ class SensorFaults:
             return value + self._rngs[i].gauss(0.0, p['sigma'])
         if kind == 'bias':
             return value + p['offset']
+        if kind == 'scale':
+            return value * p['factor']
         if kind == 'quantize':
             return round(value / p['step']) * p['step']
         return -value  # sign_flip

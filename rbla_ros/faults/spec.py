@@ -39,6 +39,7 @@ KINDS: dict[str, tuple[str, dict[str, tuple[float | None, float, float]]]] = {
     'freeze': (SENSOR, {}),
     'noise': (SENSOR, {'sigma': (None, 0.0, 1e6)}),
     'bias': (SENSOR, {'offset': (None, -1e6, 1e6)}),
+    'scale': (SENSOR, {'factor': (None, -1e6, 1e6)}),
     'quantize': (SENSOR, {'step': (None, 1e-9, 1e6)}),
     'sign_flip': (SENSOR, {}),
     # The derailleur.
