@@ -8,8 +8,10 @@ processes.  Reported at the end:
   gaps in the t0 + n/rate_hz stamp sequence; the plant publishes every step, catch-up steps
   included), and the plant's and controller's totals;
 * missed deadlines of the plant's 1 kHz loop, and its period-error p99 over the whole run;
-* RSS of each node at 60 s and at the end, and the growth between.
-Targets: 0 drops, RSS growth under 5 MB per node.
+* RSS of each node at 60 s and at the end, and the growth between;
+* the controller's supervision findings over the whole healthy run (``detections``).
+Targets: 0 drops, RSS growth under 5 MB per node, no finding (issue 19: the sensors'
+disagreement must not fire in a 10-minute healthy wall-time run).
 """
 
 from __future__ import annotations
@@ -71,6 +73,9 @@ def main() -> None:
           f"{plant_diag['skipped_steps']}, period error p50 {plant_diag['period_error_p50_us']}"
           f" us, p99 {plant_diag['period_error_p99_us']} us, max "
           f"{plant_diag['period_error_max_us']} us over {plant_diag['period_samples']} ticks")
+    print(f"  controller findings (supervision, healthy run): {ctl.get('detections', '?')}; "
+          f"stale streams {ctl.get('stale_streams')}, own overruns {ctl.get('own_overruns')}, "
+          f"host stalls {ctl.get('host_stalls')}")
     for name in procs:
         growth = (late[name] - early[name]) / 1024
         print(f'  {name}: RSS at 60 s {early[name] / 1024:.1f} MiB, at the end '

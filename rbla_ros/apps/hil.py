@@ -139,7 +139,8 @@ class Runner:
         inertia = float(str(values.get('inertia_kg_m2', 0.0)))
         return CheckContext(model=sc.model, idle_gear=trans.idle_gear, limit_rad=limit,
                             inertia_kg_m2=inertia,
-                            spring_rates=trans.spring_rates)
+                            spring_rates=trans.spring_rates,
+                            sample_period_s=1.0 / float(str(values['publish_rate_hz'])))
 
     def run_one(self, sc: Scenario) -> report.Outcome:
         """Run, record and check one scenario."""

@@ -237,24 +237,45 @@ class TurnUnwrapper:
         return self._turns
 
 
+#: A sample whose counter is this many or more behind the newest state frame's can no longer
+#: complete: its missing part was lost or dropped (a frame arrives at most a few samples out of
+#: order).  Its parts are forgotten, or 16 samples later (the counter's wrap, 80 ms) the next
+#: sample with that counter would complete it: one sample's stamp with another's values.
+STALE_BEHIND = 5
+
+
 class StateAssembler:
-    """Puts the A, B, C and D frames of one sample together by their common counter."""
+    """Puts the A, B, C and D frames of one sample together by their common counter.
+
+    The parts of a sample that can no longer complete (``STALE_BEHIND``) are dropped as newer
+    frames arrive, and counted (``incomplete``).
+    """
 
     def __init__(self) -> None:
         self._parts: dict[int, dict[str, dict[str, float]]] = {}
         self._turns = TurnUnwrapper()
+        #: Samples given up with parts missing.
+        self.incomplete = 0
 
     def add(self, name: str, values: Mapping[str, float]) -> RigState | None:
         """Add one decoded state frame; the whole sample once its four frames are in."""
         counter = int(values[f'{name}_Counter'])
+        stale = [k for k in self._parts
+                 if STALE_BEHIND <= (counter - k) % COUNTER_MODULO <= COUNTER_MODULO // 2]
+        for k in stale:
+            del self._parts[k]
+        self.incomplete += len(stale)
         parts = self._parts.setdefault(counter, {})
         parts[name] = dict(values)
         if len(parts) < len(STATE_FRAMES):
             return None
         del self._parts[counter]
         # A sample older than this one can no longer complete in order.
-        self._parts = {c: p for c, p in self._parts.items()
-                       if (counter - c) % COUNTER_MODULO > COUNTER_MODULO // 2}
+        older = [k for k in self._parts
+                 if 0 < (counter - k) % COUNTER_MODULO <= COUNTER_MODULO // 2]
+        for k in older:
+            del self._parts[k]
+        self.incomplete += len(older)
         a, b, c, d = (parts[n] for n in STATE_FRAMES)
         axle = self._turns.unwrap(int(b['AxleTurns'])) * TWO_PI + b['AxleTurnAngle']
         return RigState(a['AxleSpeed'], a['SpringAngle'], a['AxleTorque'], axle,

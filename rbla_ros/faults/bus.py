@@ -6,12 +6,24 @@ when :meth:`BusFaults.due` releases them.  Per kind, while active:
 
 * ``frame_loss``: each frame is lost with ``probability``; with ``burst_rate`` per frame a
   burst starts in which the next ``burst_frames`` frames are all lost;
-* ``delay``: each frame is held ``delay_s`` plus a uniform draw in [0, ``jitter_s``];
-* ``duplicate``: a frame is sent twice with ``probability``;
-* ``reorder``: with ``probability`` a frame is held back and sent after the next one;
-* ``bad_crc``: with ``probability`` the CRC byte of a protected frame is inverted;
+* ``delay``: each frame is held ``delay_s`` plus a uniform draw in [0, ``jitter_s``], with its
+  own values: a late frame is still a true one, its age is the controller's to judge (and
+  one that the jitter lets a newer frame overtake is, to any counter check, the next in
+  sequence if the newer one was dropped);
+* ``duplicate``: with ``probability`` a frame is followed by a second one with the same
+  counter and a valid CRC, carrying another moment's values (a heartbeat, which has no
+  counter, by an exact copy);
+* ``reorder``: with ``probability`` a frame is held back and sent after the next one.  Behind a
+  frame of another identifier it is still in its own stream's order and keeps its values (a
+  receiver must take it); behind a newer frame of its own identifier it carries another
+  moment's values;
+* ``bad_crc``: with ``probability`` the payload of a protected frame is corrupted (random
+  bytes after the CRC and counter) and its CRC is left as it was, so it no longer matches;
 * ``counter_jump``: with ``probability`` the counter of a protected frame jumps ahead by
-  ``jump``, with a CRC that is valid for the new counter (``reencode``);
+  ``jump``, its payload corrupted, with a CRC that is valid for both (``reencode``).  Never
+  two frames of one identifier in a row: two jumped frames are in sequence with each other,
+  which to any counter check is a stream that resumed after a loss, so the second would be
+  taken (E2E cannot tell them from true frames; a real fault of this kind is one frame);
 * ``heartbeat_silence``: the RigHeartbeat frames alone are not sent;
 * ``bus_off``: nothing is sent, and what arrives is discarded (:meth:`silent`);
 * ``babbler``: another node floods the bus with ``frame_id`` at ``rate_hz``
@@ -19,14 +31,23 @@ when :meth:`BusFaults.due` releases them.  Per kind, while active:
   is lost with ``starve``.
 
 Every kind counts the frames it changed (``affected``, by label).
+
+The frames a receiver must drop carry values that no true sample had at their time, so a
+receiver that passed one on shows as a sample the rig never sent then
+(``scenario.checks.never_acted_on``), not as a harmless repeat of a true one.  "Another
+moment's values" are the payload of the frame of the same identifier sent 3 to 16 frames
+before (at least 3 sample periods off, the seeded generator picks how far), with the frame's
+own counter and a valid CRC; before there are 3, random bytes.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 import heapq
 import itertools
+import random
 
 from rbla_ros.faults.spec import BUS, FaultSpec
 
@@ -44,6 +65,10 @@ class BusFrame:
 
 #: Re-packs a protected frame with a new counter (and so a valid CRC for it).
 Reencode = Callable[[BusFrame, int], BusFrame]
+#: How far back "another moment" reaches: frames of the same identifier.
+HISTORY = 16
+#: The nearest other moment: this many frames back (sample periods, for a state frame).
+NEAREST = 3
 
 
 class BusFaults:
@@ -61,6 +86,10 @@ class BusFaults:
         self._order = itertools.count()
         self._babble_due = {f.label: -1.0 for f in self.faults}
         self.affected = {f.label: 0 for f in self.faults}
+        #: The payloads sent of each identifier, newest last (another moment's values).
+        self._history: dict[int, deque[bytes]] = {}
+        #: Identifiers whose last frame had its counter jumped (the next is left alone).
+        self._jumped: set[int] = set()
 
     def __bool__(self) -> bool:
         return bool(self.faults)
@@ -74,6 +103,7 @@ class BusFaults:
 
     def send(self, t_s: float, now_s: float, frame: BusFrame) -> list[BusFrame]:
         """The frames to put on the bus now in place of ``frame`` (delayed ones come later)."""
+        history = self._history.setdefault(frame.frame_id, deque(maxlen=HISTORY))
         out = [frame]
         for f in self.faults:
             if f.active(t_s):
@@ -81,7 +111,27 @@ class BusFaults:
             elif self._held[f.label] is not None:
                 held, self._held[f.label] = self._held[f.label], None
                 out = out + [held] if held is not None else out
+        history.append(frame.data)
         return out
+
+    def _corrupt(self, frame: BusFrame, rng: random.Random) -> bytes:
+        """The frame's CRC and counter bytes, then random bytes."""
+        return frame.data[:2] + bytes(rng.getrandbits(8) for _ in frame.data[2:])
+
+    def _other_moment(self, frame: BusFrame, rng: random.Random) -> BusFrame:
+        """``frame`` with another moment's values, its own counter and a valid CRC.
+
+        Only a protected frame: one without a counter (a heartbeat) cannot tell another
+        moment's copy from its own, so it stays as it is.
+        """
+        if not self._protected(frame.name):
+            return frame
+        past = list(self._history.get(frame.frame_id, ()))  # the newest is 1 frame back
+        earlier = [d for d in past[:max(len(past) - (NEAREST - 1), 0)]
+                   if d[2:] != frame.data[2:]]
+        data = (frame.data[:2] + rng.choice(earlier)[2:] if earlier
+                else self._corrupt(frame, rng))
+        return self._reencode(BusFrame(frame.name, frame.frame_id, data), frame.data[1] & 0x0F)
 
     def _one(self, f: FaultSpec, now_s: float, frames: list[BusFrame]) -> list[BusFrame]:
         label, p, rng = f.label, f.params, self._rngs[f.label]
@@ -104,12 +154,14 @@ class BusFaults:
             elif kind == 'duplicate':
                 out.append(frame)
                 if rng.random() < p['probability']:
-                    out.append(frame)
+                    out.append(self._other_moment(frame, rng))
                     self.affected[label] += 1
             elif kind == 'reorder':
                 held = self._held[label]
                 if held is not None:
                     self._held[label] = None
+                    if held.frame_id == frame.frame_id:  # behind a newer frame of its own
+                        held = self._other_moment(held, rng)
                     out += [frame, held]
                 elif rng.random() < p['probability']:
                     self._held[label] = frame
@@ -118,14 +170,22 @@ class BusFaults:
                     out.append(frame)
             elif kind == 'bad_crc' and self._protected(frame.name):
                 if rng.random() < p['probability']:
+                    corrupt = BusFrame(frame.name, frame.frame_id, self._corrupt(frame, rng))
+                    valid = self._reencode(corrupt, frame.data[1] & 0x0F).data[0]
+                    crc = frame.data[0] if frame.data[0] != valid else frame.data[0] ^ 0xFF
                     frame = BusFrame(frame.name, frame.frame_id,
-                                     bytes([frame.data[0] ^ 0xFF]) + frame.data[1:])
+                                     bytes([crc]) + corrupt.data[1:])
                     self.affected[label] += 1
                 out.append(frame)
             elif kind == 'counter_jump' and self._protected(frame.name):
-                if rng.random() < p['probability']:
+                jump = rng.random() < p['probability']
+                if frame.frame_id in self._jumped:
+                    self._jumped.discard(frame.frame_id)
+                elif jump:
+                    self._jumped.add(frame.frame_id)
                     counter = (frame.data[1] & 0x0F) + int(p['jump'])
-                    frame = self._reencode(frame, counter % 16)
+                    corrupt = BusFrame(frame.name, frame.frame_id, self._corrupt(frame, rng))
+                    frame = self._reencode(corrupt, counter % 16)
                     self.affected[label] += 1
                 out.append(frame)
             elif kind == 'heartbeat_silence' and frame.name == HEARTBEAT:

@@ -21,11 +21,15 @@ scenario that is not a bus fault, or every fault for the bus checks).
     ERROR) or worse.
 ``frames_counted``
     The controller-side receiver's drop count of ``kind`` (crc, counter, unknown_id, ...) is at
-    least ``min_fraction`` of the frames the fault changed: every bad frame is counted.
+    least ``min_fraction`` of the frames the fault changed, and none of those frames reached
+    the controller: every sample it published while the fault was active is true at its own
+    stamp (as ``never_acted_on`` judges it).
 ``never_acted_on``
-    Every joint_states sample the receiver published is a sample the rig sent: its axle speed
-    and spring angle are within one DBC step of a true sample's (a corrupt frame that got
-    through would show as a value the rig never had).
+    Every joint_states sample the receiver published is one the rig sent at that time: its
+    axle speed and spring angle are within one DBC step of those of a true sample stamped
+    within one sample period of its own stamp.  The bus faults make every frame a receiver
+    must drop carry values no true sample had at its time (``faults.bus``), so one that got
+    through shows here.
 ``energy_balance`` (rig)
     On every stretch without a fault, the handle's work equals the change in kinetic and spring
     energy plus the drag's work, within ``tolerance`` of the largest term:
@@ -64,6 +68,7 @@ class CheckContext:
         spring_rates: spring rate of each gear [rad/rad].
         axle_speed_step: the DBC's AxleSpeed scale [rad/s] (never_acted_on).
         spring_angle_step: the DBC's SpringAngle scale [rad].
+        sample_period_s: the sensor period: how far from a sample's stamp its truth may lie.
 
     """
 
@@ -74,6 +79,7 @@ class CheckContext:
     spring_rates: tuple[float, ...] = ()
     axle_speed_step: float = 0.01
     spring_angle_step: float = 0.0002
+    sample_period_s: float = 0.005
 
 
 @dataclass(frozen=True)
@@ -220,18 +226,48 @@ def diagnostics_level(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> Che
 
 def frames_counted(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> CheckResult:
     """See the module docstring."""
-    del ctx
     kind = str(spec.params.get('kind', 'crc'))
     node = str(spec.params.get('node', 'can_bridge'))
     fraction = _float(spec, 'min_fraction', 1.0)
-    injected = sum(w.affected for w in _windows(rec, spec))
+    windows = _windows(rec, spec)
+    injected = sum(w.affected for w in windows)
     values = rec.last_values(node)
     if kind not in values:
         return CheckResult(spec.label, False, f'{node} reported no {kind!r} count')
     counted = int(values[kind])
-    ok = injected > 0 and counted >= fraction * injected
-    return CheckResult(spec.label, ok, f'{counted} {kind} drops counted by {node}, '
-                       f'{injected} frames injected')
+    text = f'{counted} {kind} drops counted by {node}, {injected} frames injected'
+    if not (injected > 0 and counted >= fraction * injected):
+        return CheckResult(spec.label, False, text)
+    seen = rec.measured
+    during = np.zeros(len(seen), dtype=bool)
+    for w in windows:
+        during |= (seen.t >= w.start_s) & (seen.t < w.end_s)
+    stray = [i for i in _strays(rec, ctx) if during[i]]
+    if stray:
+        return CheckResult(spec.label, False, f'{text}, but {len(stray)} published samples '
+                           f'the rig never sent then (first at {seen.t[stray[0]]:.3f} s)',
+                           tuple(float(seen.t[j]) for j in stray[:3]))
+    return CheckResult(spec.label, True, f'{text}; none reached the controller')
+
+
+def _strays(rec: Recording, ctx: CheckContext) -> list[int]:
+    """Indices of the published samples that no true sample within one period matches."""
+    truth, seen = rec.truth, rec.measured
+    order = np.argsort(truth.t, kind='stable')
+    tt = truth.t[order]
+    ts = np.round(truth.axle_speed[order] / ctx.axle_speed_step).astype(np.int64)
+    ta = np.round(truth.spring_angle[order] / ctx.spring_angle_step).astype(np.int64)
+    ms = np.round(seen.axle_speed / ctx.axle_speed_step).astype(np.int64)
+    ma = np.round(seen.spring_angle / ctx.spring_angle_step).astype(np.int64)
+    slack = ctx.sample_period_s + 1e-6
+    lo = np.searchsorted(tt, seen.t - slack, side='left')
+    hi = np.searchsorted(tt, seen.t + slack, side='right')
+    stray = []
+    for i in range(len(seen)):
+        a, b = lo[i], hi[i]
+        if not np.any((np.abs(ts[a:b] - ms[i]) <= 1) & (np.abs(ta[a:b] - ma[i]) <= 1)):
+            stray.append(i)
+    return stray
 
 
 def never_acted_on(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> CheckResult:
@@ -240,24 +276,15 @@ def never_acted_on(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> CheckR
     truth, seen = rec.truth, rec.measured
     if not len(seen) or not len(truth):
         return CheckResult('never_acted_on', False, 'no joint_states or no rbla/truth recorded')
-    keys = set()
-    ts = np.round(truth.axle_speed / ctx.axle_speed_step).astype(np.int64)
-    ta = np.round(truth.spring_angle / ctx.spring_angle_step).astype(np.int64)
-    for a, b in zip(ts.tolist(), ta.tolist(), strict=True):
-        for da in (-1, 0, 1):
-            for db in (-1, 0, 1):
-                keys.add((a + da, b + db))
-    ms = np.round(seen.axle_speed / ctx.axle_speed_step).astype(np.int64)
-    ma = np.round(seen.spring_angle / ctx.spring_angle_step).astype(np.int64)
-    stray = [i for i, key in enumerate(zip(ms.tolist(), ma.tolist(), strict=True))
-             if key not in keys]
+    stray = _strays(rec, ctx)
     if stray:
         i = stray[0]
         return CheckResult('never_acted_on', False, f'{len(stray)} of {len(seen)} samples the '
-                           f'rig never sent (first at {seen.t[i]:.3f} s: {seen.axle_speed[i]:g} '
-                           f'rad/s, {seen.spring_angle[i]:g} rad)',
+                           f'rig never sent at their time (first at {seen.t[i]:.3f} s: '
+                           f'{seen.axle_speed[i]:g} rad/s, {seen.spring_angle[i]:g} rad)',
                            tuple(float(seen.t[j]) for j in stray[:3]))
-    return CheckResult('never_acted_on', True, f'all {len(seen)} samples were sent by the rig')
+    return CheckResult('never_acted_on', True, f'all {len(seen)} samples were sent by the rig '
+                       f'at their time (within {ctx.sample_period_s * 1e3:g} ms)')
 
 
 def energy_balance(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> CheckResult:

@@ -181,3 +181,33 @@ def test_sample_clock_slews_to_the_fastest_arrival() -> None:
     assert stamps[31] - (base + 31_000_000) == 200_000  # the stalled one moved nothing
     gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
     assert min(gaps) >= 1_000_000 - 99_800 and max(gaps) <= 1_000_200
+
+
+def test_a_sample_missing_a_part_is_given_up_not_completed_16_samples_later() -> None:
+    """Sample 3's A frame is lost.  Its B, C and D wait for it; 16 samples later the counter
+    is 3 again (4 bits), and without giving up that A would complete the old sample: sample
+    19's values with sample 3's stamp, 80 ms old.  Once frames 5 samples newer arrive, sample
+    3 cannot complete (no frame comes that late) and its parts go (counted)."""
+    from rbla_ros.can.codec import StateAssembler
+
+    def parts(n: int) -> dict[str, dict[str, float]]:
+        c = n % 16
+        return {'RigStateA': {'RigStateA_Counter': c, 'AxleSpeed': float(n), 'SpringAngle': 0.0,
+                              'AxleTorque': 0.0},
+                'RigStateB': {'RigStateB_Counter': c, 'AxleTurnAngle': 0.0, 'AxleTurns': 0,
+                              'SpringTorque': 0.0},
+                'RigStateC': {'RigStateC_Counter': c, 'SpringSpeed': 0.0, 'HandleTorque': 0.0},
+                'RigStateD': {'RigStateD_Counter': c, 'Demand': 0.0,
+                              'SampleTimeUs': n * 5000}}
+
+    asm = StateAssembler()
+    done = []
+    for n in range(24):
+        for name, values in parts(n).items():
+            if n == 3 and name == 'RigStateA':
+                continue  # lost
+            state = asm.add(name, values)
+            if state is not None:
+                done.append((state.sample_time_us, state.axle_speed))
+    assert all(t == 5000 * speed for t, speed in done), done  # each stamp with its own values
+    assert len(done) == 23 and asm.incomplete == 1

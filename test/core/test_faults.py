@@ -281,8 +281,11 @@ def test_delay_duplicates_and_reordering_are_seen_by_a_listener() -> None:
         assert t - sent == pytest.approx(0.02, abs=0.0051)  # released on the first tick due
     dup = named(bus_run([{'kind': 'duplicate', 'start_s': 0.5, 'duration_s': 1.0,
                           'probability': 0.2}], channel='dup'), 'RigStateA')
-    twice = sum(1 for (_, a), (_, b) in zip(dup, dup[1:], strict=False) if a.data == b.data)
-    assert 20 < twice < 60  # 200 frames x 0.2 = 40 +- 4 sd (5.7)
+    # A duplicate repeats the counter, with a valid CRC and another moment's values.
+    twice = [(a, b) for (_, a), (_, b) in zip(dup, dup[1:], strict=False)
+             if a.data[1] == b.data[1]]
+    assert 20 < len(twice) < 60  # 200 frames x 0.2 = 40 +- 4 sd (5.7)
+    assert all(crc_ok(b) and b.data[2:] != a.data[2:] for a, b in twice)
     re = bus_run([{'kind': 'reorder', 'start_s': 0.5, 'duration_s': 1.0,
                    'probability': 0.2}], channel='reorder')
     # The frames of one sample go out A, B, C, D; a held frame comes after the next one.
@@ -302,6 +305,11 @@ def test_bad_crc_counter_jumps_silence_bus_off_and_a_babbler_are_seen_by_a_liste
     a = named(got, 'RigStateA')
     bad = [m for _, m in in_window(a, 0.2, 0.6) if not crc_ok(m)]
     assert 20 < len(bad) < 60  # 80 ticks' frames x 0.5 = 40 +- 4 sd (4.5)
+    # A bad CRC is a corrupted payload under the old CRC, not a flipped CRC over true values:
+    # the spin-up's true axle speed is 12.57 rad/s (1257 steps), the corrupted ones are not.
+    speeds = [DB.decode_message(m.arbitration_id, m.data, scaling=True)['AxleSpeed']
+              for m in bad]
+    assert sum(abs(v - 4 * math.pi) > 0.05 for v in speeds) > 0.9 * len(bad)
     assert all(crc_ok(m) for _, m in in_window(a, 0.0, 0.2) + in_window(a, 0.6, 1.4))
     jumps = [b[1].data[1] - a_[1].data[1] for a_, b in zip(in_window(a, 0.6, 1.0),
                                                           in_window(a, 0.6, 1.0)[1:],
@@ -331,3 +339,113 @@ def test_the_fault_file_of_a_scenario_is_read(tmp_path: Path) -> None:
     assert schedule.seed == 5 and schedule.faults[0].label == 'f0 slip'
     with pytest.raises(ConfigError, match='fault_file'):
         FaultSchedule.from_file(tmp_path / 'missing.yaml')
+
+
+# -- the checks against a bridge that forwards what it should drop -------------------------------
+
+def _truth_and_frames(items: list[dict[str, object]], channel: str,
+                      seconds: float = 2.0) -> tuple[list[tuple[float, float, float]],
+                                                     list[tuple[float, can.Message]],
+                                                     dict[str, int]]:
+    """The rig braking (the spring winds 3.9 mrad a tick, 19.6 DBC steps) through its port
+    with ``items``: the truth at every tick (sample time, axle speed, spring angle), what a
+    listener heard, and the frames each fault changed."""
+    from rbla_ros.can.codec import CanCodec
+    from rbla_ros.can.rig_port import RigCanPort
+
+    port = RigCanPort(CanCodec(DBC), {'interface': 'virtual', 'channel': channel},
+                      rx_timeout_s=0.05)
+    side = RigSide()
+    side.rig.request_gear(0)
+    port.attach_faults(FaultInjector(faults(*items, seed=7), idle_gear=1, brake_gear=0,
+                                     mechanism=True, bus=True))
+    truth, got = [], []
+    with can.Bus(interface='virtual', channel=channel, receive_own_messages=False) as ear:
+        for i in range(int(seconds / 0.005)):
+            side.t = i * 0.005
+            port.poll(side, side.t)
+            for _ in range(5):
+                side.rig.step(0.001)
+            port.send_state(side, side.t)
+            state, _ = side.rig_sample()
+            truth.append((side.t, state.axle_speed, state.spring_angle))  # type: ignore[attr-defined]
+            while (m := ear.recv(timeout=0.0)) is not None:
+                got.append((side.t, m))
+        affected = dict(port.faults.affected) if port.faults else {}
+        port.close()
+    return truth, got, affected
+
+
+def _bridge(got: list[tuple[float, can.Message]], *, accept_all: bool) -> tuple[
+        list[tuple[float, float, float]], dict[str, int]]:
+    """What a controller-side receiver publishes: the project's link (CRC, counter and DLC
+    checks), or one that decodes every frame as it comes (``accept_all``)."""
+    from rbla_ros.can.codec import CanCodec, STATE_FRAMES, StateAssembler
+    from rbla_ros.can.link import CanLink
+
+    link = CanLink(CanCodec(DBC), 'controller', rx_timeout_s=0.05)
+    naive = StateAssembler()
+    out = []
+    for t, m in got:
+        if accept_all:
+            msg = DB.get_message_by_frame_id(m.arbitration_id)
+            if msg.name not in STATE_FRAMES:
+                continue
+            state = naive.add(msg.name, DB.decode_message(m.arbitration_id, bytes(m.data),
+                                                          decode_choices=False))
+        else:
+            r = link.receive(m.arbitration_id, bytes(m.data), t)
+            state = (link.assembler.add(r.name, r.values)
+                     if r is not None and r.name in STATE_FRAMES else None)
+        if state is not None:
+            out.append((state.sample_time_us * 1e-6, state.axle_speed, state.spring_angle))
+    return out, dict(link.counts)
+
+
+@pytest.mark.parametrize(('items', 'counted'), [
+    ([{'kind': 'bad_crc', 'start_s': 0.5, 'duration_s': 0.5, 'probability': 0.3},
+      {'kind': 'counter_jump', 'start_s': 1.0, 'duration_s': 0.5, 'probability': 0.3}],
+     [('crc', 'bad_crc'), ('counter', 'counter_jump')]),
+    ([{'kind': 'duplicate', 'start_s': 0.5, 'duration_s': 0.4, 'probability': 0.2},
+      {'kind': 'reorder', 'start_s': 1.0, 'duration_s': 0.4, 'probability': 0.2},
+      {'kind': 'delay', 'start_s': 1.5, 'duration_s': 0.4, 'delay_s': 0.01,
+       'jitter_s': 0.012}],
+     [('counter', 'duplicate')])], ids=['crc_counter', 'duplicate_reorder_delay'])
+def test_the_bus_checks_fail_on_a_bridge_that_forwards_what_it_should_drop(
+        items: list[dict[str, object]], counted: list[tuple[str, str]]) -> None:
+    """The bus faults' frames carry values no true sample had at their time: a receiver that
+    forwarded them publishes samples the rig never sent then, and ``never_acted_on`` and
+    ``frames_counted`` fail on it (even with the drop counts of the real receiver, so that
+    only "none reached the controller" can fail).  The project's receiver drops them, and
+    both checks pass on what it publishes."""
+    import numpy as np
+
+    from rbla_ros.scenario.checks import CheckContext, frames_counted, never_acted_on
+    from rbla_ros.scenario.recording import DiagnosticRecord, FaultWindow, Recording, Series
+    from rbla_ros.scenario.scenario import CheckSpec
+
+    channel = f'forward_{len(items)}'
+    truth, got, affected = _truth_and_frames(items, channel)
+    specs = parse_faults(items)
+    windows = [FaultWindow(s.label, s.kind, s.fault_class, s.start_s, s.end_s,
+                           affected[s.label]) for s in specs]
+    assert all(w.affected > 0 for w in windows), windows
+    ctx = CheckContext(model='rig', idle_gear=1, limit_rad=4.9, sample_period_s=0.005)
+
+    def series(rows: list[tuple[float, float, float]]) -> Series:
+        t, w, th = (np.array(c, dtype=float) for c in zip(*rows, strict=True))
+        return Series(t=t, axle_speed=w, spring_angle=th)
+
+    _, real_counts = _bridge(got, accept_all=False)
+    for accept_all in (False, True):
+        published, _ = _bridge(got, accept_all=accept_all)
+        rec = Recording(truth=series(truth), measured=series(published), faults=windows,
+                        diagnostics=[DiagnosticRecord(2.0, 'can_bridge', 0, 'ok',
+                                                      {k: str(v) for k, v in
+                                                       real_counts.items()})])
+        results = [never_acted_on(rec, ctx, CheckSpec('never_acted_on'))]
+        for kind, fault in counted:
+            results.append(frames_counted(rec, ctx, CheckSpec(
+                'frames_counted', {'kind': kind, 'faults': [fault], 'min_fraction': 0.9})))
+        verdicts = [r.passed for r in results]
+        assert verdicts == [not accept_all] * len(results), (accept_all, results)
