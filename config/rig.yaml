@@ -45,6 +45,7 @@ plant_emulator:
     can_bitrate: 0
     dbc_file: ''                 # '' = the installed config/rbla_rig.dbc
     can_rx_timeout_s: 0.05
+    can_failsafe: true           # the rig idles on its own when the controller falls silent (docs/can.md)
     wait_for_controller: false
     # Scripted operator: spin the handle up to 2 rev/s, brake, hold in idle, then let go.
     profile.phase_names: [spin_up, brake, hold, launch]

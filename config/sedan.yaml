@@ -57,6 +57,7 @@ plant_emulator:
     can_bitrate: 0
     dbc_file: ''
     can_rx_timeout_s: 0.05
+    can_failsafe: true           # the rig idles on its own when the controller falls silent (docs/can.md)
     wait_for_controller: false
     diagnostics_period_s: 1.0
     fault_file: ''                        # a scenario file (config/scenarios) to inject its faults

@@ -192,15 +192,18 @@ class CanLink:
         self._alive = (self._alive + 1) % 256
         return frame
 
-    def gear_status(self, engaged: int, commanded: int | None) -> Frame | None:
+    def gear_status(self, engaged: int, commanded: int | None, *,
+                    fault: bool = False) -> Frame | None:
         """The rig side's GearStatus frame.
 
         Shifting while the engaged gear is not the commanded one; a fault while a command was
-        given and the link has since timed out.
+        given and the link has since timed out, or while ``fault`` (the rig's fail-safe holds
+        idle on its own).
         """
         shifting = int(commanded is not None and commanded != engaged)
+        lost = commanded is not None and self.timed_out
         return self.encode('GearStatus', {'EngagedGear': engaged, 'Shifting': shifting,
-                                          'Fault': int(commanded is not None and self.timed_out)})
+                                          'Fault': int(lost or fault)})
 
     def peer_description(self) -> str:
         """The other side's last heartbeat State, or 'never'."""

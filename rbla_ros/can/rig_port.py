@@ -21,6 +21,7 @@ import can
 
 from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState
+from rbla_ros.can.failsafe import RigFailSafe
 from rbla_ros.can.link import CanLink
 from rbla_ros.errors import ConfigError
 from rbla_ros.faults.bus import BusFaults, BusFrame
@@ -77,6 +78,8 @@ class RigCanPort:
         self.error = ''
         self._names = {frame_id: m.name for frame_id, m in codec.by_id.items()}
         self.faults: BusFaults | None = None
+        #: The rig's own fail-safe (None: the port follows every valid command).
+        self.failsafe: RigFailSafe | None = None
 
     def attach_faults(self, injector: FaultInjector) -> None:
         """Send every frame through the bus faults of ``injector``'s schedule."""
@@ -177,11 +180,20 @@ class RigCanPort:
                 continue  # bus-off: what arrives is never seen
             if self.link.is_echo(message.arbitration_id, error_frame=message.is_error_frame):
                 continue
+            beat = self.link.peer_seen_s
             got = self.link.receive(message.arbitration_id, bytes(message.data), now_s,
                                     error_frame=message.is_error_frame)
+            safe = self.failsafe
+            if safe is not None and self.link.peer_seen_s != beat:
+                safe.heard_heartbeat(now_s)
             if got is not None and got.name == 'GearCommand':
-                self._commanded = int(got.values['GearIndex'])
-                plant.apply_gear_command(self._commanded)
+                gear = int(got.values['GearIndex'])
+                if safe is not None:
+                    safe.heard_command(now_s)
+                    if not safe.allow(gear, plant.rig_sample()[0].spring_angle):
+                        continue
+                self._commanded = gear
+                plant.apply_gear_command(gear)
         self.link.check_timeout(now_s)
 
     def send_state(self, plant: PlantSide, now_s: float) -> None:
@@ -195,12 +207,20 @@ class RigCanPort:
             for out in ([] if faults.silent(t_s) else extra):
                 self._put(plant, Frame(out.frame_id, out.data), now_s)
         state, engaged = plant.rig_sample()
+        safe = self.failsafe
+        if safe is not None:
+            forced = safe.tick(now_s, state.spring_angle, engaged)
+            if forced is not None and forced != self._commanded:
+                plant.get_logger().warning(f'fail-safe: derailleur to idle ({safe.describe()})')
+                self._commanded = forced
+                plant.apply_gear_command(forced)
         for frame in self.link.encode_state(state):
             self._send(plant, frame, now_s)
         if engaged != self._engaged or now_s >= self._next_status_s:
             self._engaged = engaged
             self._next_status_s = now_s + self._status_cycle_s
-            self._send(plant, self.link.gear_status(engaged, self._commanded), now_s)
+            self._send(plant, self.link.gear_status(
+                engaged, self._commanded, fault=safe is not None and safe.active), now_s)
         if now_s >= self._next_heartbeat_s:
             self._next_heartbeat_s = now_s + self._heartbeat_cycle_s
             self._send(plant, self.link.heartbeat(), now_s)
@@ -212,6 +232,9 @@ class RigCanPort:
         values['can_link'] = ('timed out' if self.link.timed_out else 'up')
         values['can_peer_heartbeat'] = self.link.peer_description()
         values['can_error'] = self.error or 'none'
+        if self.failsafe is not None:
+            values['can_failsafe'] = self.failsafe.describe()
+            values['can_failsafe_trips'] = self.failsafe.trips
         return values
 
     def close(self) -> None:

@@ -67,6 +67,34 @@ class Log:
         self._line('ERROR', text)
 
 
+def failsafe_for(port: Any, values: dict[str, Any]) -> Any:
+    """The rig's fail-safe for ``port``, from the plant's parameters (docs/can.md).
+
+    The room below the stop is the controller's slip margin (``slip_margin_rad``, its default
+    where the plant's file does not set it): that much and one shift's travel in the brake gear
+    lie between where the controller stops braking and the strap's stop.
+    """
+    from rbla_ros.can.failsafe import FailSafeConfig, RigFailSafe
+    from rbla_ros.params.specs import build_spring, build_transmission, CONTROLLER_PARAMS
+
+    trans = build_transmission(values)
+    slip = next(s.default for s in CONTROLLER_PARAMS if s.name == 'slip_margin_rad')
+    speeds = [abs(float(v)) for v, d in zip(values['profile.value'], values['profile.drive'],
+                                            strict=False) if d == 'speed'] or [0.0]
+    codec = port.link.codec
+    config = FailSafeConfig.derive(
+        command_cycle_s=codec.cycle_time_s('GearCommand'),
+        heartbeat_cycle_s=codec.cycle_time_s('ControllerHeartbeat'),
+        rx_timeout_s=float(values['can_rx_timeout_s']),
+        stop_rad=build_spring(values).wound_limit_rad,
+        room_rad=float(values.get('slip_margin_rad', slip)),
+        brake_rate=trans.spring_rate(trans.brake_gear),
+        shift_travel_rad=float(values['shift_travel_rad']),
+        max_axle_speed_rad_s=max(speeds), shift_time_s=float(values['shift_time_s']),
+        idle_gear=trans.idle_gear, brake_gear=trans.brake_gear)
+    return RigFailSafe(config)
+
+
 class Ecu:
     """The rig's process: its loop, its port, its rings and pipes."""
 
@@ -86,6 +114,9 @@ class Ecu:
         self.runner.streaming = self.port is None
         if self.port is not None and self.runner.faults is not None:
             self.port.attach_faults(self.runner.faults)
+        if (self.port is not None and bool(values.get('can_failsafe', True))
+                and values.get('model', 'rig') == 'rig'):
+            self.port.failsafe = failsafe_for(self.port, values)
         rings = setup.get('rings')  # in a thread of the node: its own rings, seen from here
         self.samples: ShmRing = rings[0] if rings else ShmRing.attach(setup['samples'])
         self.commands: ShmRing = rings[1] if rings else ShmRing.attach(setup['commands'])

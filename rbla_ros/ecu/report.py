@@ -25,13 +25,16 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
                 lockstep_timeouts: int = 0) -> tuple[int, str]:
     """The level and the message.
 
-    WARN for skipped steps, refused gear commands, limit events, a lost controller, lock-step
-    time-outs, rows the ring dropped, or a wall-time plant on Fast DDS's shared memory (which
-    can block a publish 333 ms); ERROR for a failure (the rig's loop or a node thread died).
+    WARN for skipped steps, refused gear commands, limit events, a lost controller, the rig's
+    fail-safe holding idle, lock-step time-outs, rows the ring dropped, or a wall-time plant
+    on Fast DDS's shared memory (which can block a publish 333 ms); ERROR for a failure (the
+    rig's loop or a node thread died).
     """
+    failsafe = str(status.get('can_failsafe', ''))
+    holding = failsafe.startswith('idle on its own')
     trouble = any(count(status, k) for k in ('skipped_steps', 'rejected_gear_commands',
                                                'limit_events', 'ring_overflows')) or lost \
-        or shared_memory or lockstep_timeouts
+        or shared_memory or lockstep_timeouts or holding
     level = WARN if trouble else OK
     if failure:
         return ERROR, failure
@@ -39,6 +42,8 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
         message = waiting_for
     elif status.get('finished'):
         message = 'cycle complete'
+    elif holding:
+        message = f'rig fail-safe: {failsafe.split(";")[0]}'
     elif lost:
         message = 'no controller: running on the last gear'
     else:

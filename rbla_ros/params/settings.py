@@ -167,6 +167,7 @@ class CanPortSettings:
     can_bitrate: int
     dbc_file: str
     can_rx_timeout_s: float
+    can_failsafe: bool = True
 
 
 @dataclass(frozen=True)

@@ -210,7 +210,10 @@ PLANT_LOOP = (
     _spec('dbc_file', '', '-', "the DBC with can_interface; '' for the installed "
           "config/rbla_rig.dbc (its GenMsgCycleTime sets each frame's cycle)"),
     _spec('can_rx_timeout_s', 0.05, 's', 'with can_interface: gear-command silence after which '
-          'GearStatus reports a fault', 0.001, 60.0),
+          'GearStatus reports a fault and the fail-safe idles the rig', 0.001, 60.0),
+    _spec('can_failsafe', True, '-', 'with can_interface: the rig idles on its own when the '
+          'controller falls silent, and refuses the brake gear near the stop (docs/can.md); '
+          'false only to show what it prevents'),
     _spec('wait_for_controller', False, '-',
           'wall, follow: hold the plant at t=0 until the first derailleur/gear command '
           'arrives and start_subscribers joint_states readers are matched (lockstep always '

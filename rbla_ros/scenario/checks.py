@@ -11,7 +11,9 @@ scenario that is not a bus fault, or every fault for the bus checks).
     theta_smax on the sedan), and the plant counted no stop (``limit_events`` 0).
 ``idle_while_faulted``
     From ``within_s`` after each fault starts until it ends, the commanded gear is the idle
-    gear: the controller reacts in time and neither brakes nor launches while faulted.
+    gear: the controller reacts in time and neither brakes nor launches while faulted.  With
+    ``gear: engaged`` it judges the gear the rig engaged (``rbla/truth``) instead: a command
+    that cannot reach the rig (a bus-off) leaves the commanded gear idle and the rig braking.
 ``diagnostics_error``
     Within ``within_s`` of each fault's start, the controller's /diagnostics is ERROR with a
     message that contains ``names`` (case-insensitive): the fault is reported and named.  The
@@ -129,6 +131,8 @@ def idle_while_faulted(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> Ch
     windows = _windows(rec, spec)
     if not windows:
         return CheckResult(spec.label, False, 'no matching fault was injected')
+    if spec.params.get('gear', 'commanded') == 'engaged':
+        return _engaged_idle(rec, ctx, spec, windows, within)
     bad: list[str] = []
     marks: list[float] = []
     worst = 0.0
@@ -156,6 +160,28 @@ def idle_while_faulted(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> Ch
         return CheckResult(spec.label, False, '; '.join(bad[:3]), tuple(marks[:5]))
     return CheckResult(spec.label, True, f'idle within {worst * 1e3:.0f} ms of {len(windows)} '
                        f'fault(s), and held')
+
+
+def _engaged_idle(rec: Recording, ctx: CheckContext, spec: CheckSpec,
+                  windows: list[FaultWindow], within: float) -> CheckResult:
+    """``idle_while_faulted`` on the gear the rig engaged (its truth), not the one commanded."""
+    truth = rec.truth
+    if not len(truth) or not len(truth.engaged):
+        return CheckResult(spec.label, False, 'no engaged gear in rbla/truth')
+    bad, marks = [], []
+    for w in windows:
+        end = min(w.end_s, _last_time(rec))
+        judged = (truth.t >= w.start_s + within) & (truth.t < end)
+        wrong = judged & (np.round(truth.engaged).astype(int) != ctx.idle_gear)
+        if np.any(wrong):
+            t = float(truth.t[np.argmax(wrong)])
+            bad.append(f'{w.label}: gear {int(round(truth.engaged[np.argmax(wrong)]))} engaged '
+                       f'at {t:.3f} s')
+            marks.append(t)
+    if bad:
+        return CheckResult(spec.label, False, '; '.join(bad[:3]), tuple(marks[:5]))
+    return CheckResult(spec.label, True, f'the rig engaged idle within {within:g} s of '
+                       f'{len(windows)} fault(s), and held it')
 
 
 def _last_time(rec: Recording) -> float:
@@ -366,6 +392,9 @@ def check_names(specs: Sequence[CheckSpec]) -> None:
     for spec in specs:
         if spec.check not in CHECKS:
             raise ConfigError('checks', f'{spec.check!r} is not one of {", ".join(CHECKS)}')
+        gear = spec.params.get('gear', 'commanded')
+        if spec.check == 'idle_while_faulted' and gear not in ('commanded', 'engaged'):
+            raise ConfigError('checks.gear', f"{gear!r} is not 'commanded' or 'engaged'")
 
 
 def evaluate(rec: Recording, ctx: CheckContext, specs: Sequence[CheckSpec]) -> list[CheckResult]:

@@ -49,7 +49,8 @@ class CheckSpec:
     @property
     def label(self) -> str:
         """The check as reports name it, e.g. ``diagnostics_error(spring)``."""
-        detail = self.params.get('names') or self.params.get('kind') or ''
+        detail = (self.params.get('names') or self.params.get('kind')
+                  or ('engaged' if self.params.get('gear') == 'engaged' else ''))
         return f'{self.check}({detail})' if detail else self.check
 
 

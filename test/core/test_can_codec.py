@@ -7,6 +7,7 @@ out bit by bit below, not taken from the code under test.
 
 from __future__ import annotations
 
+import math
 import random
 
 from conftest import ROOT
@@ -20,7 +21,7 @@ from rbla_ros.can.codec import (
     SampleClock,
     StateAssembler,
 )
-from rbla_ros.errors import FrameError
+from rbla_ros.errors import ConfigError, FrameError
 
 DBC = ROOT / 'config' / 'rbla_rig.dbc'
 
@@ -211,3 +212,77 @@ def test_a_sample_missing_a_part_is_given_up_not_completed_16_samples_later() ->
                 done.append((state.sample_time_us, state.axle_speed))
     assert all(t == 5000 * speed for t, speed in done), done  # each stamp with its own values
     assert len(done) == 23 and asm.incomplete == 1
+
+
+def _rig_failsafe(**kw: float) -> object:
+    from rbla_ros.can.failsafe import FailSafeConfig
+
+    args = dict(command_cycle_s=0.01, heartbeat_cycle_s=0.1, rx_timeout_s=0.05,
+                stop_rad=0.9 / 0.184, room_rad=0.2, brake_rate=0.0625,
+                shift_travel_rad=math.pi, max_axle_speed_rad_s=4 * math.pi, shift_time_s=0.02,
+                idle_gear=1, brake_gear=0)
+    args.update(kw)
+    return FailSafeConfig.derive(**args)  # type: ignore[arg-type]
+
+
+def test_the_rig_failsafe_times_are_derived_and_checked_against_the_stop() -> None:
+    """The rig: GearCommand every 10 ms, ControllerHeartbeat every 100 ms, RX timeout 50 ms;
+    the strap's stop at 0.9 / 0.184 = 4.8913 rad; the brake winds 0.0625 rad per axle rad at
+    up to 4 pi rad/s (0.785 rad/s).  Heartbeats are lost after 3 cycles (0.3 s), and commands
+    are taken again after 0.3 s heard (more than the 20 ms shift).  The interlock: the stop
+    less one shift's travel in the brake gear (0.0625 pi = 0.19635 rad) and 0.05 rad, 4.6450
+    rad.  The bound: a 50 ms silence winds 0.039 rad of the 0.2 rad slip margin; a 0.3 s RX
+    timeout would wind 0.236 rad, past it, and is refused naming the parameter."""
+    cfg = _rig_failsafe()
+    assert (cfg.command_timeout_s, cfg.heartbeat_timeout_s, cfg.rehear_s) == (  # type: ignore[attr-defined]
+        0.05, pytest.approx(0.3), pytest.approx(0.3))
+    assert cfg.interlock_rad == pytest.approx(4.8913 - 0.19635 - 0.05, abs=1e-4)  # type: ignore[attr-defined]
+    with pytest.raises(ConfigError, match='can_rx_timeout_s'):
+        _rig_failsafe(rx_timeout_s=0.3)
+    with pytest.raises(ConfigError, match='can_rx_timeout_s'):
+        _rig_failsafe(rx_timeout_s=0.015)  # under two command cycles
+
+
+def test_the_rig_idles_itself_when_the_controller_falls_silent_and_waits_to_hear_it() -> None:
+    """Commands every 10 ms and heartbeats every 100 ms, the last at 0.99 s.  At 1.03 s (40 ms
+    of silence) the rig still follows; at 1.05 s (60 ms, past the 50 ms timeout) it commands
+    idle itself, once, and refuses commands.  Heard again from 2.0 s, it takes commands only once
+    heard for 0.3 s (at 2.31 s); a second silence trips it again."""
+    from rbla_ros.can.failsafe import RigFailSafe
+
+    safe = RigFailSafe(_rig_failsafe())  # type: ignore[arg-type]
+    assert safe.state == 'waiting' and safe.tick(0.0, 1.0, 1) is None
+
+    def hear(t0: float, t1: float) -> None:
+        for k in range(round((t1 - t0) / 0.01)):
+            t = t0 + k * 0.01
+            safe.heard_command(t)
+            if k % 10 == 0:
+                safe.heard_heartbeat(t)
+            assert safe.tick(t, 2.0, 0) is None
+
+    hear(0.0, 1.0)
+    assert safe.state == 'following' and safe.allow(0, 2.0)
+    assert safe.tick(1.03, 2.0, 0) is None
+    assert safe.tick(1.05, 2.0, 0) == 1 and safe.trips == 1
+    assert safe.tick(1.07, 2.0, 1) is None  # idle commanded once
+    assert not safe.allow(0, 2.0) and safe.active
+    hear(2.0, 2.29)
+    assert safe.state == 'hearing' and not safe.allow(0, 2.0)
+    safe.heard_command(2.31)
+    assert safe.tick(2.31, 2.0, 1) is None and safe.state == 'following' and safe.allow(0, 2.0)
+    assert safe.tick(2.37, 2.0, 0) == 1 and safe.trips == 2
+    assert 'no GearCommand for 0.060 s' in safe.describe()  # the last command at 2.31 s
+
+
+def test_the_rig_refuses_the_brake_near_its_stop_whatever_is_commanded() -> None:
+    """Braking at 4.65 rad, past the 4.645 rad interlock: the rig idles itself and refuses
+    brake commands there; idle and launch are still taken.  Below it, brake is taken."""
+    from rbla_ros.can.failsafe import RigFailSafe
+
+    safe = RigFailSafe(_rig_failsafe())  # type: ignore[arg-type]
+    safe.heard_command(0.0)
+    safe.heard_heartbeat(0.0)
+    assert safe.tick(0.005, 4.65, 0) == 1 and safe.interlocks == 1
+    assert not safe.allow(0, 4.65) and safe.allow(1, 4.65) and safe.allow(2, 4.65)
+    assert safe.allow(0, 4.5) and safe.tick(0.01, 4.5, 0) is None

@@ -77,6 +77,30 @@ def test_idle_while_faulted_reads_the_gear_commands() -> None:
     assert not result.passed and result.marks == (5.0,)
 
 
+def test_idle_while_faulted_on_the_engaged_gear() -> None:
+    """A bus-off from 4 to 6 s: the controller commands idle at 4.01 s, but the command cannot
+    reach the rig.  Judged on the engaged gear (rbla/truth), a rig that stays in the brake gear
+    fails, one whose own fail-safe engages idle at 4.3 s passes a 0.35 s limit and fails 0.2 s;
+    a gear that is not 'commanded' or 'engaged' is refused before a run."""
+    from rbla_ros.errors import ConfigError
+    from rbla_ros.scenario.checks import check_names
+
+    bus_off = FaultWindow('f0 bus_off', 'bus_off', 'bus', 4.0, 6.0, 0)
+    t = np.arange(0.0, 7.0, 0.005)
+    for engaged, within, ok in ((np.where(t < 1.0, 1, 0), 0.35, False),
+                                (np.where((t >= 1.0) & (t < 4.3), 0, 1), 0.35, True),
+                                (np.where((t >= 1.0) & (t < 4.3), 0, 1), 0.2, False)):
+        rec = recording([(1.0, 0), (4.01, 1)], faults=[bus_off])
+        rec.truth.t, rec.truth.engaged = t, engaged.astype(float)
+        assert one(rec, 'idle_while_faulted', within_s=0.05).passed  # the command was idle
+        result = one(rec, 'idle_while_faulted', within_s=within, gear='engaged')
+        assert result.passed is ok, result
+    assert CheckSpec('idle_while_faulted', {'gear': 'engaged'}).label == (
+        'idle_while_faulted(engaged)')
+    with pytest.raises(ConfigError, match='checks.gear'):
+        check_names([CheckSpec('idle_while_faulted', {'gear': 'sent'})])
+
+
 def test_spring_limit_and_diagnostics_error() -> None:
     assert one(recording([], angle_max=4.8), 'spring_limit').passed
     assert not one(recording([], angle_max=4.9), 'spring_limit').passed  # strap stop 4.891 rad
