@@ -244,16 +244,18 @@ class GcPauses:
 GC = GcPauses()
 
 
-def host_steal_ns() -> int:
+def host_steal_ns(stat: str = '/proc/stat') -> int:
     """CPU time the hypervisor took from this machine's CPUs since boot [ns] (0 on bare metal).
 
     On a virtual machine the host can deschedule a virtual CPU while a real-time thread runs
     on it; no guest priority prevents that, and the guest sees the time as *steal*.
-    ``/proc/stat`` counts it in clock ticks, so it resolves 1/CLK_TCK (10 ms) steps.
+    ``/proc/stat`` counts it in clock ticks, so it resolves 1/CLK_TCK (10 ms) steps.  The sum
+    over all CPUs: a figure for a summary, not for explaining one thread's silence
+    (:func:`steal_by_cpu`, :class:`WaitSplit`).
     """
     try:
-        with open('/proc/stat', encoding='ascii') as stat:
-            fields = stat.readline().split()
+        with open(stat, encoding='ascii') as f:
+            fields = f.readline().split()
     except OSError:
         return 0
     if len(fields) < 9 or fields[0] != 'cpu':

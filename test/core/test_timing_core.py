@@ -303,16 +303,24 @@ def test_stamp_pairing_is_bounded() -> None:
     assert pairer.pending == 0 and pairer.unpaired == 3
 
 
-def test_host_steal_reads_proc_stat() -> None:
-    """The steal field of /proc/stat's first line (the 8th number), in ns: 0 or more, and
-    never less on a second read."""
-    from rbla_ros.control.realtime import host_steal_ns
+def test_host_steal_reads_proc_stat(tmp_path: Path) -> None:
+    """A /proc/stat with known fields (user nice system idle iowait irq softirq steal ...):
+    the aggregate line's steal is 123 ticks, CPU 0's 100 and CPU 1's 23.  At CLK_TCK 100 a
+    tick is 10 ms: 1.23 s in all, 1.0 s and 0.23 s per CPU.  A file without a cpu line, or
+    none at all, reads as no steal."""
+    from rbla_ros.control.realtime import host_steal_ns, steal_by_cpu
 
-    fields = open('/proc/stat', encoding='ascii').readline().split()
-    ticks = int(fields[8])
-    first = host_steal_ns()
-    assert first >= ticks * 1_000_000_000 // os.sysconf('SC_CLK_TCK') >= 0
-    assert host_steal_ns() >= first
+    assert os.sysconf('SC_CLK_TCK') == 100
+    stat = tmp_path / 'stat'
+    stat.write_text('cpu  10 0 20 300 4 0 5 123 0 0\n'
+                    'cpu0 5 0 10 150 2 0 3 100 0 0\n'
+                    'cpu1 5 0 10 150 2 0 2 23 0 0\n'
+                    'intr 12345 0 0\nctxt 999\n', encoding='ascii')
+    assert host_steal_ns(str(stat)) == 1_230_000_000
+    assert steal_by_cpu(str(stat)) == {0: 1_000_000_000, 1: 230_000_000}
+    stat.write_text('intr 1 2 3\n', encoding='ascii')
+    assert host_steal_ns(str(stat)) == 0 and steal_by_cpu(str(stat)) == {}
+    assert host_steal_ns(str(tmp_path / 'missing')) == 0
 
 
 def test_stamp_anchor_moves_only_with_a_stepped_wall_clock() -> None:
