@@ -449,3 +449,57 @@ def test_the_bus_checks_fail_on_a_bridge_that_forwards_what_it_should_drop(
                 'frames_counted', {'kind': kind, 'faults': [fault], 'min_fraction': 0.9})))
         verdicts = [r.passed for r in results]
         assert verdicts == [not accept_all] * len(results), (accept_all, results)
+
+
+@pytest.mark.parametrize('kind', ['frame_loss', 'duplicate', 'bad_crc'])
+@pytest.mark.parametrize('probability', [0.3, 0.2])
+def test_a_fixed_seed_gives_exactly_the_counts_its_own_draws_say(kind: str,
+                                                                 probability: float) -> None:
+    """200 RigStateA frames through one fault, seed 11.  The expected count is derived here by
+    drawing the fault's own generator (``FaultSpec.rng``: seed * 1000003 + index) in the order
+    the code draws, not bounded by a spread: a rate of 0.2 where 0.3 was asked gives another
+    count, and the test says so.
+
+    * frame_loss: per frame a draw for a burst (rate 0: never), then one against the
+      probability; lost when that draw is below it.
+    * duplicate: one draw; below the probability, a second frame follows (drawing from the
+      same generator to pick another moment's values: one ``choice`` among the frames 3 to
+      16 back, once 3 are past).
+    * bad_crc: one draw; below it, 6 random payload bytes (``getrandbits(8)`` each).
+    """
+    import random
+
+    from rbla_ros.can.codec import CanCodec
+    from rbla_ros.faults.bus import BusFaults, BusFrame
+
+    codec = CanCodec(DBC)
+    item = {'kind': kind, 'start_s': 0.0, 'duration_s': 10.0, 'probability': probability}
+    schedule = faults(item, seed=11)
+    bus = BusFaults(schedule.faults, 11, protected=codec.protected,
+                    reencode=lambda f, c: BusFrame(f.name, f.frame_id,
+                                                   codec.with_counter(f.name, f.data, c)))
+    sent = []
+    for i in range(200):
+        frame = codec.encode('RigStateA', {'AxleSpeed': 0.01 * i, 'SpringAngle': 0.0,
+                                           'AxleTorque': 0.0}, i % 16)
+        sent += bus.send(0.001 * i, 0.001 * i, BusFrame('RigStateA', frame.frame_id, frame.data))
+    rng = random.Random(11 * 1_000_003 + 0)
+    expected = 0
+    for i in range(200):
+        if kind == 'frame_loss':
+            rng.random()  # the burst's draw
+            expected += rng.random() < probability
+        elif rng.random() < probability:
+            expected += 1
+            if kind == 'bad_crc':
+                for _ in range(6):
+                    rng.getrandbits(8)
+            elif i >= 3:
+                # Another moment: one of the frames 3 or more back of the last 16 kept.
+                rng.choice(range(min(i, 16) - 2))
+    assert bus.affected[schedule.faults[0].label] == expected
+    if kind == 'frame_loss':
+        assert len(sent) == 200 - expected
+    elif kind == 'duplicate':
+        assert len(sent) == 200 + expected
+    assert 0.5 * 200 * probability < expected < 1.5 * 200 * probability
