@@ -12,7 +12,8 @@ send is not a late tick.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterable
 import time
 
 from rbla_ros.control import realtime
@@ -32,6 +33,8 @@ STAMP_SLACK_NS = 1_000_000
 HOLD_POLL_S = 0.005
 #: The per-CPU steal baseline is read again after this many ticks (100 ms at 200 Hz).
 STEAL_EVERY_TICKS = 20
+#: Skip episodes kept for /diagnostics and the summary (the newest; all are counted).
+SKIP_EPISODES = 16
 
 
 class WallLoop:
@@ -68,6 +71,9 @@ class WallLoop:
         self.held = True
         self.running = True
         self.skipped_steps = 0
+        #: Where steps were skipped: (stamp of the last step before the skip [ns], steps), newest
+        #: last.
+        self.skip_episodes: deque[tuple[int, int]] = deque(maxlen=SKIP_EPISODES)
         self.fault_edges = 0
         #: Missed deadlines that are not the rig's: the steal of the loop's CPUs explains them
         #: (see steal_explains), or the guest never saw their lateness (see _unscheduled).
@@ -153,6 +159,7 @@ class WallLoop:
         if self._ticks % STEAL_EVERY_TICKS == 0:
             self._steal_base = self._steal()
         if tick.skipped:
+            self.skip_episodes.append((runner.stamp_ns(), tick.skipped * self.steps_per_tick))
             runner.skip(tick.skipped * self.steps_per_tick)
             self.skipped_steps += tick.skipped * self.steps_per_tick
         now_s = now_ns * 1e-9
@@ -223,9 +230,32 @@ class WallLoop:
         s = self.schedule
         return {'overrun_ticks': s.overrun_ticks if s else 0,
                 'missed_deadlines': s.missed_deadlines if s else 0,
-                'skipped_steps': self.skipped_steps, 'host_missed_deadlines': self.host_missed,
+                'skipped_steps': self.skipped_steps,
+                'skip_episodes': describe_skips(self.skip_episodes),
+                'host_missed_deadlines': self.host_missed,
                 'unscheduled_misses': self.unscheduled_misses,
                 'period_error_p50_us': f'{p50:.1f}', 'period_error_p99_us': f'{p99:.1f}',
                 'period_error_max_us': f'{worst:.1f}', 'period_samples': samples,
                 'tick_period_ms': f'{self.tick_ns * 1e-6:g}',
                 'stamp_reanchors': self.anchor.reanchors}
+
+
+def describe_skips(episodes: Iterable[tuple[int, int]]) -> str:
+    """``stamp_s:steps`` of each skip episode, newest last, or ``none``.
+
+    The stamp is the last step's before the skip, on the samples' clock, so a reader of a recording
+    can tell which of its gaps the rig skipped (``parse_skips`` reads it back).
+    """
+    text = ' '.join(f'{stamp * 1e-9:.6f}:{steps}' for stamp, steps in episodes)
+    return text or 'none'
+
+
+def parse_skips(text: str) -> list[tuple[float, int]]:
+    """The (stamp [s], steps) pairs of a ``skip_episodes`` value."""
+    if text.strip() in ('', 'none', '0'):
+        return []
+    out = []
+    for item in text.split():
+        stamp, steps = item.split(':')
+        out.append((float(stamp), int(steps)))
+    return out

@@ -171,7 +171,7 @@ class PlantOutputs:
                 failure: str) -> dict[str, object]:
         """The line the plant logs when it stops (rig_demo and the tests read it)."""
         keys = ('missed_deadlines', 'host_missed_deadlines', 'unscheduled_misses',
-                'skipped_steps', 'ring_overflows', 'host_steal_ms')
+                'skipped_steps', 'skip_episodes', 'ring_overflows', 'host_steal_ms')
         return {**{k: st.get(k, 0) for k in keys},
                 'period_error_p99_us': st.get('period_error_p99_us', '0.0'),
                 'period_error_max_us': st.get('period_error_max_us', '0.0'),

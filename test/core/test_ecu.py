@@ -143,6 +143,15 @@ def test_the_wall_loop_holds_then_ticks_and_skips_what_it_cannot_catch_up() -> N
     assert loop.skipped_steps == 230 and runner.steps == 105
     # 20 more samples, the last stamped at the wake-up: 5 + 330 ms after the start.
     assert len(stamps) == 21 and stamps[-1] == t0 + 335 * MS
+    # Where it skipped, as /diagnostics and the summary say it: after the last step before the
+    # skip (t0 + 5 ms), 230 steps; a reader of a recording parses it back.
+    from rbla_ros.ecu.wall import describe_skips, parse_skips
+
+    assert list(loop.skip_episodes) == [(t0 + 5 * MS, 230)]
+    text = loop.timing()['skip_episodes']
+    assert text == describe_skips([(t0 + 5 * MS, 230)]) == f'{(t0 + 5 * MS) * 1e-9:.6f}:230'
+    assert parse_skips(str(text)) == [(pytest.approx((t0 + 5 * MS) * 1e-9), 230)]
+    assert parse_skips('none') == [] and describe_skips([]) == 'none'
 
 
 def test_the_wall_loop_runs_on_absolute_deadlines() -> None:

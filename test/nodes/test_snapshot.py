@@ -104,26 +104,37 @@ def test_a_fault_triggers_a_snapshot_of_the_seconds_around_it(
     assert detected is not None and times
     # The trigger is the controller's ERROR arriving at the logger, after the detection.
     assert detected <= trigger <= detected + 1.0
-    # The window is [trigger - 1.5 s, trigger + 1.0 s] of log time, to within one sample: the
-    # first kept sample is the first after the cut, at most one arrival gap later (5 ms at
-    # 200 Hz, plus the delivery jitter of that gap: log time is when the logger received it).
-    gap = max(b - a for a, b in zip(times, times[1:], strict=False))
-    assert trigger - BEFORE_S <= min(times) <= trigger - BEFORE_S + gap
-    assert trigger + AFTER_S - gap <= max(times) <= trigger + AFTER_S
-    # Nothing in the window is lost.  The plant's stamps step 5 ms (a late arrival moves a
-    # sample's log time, never its stamp), on its 5 ms grid, except where the plant itself
-    # skipped steps: a stall of its own timing thread (a DDS publish that blocked it, or the
-    # host), which it counts in its summary.  So the samples missing from the window are at
-    # most the skipped steps, 5 model steps (1 kHz) to a sample (200 Hz); with no skip, none.
+    # The window is [trigger - 1.5 s, trigger + 1.0 s] of log time.  Log time is when the
+    # logger received a sample, its stamp when the rig took it, on the same wall clock, so each
+    # sample's delay is log time - stamp.  At the start: the sample before the first kept one
+    # was received before the cut (l_p < cut) and taken one period earlier, so the first kept
+    # one came at most one period plus its own delay after the cut.  At the end: the sample
+    # after the last kept one came after the cut, one period later, with a delay no larger than
+    # the window's largest (taken as its bound), so the last kept one came at most one period
+    # plus that delay before the cut.
     period = 0.005
+    delays = [t - s for t, s in zip(times, stamps, strict=True)]
+    start, end = trigger - BEFORE_S, trigger + AFTER_S
+    assert start <= min(times) <= start + period + delays[0], (min(times), delays[0])
+    assert end - period - max(delays) <= max(times) <= end, (max(times), max(delays))
+    # Nothing in the window is lost.  The plant's stamps step 5 ms (a late arrival moves a
+    # sample's log time, never its stamp), on its 5 ms grid, except where the rig itself
+    # skipped steps: a stall of its own timing thread, which it reports with the stamp of the
+    # last step before each skip (skip_episodes).  Each gap in the window must be one of those
+    # skips, at its place, and no longer than it: 5 model steps (1 kHz) to a sample (200 Hz).
+    summary = re.search(r'skip_episodes=([^;]*)', plant.log())
+    assert summary is not None, plant.log()
+    from rbla_ros.ecu.wall import parse_skips
+
+    skips = parse_skips(summary.group(1))
     missing = 0
     for a, b in zip(stamps, stamps[1:], strict=False):
         samples = round((b - a) / period)
         assert samples >= 1 and abs(b - a - samples * period) < period / 2, (a, b)
+        if samples > 1:
+            steps = [n for stamp, n in skips if abs(stamp - a) < period / 2]
+            assert steps and 5 * (samples - 1) <= steps[0], (a, b, skips)
         missing += samples - 1
-    summary = re.search(r'skipped_steps=(\d+)', plant.log())
-    assert summary is not None, plant.log()
-    assert 5 * missing <= int(summary.group(1)), (missing, plant.log())
     # 200 Hz joint_states: the 2.5 s window holds about 500 samples, less those skipped.
     assert len(times) == pytest.approx(200 * (BEFORE_S + AFTER_S) - missing, rel=0.05)
 
