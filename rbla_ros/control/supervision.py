@@ -262,23 +262,39 @@ class Supervisor:
                                     f'N·m, the torque reads {tau:.3g} N·m')]
         return []
 
+    def _rate(self, s: Sample, gap: bool) -> float | None:
+        """The engaged gear's spring rate, if the motion since the previous sample is known.
+
+        None across a gap, a shift or a change of gear, or without an engaged gear or a finite
+        previous axle speed: the windows that judge the motion then start afresh.
+        """
+        prev, rates = self._prev, self.config.spring_rates
+        if (gap or s.engaged is None or s.shifting or prev is None or prev.engaged != s.engaged
+                or not math.isfinite(prev.axle_speed_rad_s) or not 0 <= s.engaged < len(rates)):
+            return None
+        return rates[s.engaged]
+
+    def _carry(self, window: tuple[int, float, float] | None, s: Sample,
+               rate: float) -> tuple[int, float, float]:
+        """A window (start [ns], spring angle at its start, predicted motion) one sample on."""
+        prev = self._prev
+        assert prev is not None
+        if window is None:
+            window = (prev.stamp_ns, prev.spring_angle_rad, 0.0)
+        start, theta0, predicted = window
+        dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
+        return start, theta0, predicted + rate * 0.5 * (prev.axle_speed_rad_s
+                                                        + s.axle_speed_rad_s) * dt
+
     def _kinematics(self, s: Sample, gap: bool) -> list[tuple[str, str]]:
         cfg = self.config
-        prev = self._prev
-        if (gap or s.engaged is None or s.shifting or prev is None or prev.engaged != s.engaged
-                or not math.isfinite(prev.axle_speed_rad_s)):
+        rate = self._rate(s, gap)
+        if rate is None:
             self._window = None
             self._kinematic = []
             return []
-        if not 0 <= s.engaged < len(cfg.spring_rates):
-            return []
-        rate = cfg.spring_rates[s.engaged]
-        dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
-        if self._window is None:
-            self._window = (prev.stamp_ns, prev.spring_angle_rad, 0.0)
+        self._window = self._carry(self._window, s, rate)
         start, theta0, predicted = self._window
-        predicted += rate * 0.5 * (prev.axle_speed_rad_s + s.axle_speed_rad_s) * dt
-        self._window = (start, theta0, predicted)
         if (s.stamp_ns - start) * 1e-9 < cfg.window_s:
             return self._kinematic
         self._window = (s.stamp_ns, s.spring_angle_rad, 0.0)
@@ -294,20 +310,13 @@ class Supervisor:
     def _agreement(self, s: Sample, gap: bool) -> list[tuple[str, str]]:
         """The CUSUM of the two sensors' disagreement (module docstring)."""
         cfg = self.config
-        prev = self._prev
-        if (gap or s.engaged is None or s.shifting or prev is None or prev.engaged != s.engaged
-                or not math.isfinite(prev.axle_speed_rad_s)
-                or not 0 <= s.engaged < len(cfg.spring_rates)):
+        rate = self._rate(s, gap)
+        if rate is None:
             self._agree_window = None
             self._sums = [0.0, 0.0]
             return []
-        rate = cfg.spring_rates[s.engaged]
-        dt = (s.stamp_ns - prev.stamp_ns) * 1e-9
-        if self._agree_window is None:
-            self._agree_window = (prev.stamp_ns, prev.spring_angle_rad, 0.0)
+        self._agree_window = self._carry(self._agree_window, s, rate)
         start, theta0, predicted = self._agree_window
-        predicted += rate * 0.5 * (prev.axle_speed_rad_s + s.axle_speed_rad_s) * dt
-        self._agree_window = (start, theta0, predicted)
         if (s.stamp_ns - start) * 1e-9 >= cfg.agreement_window_s:
             self._agree_window = (s.stamp_ns, s.spring_angle_rad, 0.0)
             if min(theta0, s.spring_angle_rad) > cfg.min_angle_rad:

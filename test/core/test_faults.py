@@ -213,15 +213,21 @@ class RigSide:
 
 
 def bus_run(items: list[dict[str, object]], *, channel: str, seed: int = 0,
-            seconds: float = 2.0) -> list[tuple[float, can.Message]]:
+            seconds: float = 2.0, gear: int | None = None,
+            truth: list[tuple[float, float, float]] | None = None,
+            affected: dict[str, int] | None = None) -> list[tuple[float, can.Message]]:
     """Run the rig's port for ``seconds`` of 5 ms ticks on a virtual bus; return what a
-    listener on the bus received, each with the tick's time."""
+    listener on the bus received, each with the tick's time.  With ``gear`` the rig is put in
+    it first; ``truth`` gets each tick's (sample time, axle speed, spring angle), and
+    ``affected`` the frames each fault changed."""
     from rbla_ros.can.codec import CanCodec
     from rbla_ros.can.rig_port import RigCanPort
 
     port = RigCanPort(CanCodec(DBC), {'interface': 'virtual', 'channel': channel},
                       rx_timeout_s=0.05)
     side = RigSide()
+    if gear is not None:
+        side.rig.request_gear(gear)
     port.attach_faults(FaultInjector(faults(*items, seed=seed), idle_gear=1, brake_gear=0,
                                      mechanism=True, bus=True))
     got: list[tuple[float, can.Message]] = []
@@ -232,8 +238,13 @@ def bus_run(items: list[dict[str, object]], *, channel: str, seed: int = 0,
             for _ in range(5):
                 side.rig.step(0.001)
             port.send_state(side, side.t)
+            if truth is not None:
+                state, _ = side.rig_sample()
+                truth.append((side.t, state.axle_speed, state.spring_angle))  # type: ignore[attr-defined]
             while (m := ear.recv(timeout=0.0)) is not None:
                 got.append((side.t, m))
+        if affected is not None and port.faults is not None:
+            affected.update(port.faults.affected)
         port.close()
     return got
 
@@ -350,29 +361,10 @@ def _truth_and_frames(items: list[dict[str, object]], channel: str,
     """The rig braking (the spring winds 3.9 mrad a tick, 19.6 DBC steps) through its port
     with ``items``: the truth at every tick (sample time, axle speed, spring angle), what a
     listener heard, and the frames each fault changed."""
-    from rbla_ros.can.codec import CanCodec
-    from rbla_ros.can.rig_port import RigCanPort
-
-    port = RigCanPort(CanCodec(DBC), {'interface': 'virtual', 'channel': channel},
-                      rx_timeout_s=0.05)
-    side = RigSide()
-    side.rig.request_gear(0)
-    port.attach_faults(FaultInjector(faults(*items, seed=7), idle_gear=1, brake_gear=0,
-                                     mechanism=True, bus=True))
-    truth, got = [], []
-    with can.Bus(interface='virtual', channel=channel, receive_own_messages=False) as ear:
-        for i in range(int(seconds / 0.005)):
-            side.t = i * 0.005
-            port.poll(side, side.t)
-            for _ in range(5):
-                side.rig.step(0.001)
-            port.send_state(side, side.t)
-            state, _ = side.rig_sample()
-            truth.append((side.t, state.axle_speed, state.spring_angle))  # type: ignore[attr-defined]
-            while (m := ear.recv(timeout=0.0)) is not None:
-                got.append((side.t, m))
-        affected = dict(port.faults.affected) if port.faults else {}
-        port.close()
+    truth: list[tuple[float, float, float]] = []
+    affected: dict[str, int] = {}
+    got = bus_run(items, channel=channel, seed=7, seconds=seconds, gear=0, truth=truth,
+                  affected=affected)
     return truth, got, affected
 
 
