@@ -198,7 +198,7 @@ def test_rbla_design_shows_eq32_both_ways_for_table1() -> None:
     2.792 kg·m^2 larger: the issue's "about 2.8"."""
     from rbla_ros.evaluation.cli import inertia_lines
     from rbla_ros.evaluation.epa import TABLE1, Vehicle
-    from rbla_ros.model.cycle import load_cycle
+    from rbla_ros.model.cycle import DriveCycle, load_cycle
 
     disc = math.pi / 32.0 * 8050.0 * 0.025
     b2_printed = disc * (0.1 * 3.35) ** 4 * 3.35 ** 2
@@ -207,7 +207,9 @@ def test_rbla_design_shows_eq32_both_ways_for_table1() -> None:
                           for m in ('printed', 'kinematic'))
     assert printed - kinematic == pytest.approx(b2_printed - b2_kinematic, rel=1e-9)
     assert printed - kinematic == pytest.approx(2.792, abs=0.001)
-    lines = inertia_lines([('Table 1', TABLE1)], load_cycle('udds'), Vehicle())
+    udds = load_cycle('udds')
+    first_minute = DriveCycle(udds.t_s[:61], udds.v_m_s[:61])  # the lines' form, not the cycle
+    lines = inertia_lines([('Table 1', TABLE1)], first_minute, Vehicle())
     assert len(lines) == 3 and 'printed' in lines[1] and 'kinematic' in lines[2]
     assert f'J {printed:6.3f}' in lines[1] and f'J {kinematic:6.3f}' in lines[2]
 
