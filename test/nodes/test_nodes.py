@@ -323,11 +323,20 @@ def test_non_finite_sample_idles_and_is_counted(ros: tuple[object, object],
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_clean_shutdown(sig: signal.Signals, tmp_path: Path) -> None:
+    """A running node stops cleanly on SIGINT and SIGTERM: exit 0, no traceback.
+
+    Running means its node has logged (rclpy's signal handlers are in place from rclpy.init,
+    before the node exists), not a fixed time after the start: with a busy loop on each CPU
+    the imports alone took over 1.5 s, and a SIGTERM then met Python's default action.
+    """
     for exe in ('plant_emulator', 'mode_controller'):
         proc = NodeProcess(node_command(exe, params_file=RIG_YAML),
                            log_path=tmp_path / f'{exe}.log')
-        time.sleep(1.5)
-        assert proc.alive(), proc.log()
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end and f'[{exe}]' not in proc.log() and proc.alive():
+            time.sleep(0.05)
+        time.sleep(0.5)
+        assert proc.alive() and f'[{exe}]' in proc.log(), proc.log()
         assert proc.close(sig) == 0, proc.log()
         assert 'Traceback' not in proc.log()
 
