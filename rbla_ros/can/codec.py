@@ -260,27 +260,26 @@ class StateAssembler:
     def add(self, name: str, values: Mapping[str, float]) -> RigState | None:
         """Add one decoded state frame; the whole sample once its four frames are in."""
         counter = int(values[f'{name}_Counter'])
-        stale = [k for k in self._parts
-                 if STALE_BEHIND <= (counter - k) % COUNTER_MODULO <= COUNTER_MODULO // 2]
-        for k in stale:
-            del self._parts[k]
-        self.incomplete += len(stale)
+        self._give_up(counter, STALE_BEHIND)
         parts = self._parts.setdefault(counter, {})
         parts[name] = dict(values)
         if len(parts) < len(STATE_FRAMES):
             return None
         del self._parts[counter]
-        # A sample older than this one can no longer complete in order.
-        older = [k for k in self._parts
-                 if 0 < (counter - k) % COUNTER_MODULO <= COUNTER_MODULO // 2]
-        for k in older:
-            del self._parts[k]
-        self.incomplete += len(older)
+        self._give_up(counter, 1)  # a sample older than this one can no longer complete in order
         a, b, c, d = (parts[n] for n in STATE_FRAMES)
         axle = self._turns.unwrap(int(b['AxleTurns'])) * TWO_PI + b['AxleTurnAngle']
         return RigState(a['AxleSpeed'], a['SpringAngle'], a['AxleTorque'], axle,
                         b['SpringTorque'], c['SpringSpeed'], c['HandleTorque'], d['Demand'],
                         int(d['SampleTimeUs']))
+
+    def _give_up(self, counter: int, behind: int) -> None:
+        """Forget (and count) the samples ``behind`` or more counts behind ``counter``."""
+        old = [k for k in self._parts
+               if behind <= (counter - k) % COUNTER_MODULO <= COUNTER_MODULO // 2]
+        for k in old:
+            del self._parts[k]
+        self.incomplete += len(old)
 
 
 def encode_state(codec: CanCodec, state: RigState, counter: int) -> list[Frame]:

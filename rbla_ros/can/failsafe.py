@@ -143,9 +143,8 @@ class RigFailSafe:
 
     def allow(self, gear: int, spring_angle_rad: float) -> bool:
         """Whether a GearCommand for ``gear`` is taken now (counted if refused)."""
-        refused = (self.state in ('silent', 'hearing')
-                   or (gear == self.config.brake_gear
-                       and spring_angle_rad >= self.config.interlock_rad))
+        refused = self.active or (gear == self.config.brake_gear
+                                  and spring_angle_rad >= self.config.interlock_rad)
         self.refused_commands += refused
         return not refused
 

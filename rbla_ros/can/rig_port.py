@@ -234,6 +234,7 @@ class RigCanPort:
         values['can_error'] = self.error or 'none'
         if self.failsafe is not None:
             values['can_failsafe'] = self.failsafe.describe()
+            values['can_failsafe_holding'] = self.failsafe.active
             values['can_failsafe_trips'] = self.failsafe.trips
         return values
 

@@ -27,7 +27,7 @@ import os
 import sys
 import time
 import traceback
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from rbla_ros.can.codec import RigState
 from rbla_ros.control import realtime
@@ -37,6 +37,10 @@ from rbla_ros.ecu.wall import WallLoop
 from rbla_ros.errors import check_injected
 from rbla_ros.params import settings
 from rbla_ros.params.settings import CanPortSettings
+
+if TYPE_CHECKING:
+    from rbla_ros.can.failsafe import RigFailSafe
+    from rbla_ros.can.rig_port import RigCanPort
 
 #: Command ring kinds (column 0; column 1 is the value).
 GEAR, START, STOP = 0, 1, 2
@@ -67,7 +71,7 @@ class Log:
         self._line('ERROR', text)
 
 
-def failsafe_for(port: Any, values: dict[str, Any]) -> Any:
+def failsafe_for(port: RigCanPort, values: dict[str, Any]) -> RigFailSafe:
     """The rig's fail-safe for ``port``, from the plant's parameters (docs/can.md).
 
     The room below the stop is the controller's slip margin (``slip_margin_rad``, its default
@@ -106,15 +110,16 @@ class Ecu:
         self.in_process = bool(setup.get('in_process'))
         self.log = Log()
         self.port = None
-        if s.can_interface:
+        port_settings = settings.build(CanPortSettings, dict(values)) if s.can_interface else None
+        if port_settings is not None:
             from rbla_ros.can.rig_port import RigCanPort
 
-            self.port = RigCanPort.from_settings(settings.build(CanPortSettings, dict(values)))
+            self.port = RigCanPort.from_settings(port_settings)
         self.runner = PlantRunner(values, bus=self.port is not None)
         self.runner.streaming = self.port is None
         if self.port is not None and self.runner.faults is not None:
             self.port.attach_faults(self.runner.faults)
-        if (self.port is not None and bool(values.get('can_failsafe', True))
+        if (self.port is not None and port_settings is not None and port_settings.can_failsafe
                 and values.get('model', 'rig') == 'rig'):
             self.port.failsafe = failsafe_for(self.port, values)
         rings = setup.get('rings')  # in a thread of the node: its own rings, seen from here

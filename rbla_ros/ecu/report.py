@@ -30,8 +30,7 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
     on Fast DDS's shared memory (which can block a publish 333 ms); ERROR for a failure (the
     rig's loop or a node thread died).
     """
-    failsafe = str(status.get('can_failsafe', ''))
-    holding = failsafe.startswith('idle on its own')
+    holding = bool(status.get('can_failsafe_holding', False))
     trouble = any(count(status, k) for k in ('skipped_steps', 'rejected_gear_commands',
                                                'limit_events', 'ring_overflows')) or lost \
         or shared_memory or lockstep_timeouts or holding
@@ -43,7 +42,7 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
     elif status.get('finished'):
         message = 'cycle complete'
     elif holding:
-        message = f'rig fail-safe: {failsafe.split(";")[0]}'
+        message = f'rig fail-safe: {str(status.get("can_failsafe", "")).split(";")[0]}'
     elif lost:
         message = 'no controller: running on the last gear'
     else:

@@ -174,9 +174,9 @@ def _engaged_idle(rec: Recording, ctx: CheckContext, spec: CheckSpec,
         judged = (truth.t >= w.start_s + within) & (truth.t < end)
         wrong = judged & (np.round(truth.engaged).astype(int) != ctx.idle_gear)
         if np.any(wrong):
-            t = float(truth.t[np.argmax(wrong)])
-            bad.append(f'{w.label}: gear {int(round(truth.engaged[np.argmax(wrong)]))} engaged '
-                       f'at {t:.3f} s')
+            i = int(np.argmax(wrong))
+            t = float(truth.t[i])
+            bad.append(f'{w.label}: gear {int(round(truth.engaged[i]))} engaged at {t:.3f} s')
             marks.append(t)
     if bad:
         return CheckResult(spec.label, False, '; '.join(bad[:3]), tuple(marks[:5]))
