@@ -246,6 +246,9 @@ def timing_lines(nodes: dict[str, dict[str, str]]) -> list[str]:
              f'{control.get("host_stalls", "?")} host stall (hypervisor); '
              f'{control.get("drained_backlogs", "?")} drained backlogs']
     lines += [f'  scheduling:     {name:<24} {values["scheduling"]}'
+              + (f' (receive thread {values["receive_thread_scheduling"]})'
+                 if values.get('receive_thread_scheduling', 'as the process') != 'as the process'
+                 else '')
               for name, values in sorted(nodes.items()) if 'scheduling' in values]
     return lines
 

@@ -12,6 +12,7 @@ heartbeat and reports the other side's.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import astuple
 import math
 import signal
@@ -108,7 +109,15 @@ class CanBridge(ThreadGuard, Node):
         self._shifting = 0
         self._demand = 0.0
         self._last_demand: float | None = None
-        self._grant = request_realtime(self, settings.build(RealtimeSettings, v))
+        # The receive thread alone takes realtime_priority (SCHED_FIFO, in _rx_loop); the rest
+        # of the process, DDS's threads among them, runs one below under SCHED_RR.  At one
+        # priority a DDS thread that spins held the receive thread off its CPU for a whole
+        # 100 ms round-robin slice (docs/benchmarks.md, fourth stop, run 5).
+        wanted = settings.build(RealtimeSettings, v)
+        self._rx_priority = wanted.realtime_priority
+        self._grant = request_realtime(self, dataclasses.replace(
+            wanted, realtime_priority=max(wanted.realtime_priority - 1, 0)))
+        self._rx_grant: realtime.RealtimeGrant | None = None
         self._min_readers = s.start_subscribers
         self._released = self._side == 'rig'
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -208,6 +217,12 @@ class CanBridge(ThreadGuard, Node):
         its own clock: as executor timers they would wake the executor 110 times a second, and
         each wake-up of rclpy's executor costs hundreds of microseconds.
         """
+        if self._rx_priority and self._grant.priority:
+            self._rx_grant = realtime.request(self._rx_priority, whole_process=False,
+                                              lock_memory=False)
+            log = self.get_logger().warning if self._rx_grant.refused else self.get_logger().info
+            with self._log_lock:
+                log(f'receive thread: {self._rx_grant.describe()}')
         delay = self._backoff[0]
         started, fail_after = time.monotonic(), injected_fault(RX_THREAD)
         next_cyclic = next_beat = started
@@ -406,11 +421,18 @@ class CanBridge(ThreadGuard, Node):
         values['middleware_stalls'] = self._dds.stalls
         values['gc_slowed_publishes'] = self._dds.gc_slowed
         values['scheduling'] = self._grant.describe()
+        values['receive_thread_scheduling'] = self._rx_scheduling()
         values['gc_pauses'] = realtime.GC.describe()
         if self._side == 'controller':
             values['rig_shifting'] = self._shifting
             values['rig_fault'] = self._peer_fault
         self._diag_pub.publish(status(self, level, text, values))
+
+    def _rx_scheduling(self) -> str:
+        grant = self._rx_grant
+        if grant is None:
+            return 'as the process'
+        return grant.describe() if grant.refused else f'{grant.policy} {grant.priority}'
 
     def destroy_node(self) -> None:
         """Stop the receive thread and close the bus and the raw log; log the figures."""
@@ -421,6 +443,7 @@ class CanBridge(ThreadGuard, Node):
                            'middleware_blocked_max_ms': f'{self._dds.worst_ns * 1e-6:.1f}',
                            'middleware_stalls': self._dds.stalls,
                            'scheduling': self._grant.describe(),
+                           'receive_thread_scheduling': self._rx_scheduling(),
                            'failure': str(self._failure) if self._failure else 'none'})
         self._running = False
         if self._rx_thread.is_alive():

@@ -382,7 +382,8 @@ CAN_BRIDGE_PARAMS = (
           'unknown IDs are not seen, so not counted); false: filter and count in the bridge'),
     _spec('start_subscribers', 1, '-', 'controller side: send no gear command (so the rig '
           'does not start) before this many joint_states readers are matched', 1, 1000),
-    *_realtime('bridge', 70, lock=True),
+    *_realtime('bridge', 70, lock=True, how='SCHED_FIFO for its receive thread and SCHED_RR '
+               'one below for the rest of the process'),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 
