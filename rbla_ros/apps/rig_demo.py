@@ -246,9 +246,10 @@ def timing_lines(nodes: dict[str, dict[str, str]]) -> list[str]:
              f'{control.get("host_stalls", "?")} host stall (hypervisor); '
              f'{control.get("drained_backlogs", "?")} drained backlogs']
     lines += [f'  scheduling:     {name:<24} {values["scheduling"]}'
-              + (f' (receive thread {values["receive_thread_scheduling"]})'
-                 if values.get('receive_thread_scheduling', 'as the process') != 'as the process'
-                 else '')
+              + ''.join(f' ({what} thread {values[key]})' for what, key in
+                        (('receive', 'receive_thread_scheduling'),
+                         ('executor', 'executor_thread_scheduling'))
+                        if values.get(key, 'as the process') != 'as the process')
               for name, values in sorted(nodes.items()) if 'scheduling' in values]
     return lines
 

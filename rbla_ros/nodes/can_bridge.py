@@ -12,7 +12,6 @@ heartbeat and reports the other side's.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import astuple
 import math
 import signal
@@ -41,6 +40,7 @@ from rbla_ros.nodes.common import (
     guarded_thread,
     LATCHED_QOS,
     log_summary,
+    one_below,
     request_realtime,
     run,
     STATE_QOS,
@@ -48,6 +48,7 @@ from rbla_ros.nodes.common import (
     SWITCH_INTERVAL_S,
     take_queued,
     ThreadGuard,
+    ThreadScheduling,
 )
 from rbla_ros.params import settings
 from rbla_ros.params.paths import config_file
@@ -115,9 +116,8 @@ class CanBridge(ThreadGuard, Node):
         # 100 ms round-robin slice (docs/benchmarks.md, fourth stop, run 5).
         wanted = settings.build(RealtimeSettings, v)
         self._rx_priority = wanted.realtime_priority
-        self._grant = request_realtime(self, dataclasses.replace(
-            wanted, realtime_priority=max(wanted.realtime_priority - 1, 0)))
-        self._rx_grant: realtime.RealtimeGrant | None = None
+        self._grant = request_realtime(self, one_below(wanted))
+        self._rx_scheduling: ThreadScheduling | None = None
         self._min_readers = s.start_subscribers
         self._released = self._side == 'rig'
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -217,12 +217,9 @@ class CanBridge(ThreadGuard, Node):
         its own clock: as executor timers they would wake the executor 110 times a second, and
         each wake-up of rclpy's executor costs hundreds of microseconds.
         """
-        if self._rx_priority and self._grant.priority:
-            self._rx_grant = realtime.request(self._rx_priority, whole_process=False,
-                                              lock_memory=False)
-            log = self.get_logger().warning if self._rx_grant.refused else self.get_logger().info
-            with self._log_lock:
-                log(f'receive thread: {self._rx_grant.describe()}')
+        with self._log_lock:
+            self._rx_scheduling = ThreadScheduling(self, self._rx_priority, self._grant,
+                                                   'receive thread')
         delay = self._backoff[0]
         started, fail_after = time.monotonic(), injected_fault(RX_THREAD)
         next_cyclic = next_beat = started
@@ -421,18 +418,15 @@ class CanBridge(ThreadGuard, Node):
         values['middleware_stalls'] = self._dds.stalls
         values['gc_slowed_publishes'] = self._dds.gc_slowed
         values['scheduling'] = self._grant.describe()
-        values['receive_thread_scheduling'] = self._rx_scheduling()
+        values['receive_thread_scheduling'] = self._rx_described()
         values['gc_pauses'] = realtime.GC.describe()
         if self._side == 'controller':
             values['rig_shifting'] = self._shifting
             values['rig_fault'] = self._peer_fault
         self._diag_pub.publish(status(self, level, text, values))
 
-    def _rx_scheduling(self) -> str:
-        grant = self._rx_grant
-        if grant is None:
-            return 'as the process'
-        return grant.describe() if grant.refused else f'{grant.policy} {grant.priority}'
+    def _rx_described(self) -> str:
+        return 'as the process' if self._rx_scheduling is None else self._rx_scheduling.describe()
 
     def destroy_node(self) -> None:
         """Stop the receive thread and close the bus and the raw log; log the figures."""
@@ -443,7 +437,7 @@ class CanBridge(ThreadGuard, Node):
                            'middleware_blocked_max_ms': f'{self._dds.worst_ns * 1e-6:.1f}',
                            'middleware_stalls': self._dds.stalls,
                            'scheduling': self._grant.describe(),
-                           'receive_thread_scheduling': self._rx_scheduling(),
+                           'receive_thread_scheduling': self._rx_described(),
                            'failure': str(self._failure) if self._failure else 'none'})
         self._running = False
         if self._rx_thread.is_alive():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import array
 from collections.abc import Callable, Iterator
+import dataclasses
 from dataclasses import dataclass
 import importlib
 import os
@@ -452,6 +453,39 @@ def request_realtime(node: Node, wanted: RealtimeSettings, *,
     log = node.get_logger().warning if grant.refused else node.get_logger().info
     log(f'scheduling: {grant.describe()}')
     return grant
+
+
+def one_below(wanted: RealtimeSettings) -> RealtimeSettings:
+    """``wanted`` for a whole process whose one time-critical thread takes wanted's priority.
+
+    The rest of the process, DDS's threads among them, then runs one below under SCHED_RR
+    (:func:`raise_this_thread` lifts the thread): at one priority, a thread of the process
+    that spins holds an equal off its CPU for a whole round-robin slice, 100 ms here
+    (bench/bench_rr_slice.py).
+    """
+    return dataclasses.replace(wanted, realtime_priority=max(wanted.realtime_priority - 1, 0))
+
+
+class ThreadScheduling:
+    """The calling thread at SCHED_FIFO ``priority``, above its process (see one_below)."""
+
+    def __init__(self, node: Node, priority: int, process: realtime.RealtimeGrant,
+                 what: str) -> None:
+        self.grant: realtime.RealtimeGrant | None = None
+        if priority and process.priority:
+            # Threads it starts later (none of ours; DDS's, if any) get normal scheduling.
+            self.grant = realtime.request(priority, whole_process=False, lock_memory=False,
+                                          reset_on_fork=True)
+            log = node.get_logger().warning if self.grant.refused else node.get_logger().info
+            log(f'{what}: {self.grant.describe()}')
+
+    def describe(self) -> str:
+        """``SCHED_FIFO 70``, or what was refused; 'as the process' when not asked."""
+        if self.grant is None:
+            return 'as the process'
+        if self.grant.refused:
+            return self.grant.describe()
+        return f'{self.grant.policy} {self.grant.priority}'
 
 
 #: Start of the one line each node logs when it stops (read back by processes.summary_of).

@@ -32,6 +32,7 @@ from rbla_ros.nodes.common import (
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
     log_summary,
+    one_below,
     plain,
     request_realtime,
     run,
@@ -39,6 +40,7 @@ from rbla_ros.nodes.common import (
     STATE_QOS,
     status,
     take_queued,
+    ThreadScheduling,
     Unconvertible,
 )
 from rbla_ros.params import settings
@@ -121,7 +123,11 @@ class ModeController(Node):
         if self._lockstep:  # lock-step needs no real-time guarantee: a late answer only waits
             wanted = dataclasses.replace(wanted, realtime_priority=0, lock_memory=False,
                                          cpu_latency_us=-1)
-        self._grant = request_realtime(self, wanted)
+        # The executor thread (this one) takes realtime_priority, the rest of the process
+        # (DDS's threads) one below (common.one_below).
+        self._grant = request_realtime(self, one_below(wanted))
+        self._thread_scheduling = ThreadScheduling(self, wanted.realtime_priority, self._grant,
+                                                   'executor thread')
         self._staleness = StalenessWatchdog(self._policy.config.stale_timeout_s)
         #: The executor thread's accounting (opened by its first read, in that thread).
         self._schedstat = realtime.ThreadSchedstat()
@@ -413,6 +419,7 @@ class ModeController(Node):
             'unconvertible_messages': Unconvertible.count,
             'gc_pauses': realtime.GC.describe(),
             'scheduling': self._grant.describe(),
+            'executor_thread_scheduling': self._thread_scheduling.describe(),
             'malformed': self._reader.malformed, 'missing_samples': self._reader.missing,
             'detection': 'none' if detected is None else str(detected),
             'detected_at_s': 'none' if detected is None else f'{detected.since_ns * 1e-9:.4f}',
@@ -430,7 +437,8 @@ class ModeController(Node):
             'mode_changes': self._counts['mode_changes'],
             'gc_pauses': realtime.GC.describe(),
             'unconvertible_messages': Unconvertible.count,
-            'scheduling': self._grant.describe()})
+            'scheduling': self._grant.describe(),
+            'executor_thread_scheduling': self._thread_scheduling.describe()})
         super().destroy_node()
 
 

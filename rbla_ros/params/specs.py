@@ -284,7 +284,8 @@ CONTROLLER_ONLY = (
           0.0, 10.0),
     _spec('fault_hold_s', 1.0, 's', 'a detected fault holds idle this long after it was last '
           'seen', 0.0, 3600.0),
-    *_realtime('controller', 60, lock=True),
+    *_realtime('controller', 60, lock=True, how='SCHED_FIFO for its executor thread and '
+               'SCHED_RR one below for the rest of the process'),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 
