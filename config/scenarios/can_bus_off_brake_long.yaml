@@ -16,4 +16,4 @@ checks:
   - {check: spring_limit}
   - {check: idle_while_faulted, within_s: 0.05}
   - {check: idle_while_faulted, within_s: 0.35, gear: engaged}
-  - {check: diagnostics_level, node: plant_emulator, level: WARN, within_s: 0.5}
+  - {check: diagnostics_level, node: plant_emulator, level: WARN, within_s: 0.2}

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 from rbla_ros.errors import ConfigError
 
+#: The status key that says the fail-safe holds idle (the rig port writes it, the plant reads it).
+FAILSAFE_HOLDING = 'can_failsafe_holding'
 #: Heartbeat cycles without one before the controller counts as silent.
 HEARTBEAT_CYCLES = 3
 #: The interlock's margin below the stop, beyond one shift's travel [rad].

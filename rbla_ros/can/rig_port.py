@@ -21,7 +21,7 @@ import can
 
 from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState
-from rbla_ros.can.failsafe import RigFailSafe
+from rbla_ros.can.failsafe import FAILSAFE_HOLDING, RigFailSafe
 from rbla_ros.can.link import CanLink
 from rbla_ros.errors import ConfigError
 from rbla_ros.faults.bus import BusFaults, BusFrame
@@ -234,7 +234,7 @@ class RigCanPort:
         values['can_error'] = self.error or 'none'
         if self.failsafe is not None:
             values['can_failsafe'] = self.failsafe.describe()
-            values['can_failsafe_holding'] = self.failsafe.active
+            values[FAILSAFE_HOLDING] = self.failsafe.active
             values['can_failsafe_trips'] = self.failsafe.trips
         return values
 

@@ -11,8 +11,9 @@ off once start-up is frozen.  Like the rig's firmware it owns its CAN port when
   the notify pipe (never blocking: a full pipe means the node is behind, and the ring holds
   the rows);
 * gear commands, the start and the stop come from the node through the command ring;
-* status goes to the node as JSON lines on the status pipe, every ``STATUS_PERIOD_S``, at each
-  fault edge (with every fault's state), and once more at exit (``final``).
+* status goes to the node as JSON lines on the status pipe, every ``STATUS_PERIOD_S`` and at
+  once when the CAN fail-safe trips or lets go; each fault edge goes as a line of its own
+  (every fault's state); once more at exit (``final``).
 
 It exits when told, when the node's process is gone (its parent changed), or, with a failure
 in the status line and status 1, when its loop raised.
@@ -150,6 +151,7 @@ class Ecu:
         self.started_s = time.monotonic()
         self._next_status_s = 0.0
         self._edges_sent = 0
+        self._failsafe_sent: tuple[bool, int] | None = None
         self.failure = self.failure_kind = ''
 
     @staticmethod
@@ -197,8 +199,11 @@ class Ecu:
             self._edges_sent = self.loop.fault_edges
             self.send({'type': 'faults', 'stamp_ns': self.runner.stamp_ns(),
                        'faults': self.runner.fault_report()})
-        if now_ns * 1e-9 >= self._next_status_s:
+        failsafe = None if self.port is None else self.port.failsafe
+        edge = None if failsafe is None else (failsafe.active, failsafe.trips)
+        if now_ns * 1e-9 >= self._next_status_s or edge != self._failsafe_sent:
             self._next_status_s = now_ns * 1e-9 + STATUS_PERIOD_S
+            self._failsafe_sent = edge
             self.send(self.status())
 
     # -- the port's plant side (rbla_ros.can.rig_port.PlantSide) ------------------------------

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from rbla_ros.can.failsafe import FAILSAFE_HOLDING
+
 #: /diagnostics levels (diagnostic_msgs/DiagnosticStatus).
 OK, WARN, ERROR = 0, 1, 2
 
@@ -30,7 +32,7 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
     on Fast DDS's shared memory (which can block a publish 333 ms); ERROR for a failure (the
     rig's loop or a node thread died).
     """
-    holding = bool(status.get('can_failsafe_holding', False))
+    holding = bool(status.get(FAILSAFE_HOLDING, False))
     trouble = any(count(status, k) for k in ('skipped_steps', 'rejected_gear_commands',
                                                'limit_events', 'ring_overflows')) or lost \
         or shared_memory or lockstep_timeouts or holding

@@ -410,6 +410,7 @@ class CanBridge(ThreadGuard, Node):
                 + (f' (last error: {link.error})' if link.error else ''))
             self._reported = dict(counts)
         values: dict[str, object] = dict(counts)
+        values['incomplete_samples'] = link.incomplete_samples
         values['peer_heartbeat'] = link.peer_description()
         values['peer_heartbeat_age_s'] = 'never' if peer_age is None else f'{peer_age:.3f}'
         values['max_sample_gap_ms'] = f'{self._gaps.worst_ns * 1e-6:.2f}'

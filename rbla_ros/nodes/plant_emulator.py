@@ -18,8 +18,7 @@ from rbla_ros import graph
 from rbla_ros.can.rig_port import RigCanPort
 from rbla_ros.control import realtime
 from rbla_ros.ecu.link import EcuLink
-from rbla_ros.ecu.report import count as _count
-from rbla_ros.ecu.report import plant_level
+from rbla_ros.ecu.report import count, FAILSAFE_HOLDING, plant_level
 from rbla_ros.ecu.runner import OneRow, PlantRunner
 from rbla_ros.ecu.stepping import FollowStepper
 from rbla_ros.errors import injected_fault, InjectedFaultError
@@ -49,7 +48,6 @@ if TYPE_CHECKING:
 #: The rig loop's name (RBLA_FAIL_THREAD names it to inject a fault); the node's relay of it
 #: goes by the same name, and reports the loop's death as its own.
 WALL_THREAD = 'rbla_plant_rt'
-LEVELS = (b'\x00', b'\x01', b'\x02')
 
 
 class PlantEmulator(ThreadGuard, Node):
@@ -94,6 +92,7 @@ class PlantEmulator(ThreadGuard, Node):
         self._out.engaged(self._runner.plant.engaged_gear)
         self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
+        self._urgent = self.create_guard_condition(self._publish_diagnostics)  # at once
         if s.exit_when_finished:
             self.create_timer(0.05, self._exit_if_finished,
                               clock=RosClock(clock_type=ClockType.STEADY_TIME))
@@ -164,7 +163,9 @@ class PlantEmulator(ThreadGuard, Node):
             if self._stall and first and time.monotonic() - first >= self._stall[0]:
                 self._out.dds.call(time.sleep, self._stall[1])  # a publish that blocks
                 self._stall = None
-            self._status = self._out.relay(rows, lines) or self._status
+            was, self._status = self._status, self._out.relay(rows, lines) or self._status
+            if self._status.get(FAILSAFE_HOLDING) != was.get(FAILSAFE_HOLDING):
+                self._urgent.trigger()  # the rig idled (or let go) on its own: say so now
         self._status = link.final
         kind, text = str(link.final.get('failure_kind', '')), str(link.final.get('failure', ''))
         if text and self.context.ok():  # the rig's loop died: the node reports it as its own
@@ -203,12 +204,12 @@ class PlantEmulator(ThreadGuard, Node):
             st, failure=str(self._failure or ''), waiting_for=self._waiting_for(), lost=lost,
             shared_memory=self._timing == 'wall' and dds_transports().shared_memory,
             slow_publishes=dds.stalls, blocked_max_ms=dds.worst_ns / 1e6,
-            lockstep_timeouts=_count(st, 'lockstep_timeouts'))
+            lockstep_timeouts=count(st, 'lockstep_timeouts'))
         values = self._out.values(st, timing=self._timing, controller_publishers=controllers,
                                   node_scheduling=self._grant.describe())
         values.setdefault('scheduling', self._grant.describe())
         values.setdefault('gc_pauses', realtime.GC.describe())
-        self._out.diag_pub.publish(status(self, LEVELS[level], message, values))
+        self._out.diag_pub.publish(status(self, bytes([level]), message, values))
 
     def _exit_if_finished(self) -> None:
         """exit_when_finished: once finished, report, wait for the readers' acks, and exit."""

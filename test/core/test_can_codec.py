@@ -214,6 +214,40 @@ def test_a_sample_missing_a_part_is_given_up_not_completed_16_samples_later() ->
     assert len(done) == 23 and asm.incomplete == 1
 
 
+def test_the_link_counts_given_up_samples_across_a_time_out(codec: CanCodec) -> None:
+    """The controller side's link, as the bridge feeds it: sample 2 loses its RigStateA and
+    samples 3..9 come (counter tolerance 2, so sample 3's A is taken; sample 3 completing gives
+    sample 2 up: 1).  The bus falls silent past the RX timeout (a new assembler), then sample
+    10 loses its A as well and samples 11..16 come: 2 in all, not the new assembler's 1."""
+    from rbla_ros.can.codec import STATE_FRAMES
+    from rbla_ros.can.link import CanLink
+
+    link = CanLink(codec, 'controller', rx_timeout_s=0.05, counter_tolerance=2)
+    now = 0.0
+
+    def send(n: int, lose_a: bool) -> None:
+        nonlocal now
+        state = RigState(axle_speed=float(n), spring_angle=0.0, axle_torque=0.0, axle_angle=0.0,
+                         spring_torque=0.0, spring_speed=0.0, handle_torque=0.0, demand=0.0,
+                         sample_time_us=5000 * n)
+        for frame in encode_state(codec, state, counter=n % 16):
+            if lose_a and frame.frame_id == codec.by_name['RigStateA'].frame_id:
+                continue
+            got = link.receive(frame.frame_id, frame.data, now)
+            if got is not None and got.name in STATE_FRAMES:
+                link.assembler.add(got.name, got.values)
+        now += 0.005
+
+    for n in range(10):
+        send(n, lose_a=n == 2)
+    assert link.incomplete_samples == 1
+    now += 0.2
+    assert link.check_timeout(now)
+    for n in range(10, 17):
+        send(n, lose_a=n == 10)
+    assert link.incomplete_samples == 2
+
+
 def _rig_failsafe(**kw: float) -> object:
     from rbla_ros.can.failsafe import FailSafeConfig
 
