@@ -15,10 +15,11 @@ from rclpy.node import Node
 from std_msgs.msg import UInt8
 
 from rbla_ros import graph
+from rbla_ros.can.failsafe import FAILSAFE_HOLDING
 from rbla_ros.can.rig_port import RigCanPort
 from rbla_ros.control import realtime
 from rbla_ros.ecu.link import EcuLink
-from rbla_ros.ecu.report import count, FAILSAFE_HOLDING, plant_level
+from rbla_ros.ecu.report import count, plant_level
 from rbla_ros.ecu.runner import OneRow, PlantRunner
 from rbla_ros.ecu.stepping import FollowStepper
 from rbla_ros.errors import injected_fault, InjectedFaultError
@@ -219,10 +220,7 @@ class PlantEmulator(ThreadGuard, Node):
         self.get_logger().info('run finished; exiting')
         self._stop_rig()
         self._publish_diagnostics()
-        out = self._out
-        for pub in (out.js_pub, out.truth_pub, out.faults_pub, out.diag_pub, out.engaged_pub):
-            if pub is not None:
-                pub.wait_for_all_acked(Duration(seconds=2.0))
+        self._out.wait_for_acks(Duration(seconds=2.0))
         self.context.try_shutdown()
 
     def _stop_rig(self) -> None:

@@ -12,6 +12,7 @@ import array
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -156,6 +157,13 @@ class PlantOutputs:
             else:
                 latest = line
         return latest
+
+    def wait_for_acks(self, timeout: Duration) -> None:
+        """Until every reader has acknowledged what was published (before the node exits)."""
+        for pub in (self.js_pub, self.truth_pub, self.faults_pub, self.diag_pub,
+                    self.engaged_pub):
+            if pub is not None:
+                pub.wait_for_all_acked(timeout)
 
     def values(self, st: dict[str, object], **node: object) -> dict[str, object]:
         """/diagnostics values: the rig's status, the node's figures, the slow publishes."""
