@@ -93,7 +93,7 @@ class PlantEmulator(ThreadGuard, Node):
         self._out.engaged(self._runner.plant.engaged_gear)
         self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
-        self._urgent = self.create_guard_condition(self._publish_diagnostics)  # at once
+        self._urgent = self.create_guard_condition(self._publish_diagnostics) if wall else None
         if s.exit_when_finished:
             self.create_timer(0.05, self._exit_if_finished,
                               clock=RosClock(clock_type=ClockType.STEADY_TIME))
@@ -165,7 +165,7 @@ class PlantEmulator(ThreadGuard, Node):
                 self._out.dds.call(time.sleep, self._stall[1])  # a publish that blocks
                 self._stall = None
             was, self._status = self._status, self._out.relay(rows, lines) or self._status
-            if self._status.get(FAILSAFE_HOLDING) != was.get(FAILSAFE_HOLDING):
+            if self._urgent and self._status.get(FAILSAFE_HOLDING) != was.get(FAILSAFE_HOLDING):
                 self._urgent.trigger()  # the rig idled (or let go) on its own: say so now
         self._status = link.final
         kind, text = str(link.final.get('failure_kind', '')), str(link.final.get('failure', ''))
