@@ -268,13 +268,72 @@ def in_window(got: list[tuple[float, can.Message]], lo: float,
     return [(t, m) for t, m in got if lo <= t < hi]
 
 
+def hit_by_draws(healthy: list[tuple[float, can.Message]], kind: str, index: int, lo: float,
+                 hi: float, probability: float, seed: int = 0) -> list[bool]:
+    """Which frames of a healthy run's bus sequence one fault hits, by drawing its generator.
+
+    The fault sees the same frames in the same order as the healthy run's listener heard them
+    (nothing it does changes the rig).  Its generator is ``random.Random(seed * 1000003 +
+    index)`` (``FaultSpec.rng``), and per frame in its window [lo, hi) it draws, as
+    docs/faults.md describes the kinds:
+
+    * frame_loss (no bursts): one draw against the burst rate, then one against the
+      probability; lost when that second draw is below it;
+    * bad_crc: only a frame with an E2E CRC draws; below the probability it is hit, and its
+      payload after the CRC and counter bytes is replaced by one ``getrandbits(8)`` a byte;
+    * duplicate: every frame draws; below the probability a copy follows, and for a frame
+      with a CRC the copy takes another moment's values: one ``choice`` among the earlier
+      frames of its identifier (the last 16, less the nearest 2) whose values differ from its
+      own, or, with none such, random bytes as bad_crc's.
+    """
+    import random
+
+    from rbla_ros.can.codec import CanCodec
+
+    codec = CanCodec(DBC)
+    rng = random.Random(seed * 1_000_003 + index)
+    past: dict[int, list[bytes]] = {}
+    hits = []
+    for t, m in healthy:
+        hit, data = False, bytes(m.data)
+        mine = past.setdefault(m.arbitration_id, [])
+        if lo <= t < hi:
+            name = DB.get_message_by_frame_id(m.arbitration_id).name
+            if kind == 'frame_loss':
+                rng.random()  # the burst's draw (rate 0: never)
+                hit = rng.random() < probability
+            elif kind == 'bad_crc' and codec.protected(name):
+                hit = rng.random() < probability
+                for _ in range(len(data) - 2 if hit else 0):
+                    rng.getrandbits(8)
+            elif kind == 'duplicate':
+                hit = rng.random() < probability
+                if hit and codec.protected(name):
+                    earlier = [d for d in mine[-16:][:max(len(mine[-16:]) - 2, 0)]
+                               if d[2:] != data[2:]]
+                    if earlier:
+                        rng.choice(earlier)
+                    else:
+                        for _ in range(len(data) - 2):
+                            rng.getrandbits(8)
+        mine.append(data)
+        hits.append(hit)
+    return hits
+
+
 def test_bus_loss_and_bursts_are_seen_by_a_listener() -> None:
+    """Exactly the RigStateA frames that the fault's own draws say are lost (derived over the
+    healthy run's bus sequence, hit_by_draws), none outside its window."""
+    healthy = bus_run([], channel='loss0')
+    hits = hit_by_draws(healthy, 'frame_loss', 0, 1.0, 2.0, 0.3)
+    a_id = DB.get_message_by_name('RigStateA').frame_id
+    lost = sum(h for h, (_, m) in zip(hits, healthy, strict=True) if m.arbitration_id == a_id)
     got = named(bus_run([{'kind': 'frame_loss', 'start_s': 1.0, 'duration_s': 1.0,
                           'probability': 0.3}], channel='loss'), 'RigStateA')
-    healthy, lossy = in_window(got, 0.0, 1.0), in_window(got, 1.0, 2.0)
-    assert len(healthy) == 200
-    # 200 frames each kept with p = 0.7: 140 +- 4 sd (sd = sqrt(200 * 0.3 * 0.7) = 6.5).
-    assert abs(len(lossy) - 140) < 26, len(lossy)
+    assert len(in_window(got, 0.0, 1.0)) == 200
+    assert len(in_window(got, 1.0, 2.0)) == 200 - lost
+    # The draws are not degenerate: 200 frames lost with p = 0.3, 60 +- 4 sd (6.5).
+    assert abs(lost - 60) < 26, lost
     burst = named(bus_run([{'kind': 'frame_loss', 'start_s': 1.0, 'duration_s': 1.0,
                             'burst_rate': 0.02, 'burst_frames': 40}], channel='burst'),
                   'RigStateA')
@@ -292,10 +351,16 @@ def test_delay_duplicates_and_reordering_are_seen_by_a_listener() -> None:
         assert t - sent == pytest.approx(0.02, abs=0.0051)  # released on the first tick due
     dup = named(bus_run([{'kind': 'duplicate', 'start_s': 0.5, 'duration_s': 1.0,
                           'probability': 0.2}], channel='dup'), 'RigStateA')
-    # A duplicate repeats the counter, with a valid CRC and another moment's values.
+    # A duplicate repeats the counter, with a valid CRC and another moment's values; exactly
+    # the A frames the fault's draws hit (hit_by_draws over the healthy run's sequence).
     twice = [(a, b) for (_, a), (_, b) in zip(dup, dup[1:], strict=False)
              if a.data[1] == b.data[1]]
-    assert 20 < len(twice) < 60  # 200 frames x 0.2 = 40 +- 4 sd (5.7)
+    healthy = bus_run([], channel='dup0')
+    hits = hit_by_draws(healthy, 'duplicate', 0, 0.5, 1.5, 0.2)
+    a_id = DB.get_message_by_name('RigStateA').frame_id
+    assert len(twice) == sum(h for h, (_, m) in zip(hits, healthy, strict=True)
+                             if m.arbitration_id == a_id)
+    assert 20 < len(twice) < 60  # 200 frames x 0.2 = 40 +- 4 sd (5.7): the draws are sane
     assert all(crc_ok(b) and b.data[2:] != a.data[2:] for a, b in twice)
     re = bus_run([{'kind': 'reorder', 'start_s': 0.5, 'duration_s': 1.0,
                    'probability': 0.2}], channel='reorder')
@@ -315,7 +380,14 @@ def test_bad_crc_counter_jumps_silence_bus_off_and_a_babbler_are_seen_by_a_liste
                     'frame_id': 1, 'starve': 0.0}], channel='mixed', seconds=2.0)
     a = named(got, 'RigStateA')
     bad = [m for _, m in in_window(a, 0.2, 0.6) if not crc_ok(m)]
-    assert 20 < len(bad) < 60  # 80 ticks' frames x 0.5 = 40 +- 4 sd (4.5)
+    # Exactly the A frames the bad_crc fault's draws hit (hit_by_draws over the healthy run;
+    # the counter jump from 0.6 s has a generator of its own): 80 A frames x 0.5, about 40.
+    healthy = bus_run([], channel='mixed0', seconds=0.6)
+    hits = hit_by_draws(healthy, 'bad_crc', 0, 0.2, 0.6, 0.5)
+    a_id = DB.get_message_by_name('RigStateA').frame_id
+    assert len(bad) == sum(h for h, (_, m) in zip(hits, healthy, strict=True)
+                           if m.arbitration_id == a_id)
+    assert 20 < len(bad) < 60
     # A bad CRC is a corrupted payload under the old CRC, not a flipped CRC over true values:
     # the spin-up's true axle speed is 12.57 rad/s (1257 steps), the corrupted ones are not.
     speeds = [DB.decode_message(m.arbitration_id, m.data, scaling=True)['AxleSpeed']
