@@ -284,7 +284,10 @@ def hit_by_draws(healthy: list[tuple[float, can.Message]], kind: str, index: int
     * duplicate: every frame draws; below the probability a copy follows, and for a frame
       with a CRC the copy takes another moment's values: one ``choice`` among the earlier
       frames of its identifier (the last 16, less the nearest 2) whose values differ from its
-      own, or, with none such, random bytes as bad_crc's.
+      own, or, with none such, random bytes as bad_crc's;
+    * reorder: a frame draws only while none is held; below the probability it is held, and
+      goes out after the next frame (with another moment's values, drawn as duplicate's, if
+      that frame has its identifier).
     """
     import random
 
@@ -293,13 +296,33 @@ def hit_by_draws(healthy: list[tuple[float, can.Message]], kind: str, index: int
     codec = CanCodec(DBC)
     rng = random.Random(seed * 1_000_003 + index)
     past: dict[int, list[bytes]] = {}
-    hits = []
+    hits: list[bool] = []
+    held: tuple[int, bytes] | None = None
+
+    def other_moment(frame_id: int, data: bytes) -> None:
+        if not codec.protected(DB.get_message_by_frame_id(frame_id).name):
+            return
+        mine = past.get(frame_id, [])[-16:]
+        earlier = [d for d in mine[:max(len(mine) - 2, 0)] if d[2:] != data[2:]]
+        if earlier:
+            rng.choice(earlier)
+        else:
+            for _ in range(len(data) - 2):
+                rng.getrandbits(8)
+
     for t, m in healthy:
         hit, data = False, bytes(m.data)
         mine = past.setdefault(m.arbitration_id, [])
-        if lo <= t < hi:
+        if kind == 'reorder' and held is not None:
+            if lo <= t < hi and held[0] == m.arbitration_id:
+                other_moment(*held)
+            held = None
+        elif lo <= t < hi:
             name = DB.get_message_by_frame_id(m.arbitration_id).name
-            if kind == 'frame_loss':
+            if kind == 'reorder':
+                hit = rng.random() < probability
+                held = (m.arbitration_id, data) if hit else None
+            elif kind == 'frame_loss':
                 rng.random()  # the burst's draw (rate 0: never)
                 hit = rng.random() < probability
             elif kind == 'bad_crc' and codec.protected(name):
@@ -308,14 +331,8 @@ def hit_by_draws(healthy: list[tuple[float, can.Message]], kind: str, index: int
                     rng.getrandbits(8)
             elif kind == 'duplicate':
                 hit = rng.random() < probability
-                if hit and codec.protected(name):
-                    earlier = [d for d in mine[-16:][:max(len(mine[-16:]) - 2, 0)]
-                               if d[2:] != data[2:]]
-                    if earlier:
-                        rng.choice(earlier)
-                    else:
-                        for _ in range(len(data) - 2):
-                            rng.getrandbits(8)
+                if hit:
+                    other_moment(m.arbitration_id, data)
         mine.append(data)
         hits.append(hit)
     return hits
@@ -364,8 +381,26 @@ def test_delay_duplicates_and_reordering_are_seen_by_a_listener() -> None:
     assert all(crc_ok(b) and b.data[2:] != a.data[2:] for a, b in twice)
     re = bus_run([{'kind': 'reorder', 'start_s': 0.5, 'duration_s': 1.0,
                    'probability': 0.2}], channel='reorder')
-    # The frames of one sample go out A, B, C, D; a held frame comes after the next one.
-    order = [m.arbitration_id for _, m in re if 256 <= m.arbitration_id <= 259]
+    # The frames of one sample go out A, B, C, D; a held frame comes after the next one.  The
+    # order a listener hears is the healthy run's, with each frame the fault's draws hold
+    # (hit_by_draws) put after the one that follows it.
+    def state_order(ids: list[int]) -> list[int]:
+        return [i for i in ids if 256 <= i <= 259]
+
+    healthy = bus_run([], channel='reorder0')
+    hits = hit_by_draws(healthy, 'reorder', 0, 0.5, 1.5, 0.2)
+    derived: list[int] = []
+    held: int | None = None
+    for hit, (_, m) in zip(hits, healthy, strict=True):
+        if held is not None:
+            derived += [m.arbitration_id, held]
+            held = None
+        elif hit:
+            held = m.arbitration_id
+        else:
+            derived.append(m.arbitration_id)
+    order = state_order([m.arbitration_id for _, m in re])
+    assert order == state_order(derived)
     swapped = sum(1 for a, b in zip(order, order[1:], strict=False) if b == a - 1)
     assert swapped > 40  # 800 state frames x 0.2 = 160 held, most of them swapped back
 
