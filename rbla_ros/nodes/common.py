@@ -459,7 +459,7 @@ def one_below(wanted: RealtimeSettings) -> RealtimeSettings:
     """``wanted`` for a whole process whose one time-critical thread takes wanted's priority.
 
     The rest of the process, DDS's threads among them, then runs one below under SCHED_RR
-    (:func:`raise_this_thread` lifts the thread): at one priority, a thread of the process
+    (:class:`ThreadScheduling` lifts the thread): at one priority, a thread of the process
     that spins holds an equal off its CPU for a whole round-robin slice, 100 ms here
     (bench/bench_rr_slice.py).
     """
@@ -472,7 +472,9 @@ class ThreadScheduling:
     def __init__(self, node: Node, priority: int, process: realtime.RealtimeGrant,
                  what: str) -> None:
         self.grant: realtime.RealtimeGrant | None = None
-        if priority and process.priority:
+        # Only where the process got its one-below (priority 1: normal scheduling): where
+        # real-time scheduling was refused, the thread would be refused too.
+        if priority and process.priority == priority - 1:
             # Threads it starts later (none of ours; DDS's, if any) get normal scheduling.
             self.grant = realtime.request(priority, whole_process=False, lock_memory=False,
                                           reset_on_fork=True)
