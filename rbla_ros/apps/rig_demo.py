@@ -48,7 +48,7 @@ from rbla_ros.evaluation.analysis import (
     summarize,
     TorqueLine,
 )
-from rbla_ros.nodes.common import prepare_environment
+from rbla_ros.nodes.common import AS_THE_PROCESS, prepare_environment
 from rbla_ros.params.paths import config_file
 from rbla_ros.params.specs import build_profile, build_rig, load_params_file, PLANT_PARAMS
 
@@ -249,7 +249,7 @@ def timing_lines(nodes: dict[str, dict[str, str]]) -> list[str]:
               + ''.join(f' ({what} thread {values[key]})' for what, key in
                         (('receive', 'receive_thread_scheduling'),
                          ('executor', 'executor_thread_scheduling'))
-                        if values.get(key, 'as the process') != 'as the process')
+                        if values.get(key, AS_THE_PROCESS) != AS_THE_PROCESS)
               for name, values in sorted(nodes.items()) if 'scheduling' in values]
     return lines
 

@@ -273,6 +273,11 @@ class StateAssembler:
                         b['SpringTorque'], c['SpringSpeed'], c['HandleTorque'], d['Demand'],
                         int(d['SampleTimeUs']))
 
+    def reset(self) -> None:
+        """Forget the waiting parts and the turn count (after an RX time-out); keep the count."""
+        self._parts.clear()
+        self._turns = TurnUnwrapper()
+
     def _give_up(self, counter: int, behind: int) -> None:
         """Forget (and count) the samples ``behind`` or more counts behind ``counter``."""
         old = [k for k in self._parts

@@ -76,7 +76,6 @@ class CanLink:
         self.counts = {k: 0 for k in DROP_KINDS} | {
             'rx_frames': 0, 'tx_frames': 0, 'bus_off': 0, 'rx_timeouts': 0, 'echoes': 0}
         self.assembler = StateAssembler()
-        self._incomplete_before = 0  # samples given up by assemblers a time-out replaced
         # Rig sample time -> the receiver's clock; a step beyond the RX timeout re-anchors.
         self.sample_clock = SampleClock(int(rx_timeout_s * 1e6))
         self.last_rx_s = 0.0
@@ -97,7 +96,7 @@ class CanLink:
     @property
     def incomplete_samples(self) -> int:
         """Rig samples given up with a part missing (StateAssembler), over the whole run."""
-        return self._incomplete_before + self.assembler.incomplete
+        return self.assembler.incomplete
 
     # -- receive ------------------------------------------------------------------------------
 
@@ -144,8 +143,7 @@ class CanLink:
             return False
         self.timed_out = True
         self.counts['rx_timeouts'] += 1
-        self._incomplete_before = self.incomplete_samples
-        self.assembler = StateAssembler()
+        self.assembler.reset()
         self.counters.reset()
         self.sample_clock.reset()
         return True

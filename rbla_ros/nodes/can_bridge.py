@@ -35,6 +35,7 @@ from rbla_ros.control import realtime
 from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.errors import check_injected, injected_fault
 from rbla_ros.nodes.common import (
+    AS_THE_PROCESS,
     declare_all,
     DIAGNOSTICS_QOS,
     guarded_thread,
@@ -427,7 +428,7 @@ class CanBridge(ThreadGuard, Node):
         self._diag_pub.publish(status(self, level, text, values))
 
     def _rx_described(self) -> str:
-        return 'as the process' if self._rx_scheduling is None else self._rx_scheduling.describe()
+        return AS_THE_PROCESS if self._rx_scheduling is None else self._rx_scheduling.describe()
 
     def destroy_node(self) -> None:
         """Stop the receive thread and close the bus and the raw log; log the figures."""

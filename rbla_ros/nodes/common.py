@@ -466,6 +466,10 @@ def one_below(wanted: RealtimeSettings) -> RealtimeSettings:
     return dataclasses.replace(wanted, realtime_priority=max(wanted.realtime_priority - 1, 0))
 
 
+#: What ThreadScheduling says of a thread that was not lifted (it shares its process's).
+AS_THE_PROCESS = 'as the process'
+
+
 class ThreadScheduling:
     """The calling thread at SCHED_FIFO ``priority``, above its process (see one_below)."""
 
@@ -482,9 +486,9 @@ class ThreadScheduling:
             log(f'{what}: {self.grant.describe()}')
 
     def describe(self) -> str:
-        """``SCHED_FIFO 70``, or what was refused; 'as the process' when not asked."""
+        """``SCHED_FIFO 70``, or what was refused; AS_THE_PROCESS when not asked."""
         if self.grant is None:
-            return 'as the process'
+            return AS_THE_PROCESS
         if self.grant.refused:
             return self.grant.describe()
         return f'{self.grant.policy} {self.grant.priority}'

@@ -217,8 +217,8 @@ def test_a_sample_missing_a_part_is_given_up_not_completed_16_samples_later() ->
 def test_the_link_counts_given_up_samples_across_a_time_out(codec: CanCodec) -> None:
     """The controller side's link, as the bridge feeds it: sample 2 loses its RigStateA and
     samples 3..9 come (counter tolerance 2, so sample 3's A is taken; sample 3 completing gives
-    sample 2 up: 1).  The bus falls silent past the RX timeout (a new assembler), then sample
-    10 loses its A as well and samples 11..16 come: 2 in all, not the new assembler's 1."""
+    sample 2 up: 1).  The bus falls silent past the RX timeout (the assembler forgets its
+    parts), then sample 10 loses its A as well and samples 11..16 come: 2 in all, not 1."""
     from rbla_ros.can.codec import STATE_FRAMES
     from rbla_ros.can.link import CanLink
 
