@@ -4,6 +4,8 @@
 #   real adapter:   ... -p channel:=can0   (set the bitrate with ip link; docs/can.md)
 can_bridge:
   ros__parameters:
+    autostart: true               # false: unconfigured until lifecycle ~/change_state
+    idle_gear: 1                  # the GearCommand deactivate sends (the rig's idle_gear)
     interface: socketcan          # socketcan | virtual | udp_multicast | any python-can interface
     channel: vcan0
     bitrate: 0                    # 0: as the interface is set up (SocketCAN: ip link ... bitrate)

@@ -24,6 +24,7 @@
 
 plant_emulator:
   ros__parameters:
+    autostart: true               # false: unconfigured until lifecycle ~/change_state
     drag_torque_nm: 0.73         # measured idle drag, §6
     inertia_kg_m2: 0.15          # estimate: handle, axle, gears, countershafts
     operator_max_accel_rad_s2: 40.0

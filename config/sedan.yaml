@@ -33,6 +33,7 @@
 
 plant_emulator:
   ros__parameters:
+    autostart: true               # false: unconfigured until lifecycle ~/change_state
     drag_enabled: false                   # the paper neglects drag and grade
     drag_coefficient: 0.3
     frontal_area_m2: 2.2

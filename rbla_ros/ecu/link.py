@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from rbla_ros.ecu import record as rec
-from rbla_ros.ecu.process import GEAR, START, STOP
+from rbla_ros.ecu.process import GEAR, QUIET, START, STOP
 from rbla_ros.ecu.ring import clean_stale, ShmRing
 from rbla_ros.params.specs import ParamValue
 
@@ -99,6 +99,10 @@ class EcuLink:
     def start(self) -> None:
         """The node's readers are there: the rig may leave t = 0 (see ``wait_for_controller``)."""
         self._command(START, 0)
+
+    def quiet(self, inactive: bool) -> None:
+        """A lifecycle deactivate (True: idle, nothing out) or activate; see PlantRunner.quiet."""
+        self._command(QUIET, int(inactive))
 
     def wait(self, timeout_s: float) -> tuple[list[tuple[int, np.ndarray]],
                                                list[dict[str, object]]]:

@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from rbla_ros.can.rig_port import RigCanPort
 
 #: Command ring kinds (column 0; column 1 is the value).
-GEAR, START, STOP = 0, 1, 2
+GEAR, START, STOP, QUIET = 0, 1, 2, 3
 #: Status line period [s].
 STATUS_PERIOD_S = 0.1
 #: prctl option that sets this thread's timer slack [ns] (linux/prctl.h).
@@ -151,7 +151,7 @@ class Ecu:
         self.started_s = time.monotonic()
         self._next_status_s = 0.0
         self._edges_sent = 0
-        self._failsafe_sent: tuple[bool, int] | None = None
+        self._edge_sent: tuple[bool, tuple[bool, int] | None] | None = None
         self.failure = self.failure_kind = ''
 
     @staticmethod
@@ -175,6 +175,8 @@ class Ecu:
                 self.started = True
             elif kind == STOP:
                 self.loop.stop()
+            elif kind == QUIET:  # a lifecycle deactivate (1) or activate (0) of the node
+                self.runner.quiet(bool(row[1]), None if row[1] else self.samples)
         if self.port is not None:
             self.port.poll(self, now_s)
         if self.loop.held and self.started and (self.controller_seen
@@ -200,10 +202,11 @@ class Ecu:
             self.send({'type': 'faults', 'stamp_ns': self.runner.stamp_ns(),
                        'faults': self.runner.fault_report()})
         failsafe = None if self.port is None else self.port.failsafe
-        edge = None if failsafe is None else (failsafe.active, failsafe.trips)
-        if now_ns * 1e-9 >= self._next_status_s or edge != self._failsafe_sent:
+        edge = (self.runner.inactive,
+                None if failsafe is None else (failsafe.active, failsafe.trips))
+        if now_ns * 1e-9 >= self._next_status_s or edge != self._edge_sent:
             self._next_status_s = now_ns * 1e-9 + STATUS_PERIOD_S
-            self._failsafe_sent = edge
+            self._edge_sent = edge
             self.send(self.status())
 
     # -- the port's plant side (rbla_ros.can.rig_port.PlantSide) ------------------------------
@@ -243,6 +246,7 @@ class Ecu:
         """Everything the node's /diagnostics and summary need from here."""
         values: dict[str, object] = {
             'type': 'status', 'final': final, 'held': self.loop.held,
+            'inactive': self.runner.inactive,
             'controller_seen': self.controller_seen, 'failure': self.failure,
             'failure_kind': self.failure_kind,
             **self.runner.state(), **self.loop.timing(),

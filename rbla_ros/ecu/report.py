@@ -24,7 +24,7 @@ def count(status: Mapping[str, object], key: str) -> int:
 
 def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str, lost: bool,
                 shared_memory: bool, slow_publishes: int, blocked_max_ms: float,
-                lockstep_timeouts: int = 0) -> tuple[int, str]:
+                lockstep_timeouts: int = 0, inactive: bool = False) -> tuple[int, str]:
     """The level and the message.
 
     WARN for skipped steps, refused gear commands, limit events, a lost controller, the rig's
@@ -39,7 +39,9 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
     level = WARN if trouble else OK
     if failure:
         return ERROR, failure
-    if waiting_for:
+    if inactive:
+        message = 'inactive (lifecycle): the derailleur idle, nothing published'
+    elif waiting_for:
         message = waiting_for
     elif status.get('finished'):
         message = 'cycle complete'

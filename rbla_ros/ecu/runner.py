@@ -70,8 +70,11 @@ class PlantRunner:
         self.demand_divider = s.demand_divider
         self.run_for_steps = round(s.run_for_s * s.rate_hz)
         self.faults: FaultInjector | None = None
+        trans = build_transmission(values)
+        self.idle_gear = trans.idle_gear
+        #: A lifecycle deactivate's state (see :meth:`quiet`): idle commanded, nothing out.
+        self.inactive = False
         if s.fault_file:
-            trans = build_transmission(values)
             self.faults = FaultInjector(FaultSchedule.from_file(s.fault_file),
                                         idle_gear=trans.idle_gear, brake_gear=trans.brake_gear,
                                         mechanism=s.model == 'rig', bus=bus)
@@ -83,12 +86,18 @@ class PlantRunner:
         #: are the samples) and the truth (fault runs).
         self.streaming = True
         self.counts = {'gear_commands': 0, 'rejected_gear_commands': 0, 'published_states': 0,
-                       'dropped_samples': 0}
+                       'dropped_samples': 0, 'ignored_while_inactive': 0}
 
     # -- inputs -------------------------------------------------------------------------------
 
     def command(self, gear: int) -> str | None:
-        """A gear command, applied at the next step; the reason if it is refused."""
+        """A gear command, applied at the next step; the reason if it is refused.
+
+        While inactive (:meth:`quiet`) every command is ignored, and counted.
+        """
+        if self.inactive:
+            self.counts['ignored_while_inactive'] += 1
+            return None
         self.counts['gear_commands'] += 1
         try:
             check_gear(gear, self.plant.derailleur.gear_count)
@@ -97,6 +106,24 @@ class PlantRunner:
             return str(err)
         self.pending_gear = gear
         return None
+
+    def quiet(self, inactive: bool, sink: Sink | None = None) -> None:
+        """Enter or leave the inactive state of a lifecycle deactivate.
+
+        Inactive, the rig goes on in its idle gear (the shift completes as its physics allows)
+        and ignores gear commands, and its caller steps it with no sink: nothing is published
+        and no frame is sent.  On leaving, the current state goes to ``sink`` at once with the
+        engaged gear, so that the stream resumes with where the rig is now.
+        """
+        was, self.inactive = self.inactive, inactive
+        if inactive and not was:
+            self.pending_gear = self.idle_gear
+        if was and not inactive and sink is not None:
+            self.last_engaged = self.plant.engaged_gear
+            flags = rec.ENGAGED_CHANGED
+            if self.streaming:
+                flags |= rec.STATE | rec.DEMAND_DUE | (rec.TRUTH if self.faults else 0)
+            self.emit(sink, flags)
 
     # -- stepping -----------------------------------------------------------------------------
 

@@ -68,7 +68,7 @@ class FollowStepper:
         self.runner = runner
         self.clock = FollowClock(runner.dt_ns, max_catchup=max_catchup)
 
-    def tick(self, now_ns: int, sink: Sink, *, started: bool) -> bool:
+    def tick(self, now_ns: int, sink: Sink | None, *, started: bool) -> bool:
         """Run the steps due at ``now_ns``; whether a fault changed."""
         runner, clock = self.runner, self.clock
         changed = False

@@ -164,12 +164,14 @@ class WallLoop:
             self.skipped_steps += tick.skipped * self.steps_per_tick
         now_s = now_ns * 1e-9
         self.inputs(now_s)
-        if runner.advance(tick.run * self.steps_per_tick, self.sink):
+        # Inactive (a lifecycle deactivate), the rig steps on in idle with nothing out.
+        sink = None if runner.inactive else self.sink
+        if runner.advance(tick.run * self.steps_per_tick, sink):
             self.fault_edges += 1
-        if self.outputs is not None:
+        if self.outputs is not None and sink is not None:
             self.outputs(now_s)
-        if self.truth_per_tick and runner.faults is not None:
-            runner.emit(self.sink, rec.TRUTH)
+        if self.truth_per_tick and runner.faults is not None and sink is not None:
+            runner.emit(sink, rec.TRUTH)
         if self.wall_stamps:
             runner.t0_ns += self.anchor.correction_ns()
         if self.on_tick is not None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import astuple
 import math
+import os
 import signal
 import sys
 import threading
@@ -23,7 +24,6 @@ from typing import Any, TYPE_CHECKING
 import can
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, UInt8
 
@@ -36,6 +36,7 @@ from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.errors import check_injected, injected_fault
 from rbla_ros.nodes.common import (
     AS_THE_PROCESS,
+    current_values,
     declare_all,
     DIAGNOSTICS_QOS,
     guarded_thread,
@@ -51,6 +52,7 @@ from rbla_ros.nodes.common import (
     ThreadGuard,
     ThreadScheduling,
 )
+from rbla_ros.nodes.managed import ManagedNode
 from rbla_ros.params import settings
 from rbla_ros.params.paths import config_file
 from rbla_ros.params.settings import BridgeSettings, RealtimeSettings
@@ -70,20 +72,45 @@ DRAIN = 64
 RX_THREAD = 'can_rx'
 
 
-class CanBridge(ThreadGuard, Node):
-    """Maps topics to DBC frames and back; never acts on a frame that fails a check."""
+class CanBridge(ThreadGuard, ManagedNode):
+    """Maps topics to DBC frames and back; never acts on a frame that fails a check.
+
+    A managed node (:mod:`.managed`): configure opens the bus and starts the receive thread;
+    activate lets frames and topics through; deactivate sends the derailleur to idle (the
+    controller side a GearCommand frame, the rig side derailleur/gear) and then sends and
+    publishes nothing, the bus kept open and every frame still checked and counted; cleanup
+    closes the bus.
+    """
+
+    _link: CanLink
 
     def __init__(self, *, context: Context | None = None, name: str = 'can_bridge',
                  parameter_overrides: list[Parameter] | None = None) -> None:
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
-        v = declare_all(self, CAN_BRIDGE_PARAMS)
+        declare_all(self, CAN_BRIDGE_PARAMS, managed=True)
+        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        period = float(self.get_parameter('diagnostics_period_s').value)
+        self._diag_timer = self.create_timer(period, self._publish_diagnostics,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._made = False  # configure has run once (there is a link and counts to report)
+        self._sending = False
+        self._rx_thread: threading.Thread | None = None
+        self._bus: can.BusABC | None = None
+        self._raw_log: can.Listener | None = None
+        self.lock_parameters()
+        self.autostart()
+
+    def configure(self) -> None:
+        """Check the parameters and the DBC, open the bus, start the receive thread."""
+        v = current_values(self, CAN_BRIDGE_PARAMS)
         s = settings.build(BridgeSettings, v)
-        self._side = s.side
+        self._side, self._idle_gear = s.side, s.idle_gear
         dbc = s.dbc_file or str(config_file('rbla_rig.dbc'))
         codec = CanCodec(dbc)  # a ConfigError names dbc_file
         self._rx_timeout = s.rx_timeout_s
         self._link = CanLink(codec, self._side, rx_timeout_s=self._rx_timeout,
                              counter_tolerance=s.counter_tolerance)
+        self._made = True
         self._bus_args: dict[str, Any] = {'interface': s.interface, 'channel': s.channel}
         if s.bitrate:
             self._bus_args['bitrate'] = s.bitrate
@@ -97,9 +124,7 @@ class CanBridge(ThreadGuard, Node):
         self._frame_rx_ns = 0  # the kernel's receive time of the frame in hand [wall ns]
         #: Time the receive thread lost inside DDS publish calls (see BlockedCalls).
         self._dds = BlockedCalls()
-        self._bus: can.BusABC | None = None
         self._bus_lock = threading.Lock()
-        self._raw_log: can.Listener | None = None
         self._log_lock = threading.Lock()  # the RX thread and the executor both log
         # Both threads send too (the executor its event frames, the RX thread the cyclic
         # ones): a frame's send and its log line go together, so the log is in bus order.
@@ -121,23 +146,21 @@ class CanBridge(ThreadGuard, Node):
         self._rx_scheduling: ThreadScheduling | None = None
         self._min_readers = s.start_subscribers
         self._released = self._side == 'rig'
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        pub, sub, own = self.create_lifecycle_publisher, self.create_subscription, self.owned
         if self._side == 'controller':
-            self._js_pub = self.create_publisher(JointState, graph.JOINT_STATES, STATE_QOS)
-            self._demand_pub = self.create_publisher(Float64, graph.DEMAND, STATE_QOS)
-            self._engaged_pub = self.create_publisher(UInt8, graph.ENGAGED, LATCHED_QOS)
-            self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
+            self._js_pub = own(pub(JointState, graph.JOINT_STATES, STATE_QOS))
+            self._demand_pub = own(pub(Float64, graph.DEMAND, STATE_QOS))
+            self._engaged_pub = own(pub(UInt8, graph.ENGAGED, LATCHED_QOS))
+            own(sub(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS))
             self._js = JointState(name=[graph.AXLE, graph.SPRING, graph.HANDLE,
                                         graph.DERAILLEUR],
                                   position=[0.0] * 4, velocity=[0.0] * 4, effort=[0.0] * 4)
         else:
-            self._gear_pub = self.create_publisher(UInt8, graph.GEAR, LATCHED_QOS)
-            self._state_sub = self.create_subscription(JointState, graph.JOINT_STATES,
-                                                       self._on_state, STATE_QOS)
-            self.create_subscription(UInt8, graph.ENGAGED, self._on_engaged, LATCHED_QOS)
-            self.create_subscription(Float64, graph.DEMAND, self._on_demand, STATE_QOS)
-        self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+            self._gear_pub = own(pub(UInt8, graph.GEAR, LATCHED_QOS))
+            self._state_sub = own(sub(JointState, graph.JOINT_STATES, self._on_state, STATE_QOS))
+            own(sub(UInt8, graph.ENGAGED, self._on_engaged, LATCHED_QOS))
+            own(sub(Float64, graph.DEMAND, self._on_demand, STATE_QOS))
+        self._diag_timer.timer_period_ns = int(s.diagnostics_period_s * 1e9)
         self._heartbeat_period = s.heartbeat_period_s
         self._peer_cycle_s = self._link.codec.cycle_time_s(self._link.peer_heartbeat) or 0.1
         # The receive thread and the executor share the GIL: at CPython's default 5 ms switch
@@ -149,6 +172,34 @@ class CanBridge(ThreadGuard, Node):
         self._rx_thread = guarded_thread(self, self._rx_loop, RX_THREAD, self._on_failure)
         self.get_logger().info(f'can bridge, side {self._side}, {self._bus_args}, DBC {dbc}')
 
+    def activate(self) -> None:
+        """Frames out, and the received ones published."""
+        self._sending = True
+
+    def deactivate(self) -> None:
+        """The derailleur to idle once more, then silence; the bus stays open."""
+        if self._side == 'controller':
+            self._gear = self._idle_gear
+            self._send(self._link.encode('GearCommand', {'GearIndex': self._idle_gear}))
+        else:
+            self._gear = self._idle_gear
+            self._gear_pub.publish(UInt8(data=self._idle_gear))
+        self._sending = False
+        self._gaps.pause()  # the silence is the operator's, not a gap in the stream
+
+    def release(self) -> None:
+        """Stop the receive thread, close the bus and the raw log."""
+        self._sending = self._running = False
+        if self._rx_thread is not None and self._rx_thread.is_alive():
+            self._rx_thread.join(timeout=1.0)
+        self._rx_thread = None
+        if self._made:
+            self._drop_bus('closed')
+        if self._raw_log is not None:
+            with self._log_lock:
+                self._raw_log.stop()
+            self._raw_log = None
+
     # -- bus --------------------------------------------------------------------------------
 
     def _connect(self) -> bool:
@@ -158,8 +209,9 @@ class CanBridge(ThreadGuard, Node):
             self._link.error = f'cannot open {self._bus_args}: {err}'
             self._counts['connect_failures'] += 1
             return False
-        if self._raw_log_path and self._raw_log is None:
-            self._raw_log = can.Logger(self._raw_log_path)
+        if self._raw_log_path and self._raw_log is None:  # a reconfigure appends to it
+            self._raw_log = can.Logger(self._raw_log_path,
+                                       append=os.path.exists(self._raw_log_path))
         with self._bus_lock:
             self._bus = bus
         self._link.error = ''
@@ -182,6 +234,8 @@ class CanBridge(ThreadGuard, Node):
         message = can.Message(timestamp=time.time(), arbitration_id=frame_id, data=data,
                               is_extended_id=False, is_rx=False,
                               channel=self._bus_args['channel'])
+        if not self._sending:
+            return  # inactive (lifecycle): nothing goes on the bus
         with self._bus_lock:
             bus = self._bus
         if bus is None:
@@ -269,7 +323,7 @@ class CanBridge(ThreadGuard, Node):
         self._frame_rx_ns = round(message.timestamp * 1e9) if message.timestamp else 0
         got = self._link.receive(message.arbitration_id, bytes(message.data), time.monotonic(),
                                  error_frame=message.is_error_frame)
-        if got is None:
+        if got is None or not self.active:  # inactive: checked and counted, not acted on
             return
         name, values = got.name, got.values
         if name in STATE_FRAMES:
@@ -382,11 +436,16 @@ class CanBridge(ThreadGuard, Node):
     # -- diagnostics --------------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
+        if not self.configured:  # unconfigured, or a transition failed
+            self._diag_pub.publish(status(self, *self.lifecycle_status()))
+            return
         link = self._link
         dropped = link.dropped
         peer_age = time.monotonic() - link.peer_seen_s if link.peer_seen_s else None
         if self._failure is not None:
             level, text = DiagnosticStatus.ERROR, str(self._failure)
+        elif not self.active:
+            level, text = DiagnosticStatus.OK, 'inactive (lifecycle): nothing sent or published'
         elif self._bus is None or link.timed_out:
             level, text = DiagnosticStatus.ERROR, (link.error or
                                                   f'nothing received for {self._rx_timeout} s')
@@ -410,7 +469,7 @@ class CanBridge(ThreadGuard, Node):
                 + ', '.join(f'{n} {k}' for k, n in new.items() if n)
                 + (f' (last error: {link.error})' if link.error else ''))
             self._reported = dict(counts)
-        values: dict[str, object] = dict(counts)
+        values: dict[str, object] = {**counts, **self.lifecycle_values()}
         values['incomplete_samples'] = link.incomplete_samples
         values['peer_heartbeat'] = link.peer_description()
         values['peer_heartbeat_age_s'] = 'never' if peer_age is None else f'{peer_age:.3f}'
@@ -430,24 +489,23 @@ class CanBridge(ThreadGuard, Node):
     def _rx_described(self) -> str:
         return AS_THE_PROCESS if self._rx_scheduling is None else self._rx_scheduling.describe()
 
+    def report_now(self) -> None:
+        """/diagnostics now (the error state's reason)."""
+        self._publish_diagnostics()
+
     def destroy_node(self) -> None:
-        """Stop the receive thread and close the bus and the raw log; log the figures."""
-        log_summary(self, {'dropped': self._link.dropped,
-                           'rx_timeouts': self._link.counts['rx_timeouts'],
-                           'max_sample_gap_ms': f'{self._gaps.worst_ns * 1e-6:.2f}',
-                           'max_sample_gap': self._gaps.describe(),
-                           'middleware_blocked_max_ms': f'{self._dds.worst_ns * 1e-6:.1f}',
-                           'middleware_stalls': self._dds.stalls,
-                           'scheduling': self._grant.describe(),
-                           'receive_thread_scheduling': self._rx_described(),
-                           'failure': str(self._failure) if self._failure else 'none'})
-        self._running = False
-        if self._rx_thread.is_alive():
-            self._rx_thread.join(timeout=1.0)
-        self._drop_bus('closed')
-        if self._raw_log is not None:
-            with self._log_lock:
-                self._raw_log.stop()
+        """Log the figures, shut down (idle, then the bus and the raw log closed)."""
+        if self._made:
+            log_summary(self, {'dropped': self._link.dropped,
+                               'rx_timeouts': self._link.counts['rx_timeouts'],
+                               'max_sample_gap_ms': f'{self._gaps.worst_ns * 1e-6:.2f}',
+                               'max_sample_gap': self._gaps.describe(),
+                               'middleware_blocked_max_ms': f'{self._dds.worst_ns * 1e-6:.1f}',
+                               'middleware_stalls': self._dds.stalls,
+                               'scheduling': self._grant.describe(),
+                               'receive_thread_scheduling': self._rx_described(),
+                               'failure': str(self._failure) if self._failure else 'none'})
+        self.finish()
         super().destroy_node()
 
 

@@ -99,10 +99,14 @@ def prepare_environment() -> environment.DdsChoice:
     return environment.prepare()
 
 
-def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """The rclpy descriptor of one spec: description with unit, range, read-only flag."""
+def descriptor(spec: ParamSpec, *, managed: bool = False) -> ParameterDescriptor:
+    """The rclpy descriptor of one spec: description with unit, range, read-only flag.
+
+    A managed node's (``managed``) are not read-only to rclpy: the node itself refuses a set
+    outside its unconfigured state (:meth:`~rbla_ros.nodes.managed.ManagedNode.lock_parameters`).
+    """
     desc = ParameterDescriptor(description=f'{spec.description} [{spec.unit}]',
-                               read_only=spec.read_only)
+                               read_only=spec.read_only and not managed)
     if spec.low is not None and spec.high is not None:
         if isinstance(spec.default, bool):
             pass
@@ -124,8 +128,11 @@ def plain(value: object) -> ParamValue:
     return value  # type: ignore[return-value]
 
 
-def declare_all(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, ParamValue]:
+def declare_all(node: Node, specs: tuple[ParamSpec, ...], *,
+                managed: bool = False) -> dict[str, ParamValue]:
     """Declare every spec on ``node`` and return the values in force.
+
+    ``managed``: a lifecycle node's parameters (see :func:`descriptor`).
 
     Raises:
         ConfigError: if an override is out of range or of the wrong type; the message names it.
@@ -136,17 +143,30 @@ def declare_all(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, ParamValu
         try:
             if spec.default == []:  # an empty list has no type of its own: say which
                 param = node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY,
-                                               descriptor(spec))
+                                               descriptor(spec, managed=managed))
                 if param.value is None:
                     values[spec.name] = []
                     continue
             else:
-                param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+                param = node.declare_parameter(spec.name, spec.default,
+                                               descriptor(spec, managed=managed))
         except ParameterException as err:
             raise ConfigError(spec.name, str(err)) from err
         except TypeError as err:  # an override of another type than the default
             raise ConfigError(spec.name, f'wrong type: {err}') from err
         values[spec.name] = plain(param.value)
+    return values
+
+
+def current_values(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, ParamValue]:
+    """The values in force now of ``specs`` (declared by :func:`declare_all`).
+
+    A managed node's configure reads them, so a set made while unconfigured takes effect.
+    """
+    values: dict[str, ParamValue] = {}
+    for spec in specs:
+        value = node.get_parameter(spec.name).value
+        values[spec.name] = [] if value is None and spec.default == [] else plain(value)
     return values
 
 

@@ -35,9 +35,9 @@ class LockstepTopics:
                                                                 'control_period_s'))
         self.start_subscribers = s.start_subscribers
         self.sink = OneRow(out.row)
-        out.lockstep(node)
-        node.create_subscription(Header, graph.STEP_ACK, self.on_ack, STATE_QOS)
-        node.create_timer(0.02, self.watch)
+        out.lockstep()
+        node.owned(node.create_subscription(Header, graph.STEP_ACK, self.on_ack, STATE_QOS))
+        node.owned(node.create_timer(0.02, self.watch))
 
     def matched(self) -> bool:
         """The plant's writers are matched to enough readers.
@@ -48,7 +48,13 @@ class LockstepTopics:
                 and self.out.step_demand_pub.get_subscription_count() > 0)
 
     def watch(self) -> None:
-        """Start once the controller listens; re-send a state that got no answer."""
+        """Start once the controller listens; re-send a state that got no answer.
+
+        Inactive (a lifecycle deactivate), model time stands still: nothing is sent, and the
+        idle gear that deactivate commanded takes effect with the next step.
+        """
+        if not self.node.active:
+            return
         action = self.stepper.poll(time.monotonic_ns(), matched=self.matched())
         if action == 'start' and self.runner.faults is not None:
             self.out.faults(0, self.runner.fault_report())
@@ -67,6 +73,8 @@ class LockstepTopics:
 
     def on_ack(self, msg: Header) -> None:
         """An answer (the controller's gear for a step), or a controller's announcement."""
+        if not self.node.active:
+            return
         runner, log = self.runner, self.node.get_logger()
         try:
             gear = graph.decode_ack(msg.frame_id)

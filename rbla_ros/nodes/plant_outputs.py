@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -25,7 +26,6 @@ from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.ecu import record as rec
 from rbla_ros.model.vehicle import ACCOUNT_LABELS
 from rbla_ros.nodes.common import (
-    DIAGNOSTICS_QOS,
     LATCHED_QOS,
     STATE_QOS,
     status_item,
@@ -52,7 +52,7 @@ class PlantOutputs:
     """The plant's topics; see the module docstring."""
 
     def __init__(self, node: Node, *, model: str, faults: bool,
-                 slow_ns: int) -> None:
+                 slow_ns: int, diag_pub: Publisher) -> None:
         names = ([graph.AXLE, graph.SPRING, graph.HANDLE, graph.DERAILLEUR] if model == 'rig'
                  else [graph.AXLE, graph.SPRING, graph.DERAILLEUR])
         self.rig = model == 'rig'
@@ -62,7 +62,11 @@ class PlantOutputs:
         self.energy = Float64MultiArray()
         self.energy.layout.dim = [MultiArrayDimension(label=','.join(ACCOUNT_LABELS),
                                                       size=len(ACCOUNT_LABELS), stride=1)]
-        pub = node.create_publisher
+        # A managed node's topics are lifecycle publishers: silent unless the node is active.
+        self._create = getattr(node, 'create_lifecycle_publisher', node.create_publisher)
+        #: Every publisher made here (a managed node destroys them on cleanup).
+        self.publishers: list[Publisher] = []
+        pub = self._pub
         self.js_pub = pub(JointState, graph.JOINT_STATES, STATE_QOS)
         self.truth_pub = pub(JointState, graph.TRUTH, STATE_QOS) if faults else None
         self.faults_pub = pub(DiagnosticArray, graph.FAULTS, STATE_QOS) if faults else None
@@ -70,8 +74,13 @@ class PlantOutputs:
         self.energy_pub = (pub(Float64MultiArray, graph.ENERGY, STATE_QOS)
                            if model == 'sedan' else None)
         self.engaged_pub = pub(UInt8, graph.ENGAGED, LATCHED_QOS)
-        self.diag_pub = pub(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.diag_pub = diag_pub  # the node's own: it reports in every lifecycle state
         self.published_states = 0
+
+    def _pub(self, kind: type, topic: str, qos: QoSProfile) -> Publisher:
+        made: Publisher = self._create(kind, topic, qos)
+        self.publishers.append(made)
+        return made
 
     def _fill(self, msg: JointState, ns: int, row: np.ndarray, speed: float, angle: float) -> None:
         r = row  # a float64 row of rbla_ros.ecu.record's layout
@@ -129,11 +138,11 @@ class PlantOutputs:
 
     # -- lock-step ----------------------------------------------------------------------------
 
-    def lockstep(self, node: Node) -> None:
+    def lockstep(self) -> None:
         """The lock-step topics: /clock (this plant is its source) and rbla/step_demand."""
-        self.clock_pub = node.create_publisher(Clock, graph.CLOCK, QoSProfile(depth=10))
+        self.clock_pub = self._pub(Clock, graph.CLOCK, QoSProfile(depth=10))
         self.clock = Clock()
-        self.step_demand_pub = node.create_publisher(JointState, graph.STEP_DEMAND, STATE_QOS)
+        self.step_demand_pub = self._pub(JointState, graph.STEP_DEMAND, STATE_QOS)
 
     def step(self, ns: int, demand: float) -> None:
         """One lock-step's /clock and stamped demand (its state follows as a row)."""

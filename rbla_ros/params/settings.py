@@ -265,6 +265,7 @@ class BridgeSettings:
     kernel_filters: bool
     start_subscribers: int
     diagnostics_period_s: float
+    idle_gear: int
 
 
 #: Every node's settings class, and the spec table its fields must come from (test_config).

@@ -59,6 +59,9 @@ def _spec(name: str, default: ParamValue, unit: str, description: str, low: floa
 MODEL = _spec('model', 'rig', '-', "plant model: 'rig' (benchtop §6) or 'sedan' (Table 1 on the "
               'EPA city cycle)')
 
+#: The idle gear: the plant's and the controller's, and what a CAN bridge's deactivate sends.
+IDLE_GEAR = _spec('idle_gear', 1, '-', 'gear index whose ratio equals R_A', 0, 254)
+
 #: The gear train, shared by both models and both nodes (``/**`` in the YAML files).
 GEARING = (
     _spec('ratio_a', 1.0, '-', 'R_A, fixed countershaft-A ratio', 0.01, 100.0),
@@ -71,7 +74,7 @@ GEARING = (
           '+1: spring winds when R_B > R_A (paper §3); -1: when R_B < R_A (prototype §6)',
           -1, 1),
     _spec('brake_gear', 0, '-', 'gear index used for regenerative braking', 0, 254),
-    _spec('idle_gear', 1, '-', 'gear index whose ratio equals R_A', 0, 254),
+    IDLE_GEAR,
     _spec('launch_gear', 2, '-', 'gear index used for launch assist', 0, 254),
     _spec('shift_travel_rad', math.pi, 'rad', 'axle rotation a ratio change needs', 0.0, 100.0),
     _spec('shift_time_s', 0.02, 's', 'minimum time a ratio change takes', 0.0, 10.0),
@@ -173,8 +176,13 @@ def _realtime(role: str, priority: int, *, lock: bool, latency: int = 0,
     )
 
 
+#: A managed node's start (plant_emulator, can_bridge: rbla_ros.nodes.managed).
+AUTOSTART = _spec('autostart', True, '-', 'walk the lifecycle transitions configure and '
+                  'activate at start; false: stay unconfigured until ~/change_state asks')
+
 #: The plant's loop, for both models.
 PLANT_LOOP = (
+    AUTOSTART,
     _spec('timing', 'wall', '-',
           "'wall': real-time thread on absolute deadlines; 'lockstep': publish /clock and "
           "step once the controller answered; 'follow': step on the node clock (/clock)"),
@@ -360,6 +368,8 @@ REPLAY_PARAMS = (
 
 #: can_bridge: the bus, the DBC, which side, and the timing of the frames.
 CAN_BRIDGE_PARAMS = (
+    AUTOSTART,
+    IDLE_GEAR,
     _spec('interface', 'socketcan', '-', "python-can interface: 'socketcan' (vcan0, can0), "
           "'virtual', 'udp_multicast', or any other python-can interface"),
     _spec('channel', 'vcan0', '-', 'python-can channel (vcan0, can0, a multicast group ...)'),
