@@ -27,6 +27,8 @@
        Without numba the cycle evaluation runs interpreted (same numbers, about 30x slower);
        without distributed `rbla_design sweep` refuses with that name; without pyarrow the
        sweep writes CSV only. -->
+  <!-- The live view: `pip install foxglove-sdk==0.30.3` (no rosdep key). -->
+  <exec_depend>lifecycle_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -26,16 +26,21 @@ setup(
         (os.path.join('share', PACKAGE, 'config', 'scenarios'),
          sorted(glob('config/scenarios/*.yaml'))),
         (os.path.join('share', PACKAGE, 'config', 'sweeps'), sorted(glob('config/sweeps/*.yaml'))),
+        (os.path.join('share', PACKAGE, 'config', 'foxglove'),
+         sorted(glob('config/foxglove/*.json'))),
     ],
     install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
-                      'cantools', 'python-can', 'scipy', 'numba', 'distributed', 'pyarrow'],
+                      'cantools', 'python-can', 'scipy', 'numba', 'distributed', 'pyarrow',
+                      'foxglove-sdk'],
     extras_require={
         'venv': ROS_WHEELS + ['numpy==2.4.6', 'matplotlib==3.11.2', 'pyyaml==6.0.4',
                               'mcap==1.6.0', 'zstandard==0.26.0', 'cantools==45.1.0',
                               'python-can==4.6.1', 'msgpack==1.2.4', 'scipy==1.17.1',
                               # The design tools: the compiled evaluation, Dask sweeps.
                               'numba==0.68.1', 'dask==2026.8.0', 'distributed==2026.8.0',
-                              'pyarrow==26.0.1'],
+                              'pyarrow==26.0.1',
+                              # The live view's server (the Foxglove WebSocket protocol).
+                              'foxglove-sdk==0.30.3'],
         # Independent readers for the bag tests: rosbags, and mcap's own ROS 2 decoder.
         'test': ['pytest==9.2.0', 'ruff==0.17.7', 'mypy==2.4.1',
                  'colcon-common-extensions==0.3.0', 'rosbags==0.11.9',
@@ -61,6 +66,7 @@ setup(
             'can_bridge = rbla_ros.nodes.can_bridge:main',
             'can_hop = rbla_ros.apps.can_hop:main',
             'rbla_hil = rbla_ros.apps.hil:main',
+            'live_view = rbla_ros.apps.live_view:main',
         ],
     },
 )

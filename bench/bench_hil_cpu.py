@@ -1,6 +1,10 @@
 """CPU budget of the HIL graph per topology, logger and monitor included, against bare baselines.
 
-    python bench/bench_hil_cpu.py [SECONDS=60]
+    python bench/bench_hil_cpu.py [SECONDS=60] [live]
+
+``live`` runs only the live view's rows: the direct graph, and the same with ``live_view`` and
+Foxglove's own client (test/live_client, Node) watching every topic of the rig layout, twice
+each, interleaved.  Target: the live view at <= 10% of one core at the default rates.
 
 Run as root (or with CAP_SYS_ADMIN): the script re-runs itself in a network namespace of its
 own for the udp_multicast topologies (ROS-ON-PIP.md).
@@ -42,6 +46,19 @@ from common import DiagnosticsReader as Diagnostics
 
 GROUP = '239.74.163.11'
 SAMPLE_FRAMES = 4
+#: The live view's client: Foxglove's own (test/live_client), not counted in the graph.
+CLIENT = 'client (Foxglove, node)'
+#: Every topic config/foxglove/rig_layout.json shows.
+LAYOUT_TOPICS = ('/joint_states,/derailleur/gear,/derailleur/engaged,/rbla/mode,/demand,'
+                 '/rbla/truth,/rbla/faults,/diagnostics')
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return int(s.getsockname()[1])
 
 
 def cpu_s(pid: int) -> float:
@@ -63,8 +80,19 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, o
     plant_overrides: dict[str, object] = {
         'profile.loop': True, 'publish_rate_hz': rate_hz, 'wait_for_controller': True,
         'start_subscribers': 3, 'diagnostics_period_s': 0.5, **rt}
-    tag = out / config.replace(' ', '_') / f'{rate_hz:g}'
+    live = config.endswith(' + live')
+    config = config.removesuffix(' + live')
+    tag = out / (config.replace(' ', '_') + ('_live' if live else '')) / f'{rate_hz:g}'
     procs: dict[str, NodeProcess] = {}
+    if live:  # the live view, and Foxglove's own client watching every topic of the layout
+        port = free_port()
+        procs['live_view'] = NodeProcess(node_command(
+            'live_view', overrides={'port': port}, scratch_dir=tag), log_path=tag / 'live.log')
+        procs[CLIENT] = NodeProcess(
+            ['node', str(ROOT / 'test' / 'live_client' / 'client.js'),
+             '--url', f'ws://127.0.0.1:{port}', '--topics', LAYOUT_TOPICS,
+             '--seconds', str(seconds + 120), '--out', str(tag / 'decoded.json')],
+            log_path=tag / 'client.log')
     procs['mode_controller'] = NodeProcess(node_command(
         'mode_controller', params_file=rig_yaml,
         overrides={'diagnostics_period_s': 0.5, **rt}, scratch_dir=tag),
@@ -232,7 +260,7 @@ def report(config: str, rate_hz: float, figures: dict[str, object]) -> None:
     cpu: dict[str, float] = figures['cpu']  # type: ignore[assignment]
     wall = float(figures['wall'])  # type: ignore[arg-type]
     samples = max(int(figures['samples']), 1)  # type: ignore[call-overload]
-    total = sum(cpu.values()) / wall
+    total = sum(used for name, used in cpu.items() if name != CLIENT) / wall
     print(f'\n{config} at {rate_hz:g} Hz: graph {100 * total:.0f}% of one core '
           f'({50 * total:.0f}% of the machine), {samples} samples at the controller; stale '
           f'trips {figures["stale_streams"]} stream / {figures["own_overruns"]} own overrun; '
@@ -245,6 +273,7 @@ def report(config: str, rate_hz: float, figures: dict[str, object]) -> None:
 
 def main() -> int:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    only_live = sys.argv[2:3] == ['live']
     from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
     from rbla_ros.nodes.common import prepare_environment
 
@@ -259,6 +288,12 @@ def main() -> int:
     out = Path(tempfile.mkdtemp())
     print(f'HIL graph CPU, {seconds:g} s per configuration on {os.cpu_count()} CPUs '
           f'(ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}); logger and monitor included')
+    if only_live:  # the live view's row against the same graph without it, side by side
+        for config in ('direct', 'direct + live', 'direct', 'direct + live'):
+            report(config, 200.0, graph(config, 200.0, out / str(len(os.listdir(out))),
+                                        seconds))
+            sys.stdout.flush()
+        return 0
     for setup in DDS_SETUPS:  # UDP's cost: the bare pair and the default graphs on both
         with dds_setup(setup):
             share, _ = rclpy_pair(200.0, out / setup.split()[0], seconds)

@@ -26,8 +26,9 @@ a network namespace of its own (ROS-ON-PIP.md: never multicast on the machine's 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import as_completed, ThreadPoolExecutor
+from contextlib import contextmanager
 import os
 from pathlib import Path
 import subprocess
@@ -39,11 +40,13 @@ import yaml
 from rbla_ros import graph
 from rbla_ros.apps.hil_bag import read_recording, TOPICS
 from rbla_ros.apps.processes import (
+    LIVE_PORT,
     netns_command,
     NETNS_MARK,
     netns_unavailable,
     node_command,
     NodeProcess,
+    start_live_view,
 )
 from rbla_ros.errors import BagError, ConfigError
 from rbla_ros.nodes.common import prepare_environment
@@ -267,7 +270,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         finally:
             free.append(slot)
 
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
+    live = (start_live_view(out, args.live_port, env=runners[0].env) if args.live else None)
+    with ThreadPoolExecutor(max_workers=jobs) as pool, _closing(live):
         futures = {pool.submit(job, sc): sc for sc in scenarios}
         for future in as_completed(futures):
             sc, outcome = futures[future], future.result()
@@ -284,6 +288,15 @@ def cmd_run(args: argparse.Namespace) -> int:
           f'with {jobs} job(s)')
     print(f'report: {out / "report.md"}; JUnit: {out / "junit.xml"}')
     return 0 if all(o.passed for o in outcomes) else 1
+
+
+@contextmanager
+def _closing(proc: NodeProcess | None) -> Iterator[None]:
+    try:
+        yield
+    finally:
+        if proc is not None:
+            proc.close()
 
 
 def _evidence(outcome: report.Outcome) -> str:
@@ -323,6 +336,10 @@ def main(argv: list[str] | None = None) -> int:
                      choices=('udp_multicast', 'socketcan'))
     run.add_argument('--can-channel', default='')
     run.add_argument('--jobs', type=int, default=1, help='scenarios run at once')
+    run.add_argument('--live', action='store_true',
+                     help="serve the runs (the first job's) live to Foxglove (docs/live-view.md)")
+    run.add_argument('--live-port', type=int, default=LIVE_PORT,
+                     help="the live view's port on 127.0.0.1 (default: %(default)s)")
     cmp = sub.add_parser('compare', help='list the outcomes that changed between two runs')
     cmp.add_argument('a')
     cmp.add_argument('b')

@@ -22,6 +22,7 @@ EXECUTABLES = {
     'bag_replay': 'rbla_ros.nodes.bag_replay',
     'can_bridge': 'rbla_ros.nodes.can_bridge',
     'can_hop': 'rbla_ros.apps.can_hop',
+    'live_view': 'rbla_ros.apps.live_view',
 }
 
 
@@ -210,3 +211,19 @@ def netns_unavailable() -> str | None:
     if done.returncode:
         return f'unshare -n refused: {done.stderr.decode(errors="replace").strip()}'
     return None
+
+
+#: The live view's default port (Foxglove's own default).
+LIVE_PORT = 8765
+
+
+def start_live_view(out_dir: Path, port: int = LIVE_PORT, *,
+                    env: dict[str, str] | None = None) -> NodeProcess:
+    """``live_view`` beside a demo's or a runner's graph, on 127.0.0.1:``port``; says where."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    proc = NodeProcess(node_command('live_view', overrides={'port': port},
+                                    scratch_dir=out_dir / 'live_view'),
+                       log_path=out_dir / 'live_view.log', env=env)
+    print(f'live view: ws://127.0.0.1:{port} (Foxglove: Open connection -> Foxglove WebSocket; '
+          f'layout config/foxglove/rig_layout.json; log {proc.log_path})', flush=True)
+    return proc

@@ -31,12 +31,14 @@ from rbla_ros import graph
 from rbla_ros.apps.monitor import monitor_session, RigMonitor, spin_until
 from rbla_ros.apps.processes import (
     EXECUTABLES,
+    LIVE_PORT,
     netns_command,
     NETNS_MARK,
     netns_unavailable,
     new_bag_path,
     node_command,
     NodeProcess,
+    start_live_view,
     summaries,
 )
 from rbla_ros.control.realtime import PRIORITIES
@@ -305,6 +307,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--can-channel', default=None,
                         help='CAN channel (defaults: ' + ', '.join(
                             f'{m} {c}' for m, c in CAN_MODES.items()) + ')')
+    parser.add_argument('--live', action='store_true',
+                        help='also serve the runs live to Foxglove (live_view, docs/live-view.md)')
+    parser.add_argument('--live-port', type=int, default=LIVE_PORT,
+                        help="the live view's port on 127.0.0.1 (default: %(default)s)")
     args = parser.parse_args(argv)
     dds = prepare_environment()
     if args.can == 'udp_multicast' and os.environ.get(NETNS_MARK) != '1':
@@ -333,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'rig_demo: over CAN ({hop.mode}, channel {hop.channel}): plant on '
               f'ROS_DOMAIN_ID={hop.rig_domain}, no direct topic link to the controller')
     runs = []
+    live = start_live_view(out, args.live_port) if args.live else None
     try:
         with monitor_session('rig_monitor', realtime_priority=PRIORITIES['monitor']) as (
                 context, monitor, executor):
@@ -353,6 +360,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    finally:
+        if live is not None:
+            live.close()
     from rbla_ros.evaluation.plots import fig10
 
     png = fig10([(f'k = {r.stiffness_n_per_mm:g} N/mm', r.line, r.predicted_slope, r.drag_nm)

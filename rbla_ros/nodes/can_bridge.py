@@ -41,6 +41,7 @@ from rbla_ros.nodes.common import (
     DIAGNOSTICS_QOS,
     guarded_thread,
     LATCHED_QOS,
+    live_view_readers,
     log_summary,
     one_below,
     request_realtime,
@@ -85,8 +86,10 @@ class CanBridge(ThreadGuard, ManagedNode):
     _link: CanLink
 
     def __init__(self, *, context: Context | None = None, name: str = 'can_bridge',
+                 namespace: str | None = None,
                  parameter_overrides: list[Parameter] | None = None) -> None:
-        super().__init__(name, context=context, parameter_overrides=parameter_overrides)
+        super().__init__(name, context=context, namespace=namespace,
+                         parameter_overrides=parameter_overrides)
         declare_all(self, CAN_BRIDGE_PARAMS, managed=True)
         self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, DIAGNOSTICS_QOS)
         period = float(self.get_parameter('diagnostics_period_s').value)
@@ -381,7 +384,8 @@ class CanBridge(ThreadGuard, ManagedNode):
         A rig that is held until its first command then starts with everyone listening.
         """
         if not self._released:
-            self._released = self._js_pub.get_subscription_count() >= self._min_readers
+            wanted = self._min_readers + live_view_readers(self, graph.JOINT_STATES)
+            self._released = self._js_pub.get_subscription_count() >= wanted
         return self._released
 
     def _on_engaged(self, msg: UInt8) -> None:

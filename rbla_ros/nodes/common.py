@@ -458,6 +458,21 @@ def guarded_thread(node: Node, target: Callable[[], None], name: str,
     return thread
 
 
+#: The live view's node name (rbla_ros.apps.live_view).
+LIVE_VIEW_NODE = 'live_view'
+
+
+def live_view_readers(node: Node, topic: str) -> int:
+    """Readers of ``topic`` that a live view made for a watching client (graph count).
+
+    They come and go with the clients, so a start gate that counts matched readers
+    (``start_subscribers``) waits for them on top of the ones it asks for: a client watching
+    joint_states must not let the rig start before the logger listens.
+    """
+    return sum(1 for info in node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))
+               if info.node_name == LIVE_VIEW_NODE)
+
+
 def request_realtime(node: Node, wanted: RealtimeSettings, *,
                      whole_process: bool | None = None) -> realtime.RealtimeGrant:
     """Apply the node's scheduling settings (RealtimeSettings); log the grant.

@@ -19,7 +19,7 @@ from rbla_ros.ecu import record as rec
 from rbla_ros.ecu.runner import OneRow, PlantRunner
 from rbla_ros.ecu.stepping import LockstepStepper
 from rbla_ros.errors import FrameError
-from rbla_ros.nodes.common import stamp_ns, STATE_QOS
+from rbla_ros.nodes.common import live_view_readers, stamp_ns, STATE_QOS
 from rbla_ros.nodes.plant_outputs import PlantOutputs
 from rbla_ros.params.settings import PlantSettings
 
@@ -44,7 +44,8 @@ class LockstepTopics:
 
         DDS's matching, not the graph's: what is sent before a reader is matched is lost to it.
         """
-        return (self.out.js_pub.get_subscription_count() >= self.start_subscribers
+        wanted = self.start_subscribers + live_view_readers(self.node, graph.JOINT_STATES)
+        return (self.out.js_pub.get_subscription_count() >= wanted
                 and self.out.step_demand_pub.get_subscription_count() > 0)
 
     def watch(self) -> None:

@@ -13,10 +13,11 @@ import threading
 import time
 from typing import Any
 
+from rbla_ros import graph
 from rbla_ros.can.failsafe import FAILSAFE_HOLDING
 from rbla_ros.ecu.link import EcuLink
 from rbla_ros.errors import injected_fault, InjectedFaultError
-from rbla_ros.nodes.common import guarded_thread
+from rbla_ros.nodes.common import guarded_thread, live_view_readers
 from rbla_ros.nodes.plant_outputs import PlantOutputs
 from rbla_ros.params.settings import PlantSettings, RealtimeSettings
 from rbla_ros.params.specs import ParamValue
@@ -49,7 +50,8 @@ class WallRelay:
         if self.s.can_interface:
             return (1, 1) if self.out.truth_pub is None else (
                 min(self.out.truth_pub.get_subscription_count(), 1), 1)
-        return self.out.js_pub.get_subscription_count(), self.s.start_subscribers
+        return (self.out.js_pub.get_subscription_count(),
+                self.s.start_subscribers + live_view_readers(self.node, graph.JOINT_STATES))
 
     def waiting_for(self) -> str:
         """What the rig, held at t = 0, still waits for ('' for nothing)."""

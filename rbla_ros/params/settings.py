@@ -268,8 +268,22 @@ class BridgeSettings:
     idle_gear: int
 
 
+@dataclass(frozen=True)
+class LiveViewSettings:
+    """live_view's settings."""
+
+    host: str
+    port: int
+    allow_remote: bool
+    topics: tuple[str, ...]
+    client_queue: int
+    discovery_period_s: float
+    diagnostics_period_s: float
+
+
 #: Every node's settings class, and the spec table its fields must come from (test_config).
 ALL: dict[str, tuple[type, ...]] = {
+    'live_view': (LiveViewSettings,),
     'plant_emulator': (PlantSettings, CanPortSettings, RealtimeSettings),
     'mode_controller': (ControllerSettings, RealtimeSettings),
     'mcap_logger': (LoggerSettings, RealtimeSettings),

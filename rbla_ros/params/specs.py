@@ -196,8 +196,8 @@ PLANT_LOOP = (
           'lockstep: wall time to wait for an answer before re-sending the state', 0.01, 60.0),
     _spec('start_subscribers', 1, '-',
           'joint_states subscribers to wait for before the first step (the controller, plus '
-          'any monitor or logger that must see t = 0); lockstep always, wall and follow with '
-          'wait_for_controller', 1, 1000),
+          "any monitor or logger that must see t = 0; a live view's readers come on top); "
+          'lockstep always, wall and follow with wait_for_controller', 1, 1000),
     _spec('max_catchup_steps', 100, '-',
           'most model steps run in one tick to catch up with the clock', 1, 100000),
     _spec('spin_margin_us', 100.0, 'us',
@@ -392,9 +392,26 @@ CAN_BRIDGE_PARAMS = (
     _spec('kernel_filters', True, '-', 'on socketcan, filter to the DBC IDs in the kernel (then '
           'unknown IDs are not seen, so not counted); false: filter and count in the bridge'),
     _spec('start_subscribers', 1, '-', 'controller side: send no gear command (so the rig '
-          'does not start) before this many joint_states readers are matched', 1, 1000),
+          'does not start) before this many joint_states readers are matched (a live '
+          "view's come on top)", 1, 1000),
     *_realtime('bridge', 70, lock=True, how='SCHED_FIFO for its receive thread and SCHED_RR '
                'one below for the rest of the process'),
+    _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
+)
+
+#: live_view: the Foxglove WebSocket server and what it relays (rbla_ros.apps.live_view).
+LIVE_VIEW_PARAMS = (
+    _spec('host', '127.0.0.1', '-', 'address the Foxglove WebSocket server listens on (a '
+          'non-loopback one only with allow_remote)'),
+    _spec('port', 8765, '-', 'its TCP port (0: any free one, logged)', 0, 65535),
+    _spec('allow_remote', False, '-', 'allow a host that is not a loopback address'),
+    _spec('topics', ['joint_states', 'rbla/truth', 'rbla/faults', 'derailleur/gear',
+                     'derailleur/engaged', 'rbla/mode', 'demand', '/diagnostics', '/clock'], '-',
+          'topics offered to clients, once published; each is subscribed only while a client '
+          'shows it'),
+    _spec('client_queue', 1024, '-', "messages each client's outbox holds before the oldest "
+          'is dropped (reported on /diagnostics)', 1, 1_000_000),
+    _spec('discovery_period_s', 0.5, 's', 'how often new topics are looked for', 0.05, 60.0),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
 )
 

@@ -18,6 +18,7 @@ from rbla_ros.params.specs import (
     CONTROLLER_PARAMS,
     controller_specs,
     defaults,
+    LIVE_VIEW_PARAMS,
     load_params_file,
     LOGGER_PARAMS,
     PLANT_PARAMS,
@@ -112,7 +113,7 @@ def test_docs_document_every_parameter_and_topic() -> None:
     table = (ROOT / 'docs' / 'parameters.md').read_text(encoding='utf-8')
     documented = set(re.findall(r'^\| `([a-z0-9_.]+)` \|', table, flags=re.M))
     for spec in (PLANT_PARAMS + CONTROLLER_PARAMS + LOGGER_PARAMS + REPLAY_PARAMS
-                 + CAN_BRIDGE_PARAMS):
+                 + CAN_BRIDGE_PARAMS + LIVE_VIEW_PARAMS):
         assert spec.name in documented, f'docs/parameters.md lacks parameter {spec.name}'
     # ... and says what the node's own descriptor says (the last column of its row).
     meanings: dict[str, set[str]] = {}  # a name can be in two tables (`topics`)
@@ -122,7 +123,8 @@ def test_docs_document_every_parameter_and_topic() -> None:
             meanings.setdefault(cells[1].strip().strip('`'), set()).add(
                 cells[6].strip().replace('\\|', '|'))
     for spec in (PLANT_PARAMS + CONTROLLER_PARAMS + LOGGER_PARAMS + REPLAY_PARAMS
-                 + CAN_BRIDGE_PARAMS + plant_specs('sedan') + controller_specs('sedan')):
+                 + CAN_BRIDGE_PARAMS + LIVE_VIEW_PARAMS + plant_specs('sedan')
+                 + controller_specs('sedan')):
         assert spec.description in meanings.get(spec.name, set()), spec.name
     topics = (ROOT / 'docs' / 'topics.md').read_text(encoding='utf-8')
     for topic in (graph.JOINT_STATES, graph.DEMAND, graph.ENERGY, graph.GEAR, graph.ENGAGED,

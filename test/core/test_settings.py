@@ -15,6 +15,7 @@ from rbla_ros.params.specs import (
     CAN_BRIDGE_PARAMS,
     controller_specs,
     defaults,
+    LIVE_VIEW_PARAMS,
     LOGGER_PARAMS,
     plant_specs,
     REPLAY_PARAMS,
@@ -23,7 +24,7 @@ from rbla_ros.params.specs import (
 SPECS = {'plant_emulator': plant_specs('rig') + plant_specs('sedan'),
          'mode_controller': controller_specs('rig') + controller_specs('sedan'),
          'mcap_logger': LOGGER_PARAMS, 'bag_replay': REPLAY_PARAMS,
-         'can_bridge': CAN_BRIDGE_PARAMS}
+         'can_bridge': CAN_BRIDGE_PARAMS, 'live_view': LIVE_VIEW_PARAMS}
 
 
 def _plant(**changes: object) -> dict[str, object]:

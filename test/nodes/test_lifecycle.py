@@ -27,17 +27,23 @@ K_NM_PER_RAD = {0.36: 0.36e3 * R_D ** 2, 1.44: 1.44e3 * R_D ** 2}
 BRAKE, IDLE, LAUNCH = 0, 1, 2
 #: Margin for a sample already on its way when a transition returns (one DDS hop) [s].
 IN_FLIGHT_S = 0.05
+#: The tests' gear commands go on topics of their own (the bridge test's nodes are in this
+#: namespace, the plant test's remaps its gear topic): a latched gear that one test left
+#: behind cannot reach a later test's plant.
+NS = '/lifecycle_test'
+GEAR = f'{NS}/derailleur/gear'
+
 
 
 class Lifecycle:
-    """``~/change_state`` and ``~/get_state`` of node ``name``, called from ``node``."""
+    """``~/change_state`` and ``~/get_state`` of node ``name`` (its full name), from ``node``."""
 
     def __init__(self, node: Any, executor: Any, name: str) -> None:
         from lifecycle_msgs.srv import ChangeState, GetState
 
         self.executor = executor
-        self.change = node.create_client(ChangeState, f'/{name}/change_state')
-        self.get = node.create_client(GetState, f'/{name}/get_state')
+        self.change = node.create_client(ChangeState, f'{name}/change_state')
+        self.get = node.create_client(GetState, f'{name}/get_state')
         assert spin_until(executor, lambda: self.change.service_is_ready()
                           and self.get.service_is_ready(), 30.0), f'{name}: no lifecycle services'
 
@@ -128,12 +134,13 @@ def test_plant_transitions(ros: tuple[Any, Any], tmp_path: Path) -> None:
     seen = Seen(node, 'plant_emulator')
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    gear = node.create_publisher(UInt8, 'derailleur/gear', latched)
+    gear = node.create_publisher(UInt8, GEAR, latched)
     params = AsyncParameterClient(node, 'plant_emulator')
     command = node_command('plant_emulator', params_file=RIG_YAML, scratch_dir=tmp_path,
                            overrides={'autostart': False, 'diagnostics_period_s': 0.2})
+    command += ['-r', f'derailleur/gear:={GEAR}']
     with NodeProcess(command, log_path=tmp_path / 'plant.log') as plant:
-        lc = Lifecycle(node, executor, 'plant_emulator')
+        lc = Lifecycle(node, executor, '/plant_emulator')
 
         def set_param(name: str, value: object) -> tuple[bool, str]:
             future = params.set_parameters([Parameter(name, value=value)])
@@ -270,7 +277,7 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
 
     channel = f'rbla_lifecycle_{time.monotonic_ns()}'
     listener = BusListener(channel)
-    bridge = CanBridge(context=context, parameter_overrides=[
+    bridge = CanBridge(context=context, namespace=NS, parameter_overrides=[
         Parameter('autostart', value=False), Parameter('interface', value='virtual'),
         Parameter('channel', value=channel), Parameter('diagnostics_period_s', value=0.2),
         Parameter('realtime_priority', value=0), Parameter('lock_memory', value=False)])
@@ -278,14 +285,14 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
     bridge_executor.add_node(bridge)
     spinner = threading.Thread(target=bridge_executor.spin, daemon=True)
     spinner.start()
-    node = Node('lifecycle_probe', context=context)
+    node = Node('lifecycle_probe', namespace=NS, context=context)
     executor.add_node(node)
     seen = Seen(node, 'can_bridge')
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     gear = node.create_publisher(UInt8, 'derailleur/gear', latched)
     try:
-        lc = Lifecycle(node, executor, 'can_bridge')
+        lc = Lifecycle(node, executor, f'{NS}/can_bridge')
         assert lc.state() == 'unconfigured'
         gear.publish(UInt8(data=BRAKE))
         t = time.time()
@@ -303,6 +310,7 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
         sent = commands(listener.between(t))
         assert sent and set(sent) == {BRAKE}
         assert 80 <= len(sent) <= 110, len(sent)  # 100 a second at tx_period_s 0.01
+        saw = [f'activate: {len(sent)} GearCommand {set(sent)} in 1 s']
 
         assert lc.do('deactivate')
         off = time.time()
@@ -310,11 +318,15 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
         spin_for(executor, 0.5)
         assert commands(listener.frames)[-1] == IDLE, 'deactivate sent no idle command'
         assert not listener.between(off), 'frames after deactivate'
+        saw.append(f'deactivate: last GearCommand {commands(listener.frames)[-1]}, then '
+                    f'{len(listener.between(off))} frames in 0.5 s')
 
         assert lc.do('activate')
         on = time.time()
         spin_for(executor, 0.3)
         assert set(commands(listener.between(on))) == {LAUNCH}
+        saw.append(f'activate: GearCommand {set(commands(listener.between(on)))} (the gear '
+                    'that came while inactive)')
 
         assert lc.do('deactivate') and lc.do('cleanup') and lc.state() == 'unconfigured'
         bridge_params = [Parameter('tx_period_s', value=0.05)]
@@ -323,6 +335,8 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
         t = time.time()
         spin_for(executor, 1.0)
         assert 15 <= len(commands(listener.between(t))) <= 22  # 20 a second now
+        saw.append(f'cleanup, tx_period_s 0.05, configure, activate: '
+                    f'{len(commands(listener.between(t)))} GearCommand in 1 s')
 
         assert lc.do('deactivate') and lc.do('cleanup')
         assert all(r.successful for r in bridge.set_parameters(
@@ -333,6 +347,7 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
             at > failed and m.startswith('configure failed') and 'dbc_file' in m
             for at, m, _ in seen.diagnostics), 5.0), seen.diagnostics[-3:]
         assert lc.do('shutdown') and lc.state() == 'finalized'
+        print('\nbridge on the bus: ' + '; '.join(saw))
     finally:
         bridge_executor.shutdown()
         spinner.join(timeout=5.0)
@@ -355,7 +370,7 @@ def test_controller_across_a_plant_deactivate(ros: tuple[Any, Any], tmp_path: Pa
                      log_path=tmp_path / 'controller.log') as ctl, \
             NodeProcess(node_command('plant_emulator', params_file=RIG_YAML),
                         log_path=tmp_path / 'plant.log') as plant:
-        lc = Lifecycle(node, executor, 'plant_emulator')
+        lc = Lifecycle(node, executor, '/plant_emulator')
         assert spin_until(executor, lambda: len(plant_seen.states) > 200, 20.0), plant.log()
         assert lc.state() == 'active'  # autostart
         assert lc.do('deactivate')
@@ -417,28 +432,29 @@ def test_plant_on_the_bus(ros: tuple[Any, Any]) -> None:
         assert trigger() == TransitionCallbackReturn.SUCCESS, plant.lifecycle_error
         return time.time()
 
+    seen: list[str] = []
+
+    def after(what: str, since: float, seconds: float) -> int:
+        time.sleep(seconds)
+        n = states(since, since + seconds)
+        seen.append(f'{what}: {n} RigStateA frames in the next {seconds:g} s')
+        return n
+
     try:
-        t = time.time()
-        time.sleep(0.3)
-        assert states(t) == 0, 'frames while unconfigured'
-        t = transition(plant.trigger_configure)
-        time.sleep(0.3)
-        assert states(t) == 0, 'frames while inactive (configured)'
-        on = transition(plant.trigger_activate)
-        time.sleep(0.5)
-        assert states(on) >= 50, states(on)  # 200 a second (the DBC's RigStateA cycle)
-        off = transition(plant.trigger_deactivate)
-        time.sleep(0.5)
-        assert states(off) == 0, 'frames after deactivate'
-        on = transition(plant.trigger_activate)
-        time.sleep(0.5)
-        assert states(on) >= 50
+        assert after('unconfigured', time.time(), 0.3) == 0, 'frames while unconfigured'
+        assert after('configure', transition(plant.trigger_configure), 0.3) == 0, \
+            'frames while inactive (configured)'
+        # 200 a second while active (the DBC's RigStateA cycle): at least 50 in 0.5 s.
+        assert after('activate', transition(plant.trigger_activate), 0.5) >= 50
+        assert after('deactivate', transition(plant.trigger_deactivate), 0.5) == 0, \
+            'frames after deactivate'
+        assert after('activate again', transition(plant.trigger_activate), 0.5) >= 50
         transition(plant.trigger_deactivate)
-        closed = transition(plant.trigger_cleanup)
-        time.sleep(0.3)
-        assert states(closed) == 0 and plant.state_label == 'unconfigured'
+        assert after('deactivate, cleanup', transition(plant.trigger_cleanup), 0.3) == 0
+        assert plant.state_label == 'unconfigured'
         transition(plant.trigger_shutdown)
         assert plant.state_label == 'finalized'
+        print('\nplant on the bus: ' + '; '.join(seen))
     finally:
         plant_executor.shutdown()
         spinner.join(timeout=5.0)
