@@ -65,13 +65,15 @@ function run(opts, deadline) {
     fs.writeFileSync(opts.out, JSON.stringify({ url: opts.url, protocol: ws.protocol, got }));
     for (const topic of opts.topics) {
       const list = got[topic];
-      const stamps = list.map((m) => BigInt(m.stamp_ns));
+      const stamped = list.length > 0 && list[0].stamp_ns !== undefined;
+      const stamps = list.map((m) => BigInt(stamped ? m.stamp_ns : m.log_ns));
       let ordered = true;
       for (let i = 1; i < stamps.length; i++) if (stamps[i] <= stamps[i - 1]) ordered = false;
       const span = stamps.length > 1 ? Number(stamps[stamps.length - 1] - stamps[0]) / 1e9 : 0;
       const rate = span > 0 ? (stamps.length - 1) / span : 0;
+      const what = stamped ? 'stamps' : 'log times';
       console.log(`live client: ${topic}: ${list.length} messages decoded over ${span.toFixed(3)} s `
-                  + `of stamps (${rate.toFixed(1)} Hz), stamps ${ordered ? 'in order' : 'OUT OF ORDER'}`);
+                  + `of ${what} (${rate.toFixed(1)} Hz), ${what} ${ordered ? 'in order' : 'OUT OF ORDER'}`);
     }
     process.exit(code);
   }
@@ -101,11 +103,12 @@ function run(opts, deadline) {
       console.log(`live client: subscribed to ${ch.topic} [${ch.schemaName}]`);
     }
   });
-  client.on('message', ({ subscriptionId, data }) => {
+  client.on('message', ({ subscriptionId, timestamp, data }) => {
     const r = readers.get(subscriptionId);
     if (!r) return;
     const bytes = new Uint8Array(data.buffer, data.byteOffset, data.byteLength);
-    got[r.topic].push(plain(r.topic, r.reader.readMessage(bytes)));
+    const record = plain(r.topic, r.reader.readMessage(bytes));
+    got[r.topic].push({ ...record, log_ns: timestamp.toString() });  // the server's log time
     if (first === null && r.topic === opts.topics[0]) {  // the window: from the first topic's first
       first = Date.now();
       setTimeout(() => finish(0), opts.seconds * 1000);

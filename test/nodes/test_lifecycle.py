@@ -8,7 +8,8 @@ receiver.  docs/lifecycle.md has the table these tests check.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 import math
 from pathlib import Path
 import threading
@@ -248,6 +249,24 @@ class BusListener:
         self.bus.shutdown()
 
 
+@contextmanager
+def spinning(node: Any, context: Any, listener: BusListener) -> Iterator[None]:
+    """``node`` spun by an executor of its own in a thread; at the end it and the listener go."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        executor.shutdown()
+        thread.join(timeout=5.0)
+        node.destroy_node()
+        listener.close()
+
+
 def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
     """The controller-side bridge on a python-can virtual bus, heard by a plain receiver.
 
@@ -258,7 +277,6 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
     100; a DBC that does not exist fails configure into the error state, named on /diagnostics.
     """
     import cantools
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -281,17 +299,13 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
         Parameter('autostart', value=False), Parameter('interface', value='virtual'),
         Parameter('channel', value=channel), Parameter('diagnostics_period_s', value=0.2),
         Parameter('realtime_priority', value=0), Parameter('lock_memory', value=False)])
-    bridge_executor = SingleThreadedExecutor(context=context)
-    bridge_executor.add_node(bridge)
-    spinner = threading.Thread(target=bridge_executor.spin, daemon=True)
-    spinner.start()
     node = Node('lifecycle_probe', namespace=NS, context=context)
     executor.add_node(node)
     seen = Seen(node, 'can_bridge')
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     gear = node.create_publisher(UInt8, 'derailleur/gear', latched)
-    try:
+    with spinning(bridge, context, listener):
         lc = Lifecycle(node, executor, f'{NS}/can_bridge')
         assert lc.state() == 'unconfigured'
         gear.publish(UInt8(data=BRAKE))
@@ -348,11 +362,6 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
             for at, m, _ in seen.diagnostics), 5.0), seen.diagnostics[-3:]
         assert lc.do('shutdown') and lc.state() == 'finalized'
         print('\nbridge on the bus: ' + '; '.join(saw))
-    finally:
-        bridge_executor.shutdown()
-        spinner.join(timeout=5.0)
-        bridge.destroy_node()
-        listener.close()
 
 
 def test_controller_across_a_plant_deactivate(ros: tuple[Any, Any], tmp_path: Path) -> None:
@@ -405,7 +414,6 @@ def test_plant_on_the_bus(ros: tuple[Any, Any]) -> None:
     no frame while unconfigured or inactive, the rig's frames while active, none from the
     moment deactivate returns, again after activate, and none after cleanup (the port closed)."""
     import cantools
-    from rclpy.executors import SingleThreadedExecutor
 
     from rbla_ros.nodes.plant_emulator import PlantEmulator
     from rbla_ros.params.paths import config_file
@@ -418,10 +426,6 @@ def test_plant_on_the_bus(ros: tuple[Any, Any]) -> None:
     plant = PlantEmulator(context=context, parameter_overrides=rig_parameters(
         autostart=False, can_interface='virtual', can_channel=channel, realtime_priority=0,
         lock_memory=False, diagnostics_period_s=0.2))
-    plant_executor = SingleThreadedExecutor(context=context)
-    plant_executor.add_node(plant)
-    spinner = threading.Thread(target=plant_executor.spin, daemon=True)
-    spinner.start()
 
     def states(start: float, end: float = math.inf) -> int:
         return sum(1 for _, i, _ in listener.between(start, end) if i == state_a)
@@ -440,7 +444,7 @@ def test_plant_on_the_bus(ros: tuple[Any, Any]) -> None:
         seen.append(f'{what}: {n} RigStateA frames in the next {seconds:g} s')
         return n
 
-    try:
+    with spinning(plant, context, listener):
         assert after('unconfigured', time.time(), 0.3) == 0, 'frames while unconfigured'
         assert after('configure', transition(plant.trigger_configure), 0.3) == 0, \
             'frames while inactive (configured)'
@@ -455,8 +459,3 @@ def test_plant_on_the_bus(ros: tuple[Any, Any]) -> None:
         transition(plant.trigger_shutdown)
         assert plant.state_label == 'finalized'
         print('\nplant on the bus: ' + '; '.join(seen))
-    finally:
-        plant_executor.shutdown()
-        spinner.join(timeout=5.0)
-        plant.destroy_node()
-        listener.close()
