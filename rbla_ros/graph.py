@@ -22,6 +22,17 @@ FAULTS = 'rbla/faults'          #: diagnostic_msgs/DiagnosticArray, injected fau
 CLOCK = '/clock'                #: rosgraph_msgs/Clock, sim time in lock-step and replay
 DIAGNOSTICS = '/diagnostics'    #: diagnostic_msgs/DiagnosticArray
 
+#: Each topic's type, as ROS names it (``pkg/msg/Type``): the live view advertises these
+#: before any client can connect (see rbla_ros.apps.live_view).
+TYPES = {
+    JOINT_STATES: 'sensor_msgs/msg/JointState', DEMAND: 'std_msgs/msg/Float64',
+    ENERGY: 'std_msgs/msg/Float64MultiArray', GEAR: 'std_msgs/msg/UInt8',
+    ENGAGED: 'std_msgs/msg/UInt8', MODE: 'std_msgs/msg/String',
+    STEP_ACK: 'std_msgs/msg/Header', STEP_DEMAND: 'sensor_msgs/msg/JointState',
+    TRUTH: 'sensor_msgs/msg/JointState', FAULTS: 'diagnostic_msgs/msg/DiagnosticArray',
+    CLOCK: 'rosgraph_msgs/msg/Clock', DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+}
+
 # Joint names in joint_states (the handle only on the rig) and in rbla/step_demand.
 AXLE = 'axle'
 SPRING = 'spring'

@@ -1,9 +1,9 @@
 """live_view: the running graph, live in Foxglove, over the Foxglove WebSocket protocol.
 
 A node with a ``foxglove-sdk`` server beside it (127.0.0.1:8765 by default).  Each topic of
-``topics`` that has a publisher is advertised with its ROS type as the schema name, the
-``ros2msg`` definition rosbag2 would store (:func:`~rbla_ros.bag.format.message_definition`),
-and ``cdr`` messages.  A topic is subscribed (raw: the CDR bytes as they came off the wire, not
+``topics`` is advertised (the graph's own at once, any other once it has a publisher) with its
+ROS type as the schema name, the ``ros2msg`` definition rosbag2 would store
+(:func:`~rbla_ros.bag.format.message_definition`), and ``cdr`` messages.  A topic is subscribed (raw: the CDR bytes as they came off the wire, not
 decoded or re-encoded) only while a client shows it, with the QoS its publishers offer, and
 every message goes to the server with its receive time as the log time.
 
@@ -100,6 +100,7 @@ class LiveView(Node):
         self.drops = OutboxDrops()
         self._topics = [self.resolve_topic_name(t) for t in s.topics]
         self._channels: dict[str, Any] = {}
+        self._types: dict[str, str] = {}
         self._relays: dict[str, Any] = {}
         self._relayed: dict[str, int] = {}
         self._skipped: dict[str, str] = {}
@@ -108,6 +109,15 @@ class LiveView(Node):
         sdk_log = logging.getLogger('foxglove')
         sdk_log.addHandler(_DropLog(self.drops))
         foxglove.set_log_level('INFO')  # the outbox reports are INFO
+        # The graph's own topics are advertised before the server starts.  foxglove-sdk 0.30.3
+        # advertises a channel made while a client is connected before it will take a
+        # subscription to it: a client that subscribes at once (as Foxglove's panels do) is
+        # refused ("unknown channel") about one time in four on a busy machine, and never
+        # gets the topic.  A topic of another type still comes by discovery.
+        known = {self.resolve_topic_name(t): kind for t, kind in graph.TYPES.items()}
+        for topic in self._topics:
+            if topic in known:
+                self._advertise(topic, known[topic])
         try:
             self.server = foxglove.start_server(
                 name='rbla_ros live view', host=s.host, port=s.port,
@@ -125,45 +135,52 @@ class LiveView(Node):
     # -- channels -----------------------------------------------------------------------------
 
     def _discover(self) -> None:
-        """Advertise each wanted topic once it has a publisher."""
+        """Advertise each other topic once it has a publisher; subscribe what waits for one."""
         for topic in self._topics:
             if topic in self._channels or topic in self._skipped:
                 continue
             publishers = self.get_publishers_info_by_topic(topic)
-            if not publishers:
-                continue
-            type_name = publishers[0].topic_type
-            try:
-                definition = message_definition(type_name, share_dir)
-            except BagError as err:
-                self._skipped[topic] = str(err)
-                self.get_logger().warning(f'not offering {topic}: {err}')
-                continue
-            self._channels[topic] = foxglove.Channel(
-                topic, schema=foxglove.Schema(name=type_name, encoding='ros2msg',
-                                              data=definition.encode()),
-                message_encoding='cdr')
-            self._relayed[topic] = 0
+            if publishers:
+                self._advertise(topic, publishers[0].topic_type)
+        self._sync()
+
+    def _advertise(self, topic: str, type_name: str) -> None:
+        try:
+            definition = message_definition(type_name, share_dir)
+        except BagError as err:
+            self._skipped[topic] = str(err)
+            self.get_logger().warning(f'not offering {topic}: {err}')
+            return
+        self._channels[topic] = foxglove.Channel(
+            topic, schema=foxglove.Schema(name=type_name, encoding='ros2msg',
+                                          data=definition.encode()),
+            message_encoding='cdr')
+        self._types[topic] = type_name
+        self._relayed[topic] = 0
 
     def _sync(self) -> None:
         """Subscribe what a client watches now; drop what no client watches any more."""
         wanted = self.watchers.topics()
         for topic in wanted - set(self._relays):
             if topic in self._channels:
-                self._subscribe(topic)
+                self._subscribe(topic)  # or, with no publisher yet, at a later discovery
         for topic in set(self._relays) - wanted:
             self.destroy_subscription(self._relays.pop(topic))
             self.get_logger().info(f'{topic}: no client watches it; unsubscribed')
 
     def _subscribe(self, topic: str) -> None:
-        publishers = self.get_publishers_info_by_topic(topic)
+        kind = self._types[topic]
+        publishers = [p for p in self.get_publishers_info_by_topic(topic)
+                      if p.topic_type == kind]
+        if not publishers:  # its QoS is not known yet: the next discovery tries again
+            return
         reliable, latched = subscription_qos([offered_qos(p.qos_profile) for p in publishers])
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if latched else DEPTH,
                          reliability=(ReliabilityPolicy.RELIABLE if reliable
                                       else ReliabilityPolicy.BEST_EFFORT),
                          durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
                                      else DurabilityPolicy.VOLATILE))
-        cls = message_class(publishers[0].topic_type)
+        cls = message_class(kind)
         channel = self._channels[topic]
         holder: list[Any] = []
 

@@ -89,7 +89,11 @@ function run(opts, deadline) {
       finish(1, `error: ${err.message}`);
     }
   });
-  client.on('open', () => console.log(`live client: connected to ${opts.url} (subprotocol ${ws.protocol})`));
+  let connected = false;
+  client.on('open', () => {
+    connected = true;
+    console.log(`live client: connected to ${opts.url} (subprotocol ${ws.protocol})`);
+  });
   client.on('advertise', (channels) => {
     for (const ch of channels) {
       if (!opts.topics.includes(ch.topic) || [...readers.values()].some((r) => r.topic === ch.topic)) continue;
@@ -116,6 +120,8 @@ function run(opts, deadline) {
   });
   client.on('close', () => {
     if (first !== null) finish(0);
+    else if (connected) finish(1, `the server closed the connection before any ${opts.topics[0]} message`);
+    // else: a failed attempt, retried by the error handler
   });
 }
 
@@ -125,4 +131,8 @@ setTimeout(() => {
   console.error('live client: timed out');
   process.exit(2);
 }, (opts['connect-timeout'] + opts.seconds + 10) * 1000).unref();
+process.on('beforeExit', () => {  // nothing left to wait for, and no verdict: a failure
+  console.error('live client: ended with nothing decoded (no connection left)');
+  process.exit(3);
+});
 run(opts, deadline);
