@@ -3,9 +3,10 @@
 A node with a ``foxglove-sdk`` server beside it (127.0.0.1:8765 by default).  Each topic of
 ``topics`` is advertised (the graph's own at once, any other once it has a publisher) with its
 ROS type as the schema name, the ``ros2msg`` definition rosbag2 would store
-(:func:`~rbla_ros.bag.format.message_definition`), and ``cdr`` messages.  A topic is subscribed (raw: the CDR bytes as they came off the wire, not
-decoded or re-encoded) only while a client shows it, with the QoS its publishers offer, and
-every message goes to the server with its receive time as the log time.
+(:func:`~rbla_ros.bag.format.message_definition`), and ``cdr`` messages.  A topic is
+subscribed (raw: the CDR bytes as they came off the wire, not decoded or re-encoded) only
+while a client shows it, with the QoS its publishers offer, and every message goes to the
+server with its receive time as the log time.
 
 The view never slows the graph: it is a process of its own, its readers keep the last
 messages only (a slow view loses samples, the writers never wait for it), and each client has
