@@ -181,13 +181,15 @@ class CanBridge(ThreadGuard, ManagedNode):
 
     def deactivate(self) -> None:
         """The derailleur to idle once more, then silence; the bus stays open."""
+        self._gear = self._idle_gear
         if self._side == 'controller':
-            self._gear = self._idle_gear
             self._send(self._link.encode('GearCommand', {'GearIndex': self._idle_gear}))
         else:
-            self._gear = self._idle_gear
             self._gear_pub.publish(UInt8(data=self._idle_gear))
-        self._sending = False
+        # Under the send lock: a frame the receive thread is making now goes out before this
+        # returns, or not at all (it checks again under the lock).
+        with self._tx_lock:
+            self._sending = False
         self._gaps.pause()  # the silence is the operator's, not a gap in the stream
 
     def release(self) -> None:
@@ -238,7 +240,7 @@ class CanBridge(ThreadGuard, ManagedNode):
                               is_extended_id=False, is_rx=False,
                               channel=self._bus_args['channel'])
         if not self._sending:
-            return  # inactive (lifecycle): nothing goes on the bus
+            return  # inactive (lifecycle): nothing goes on the bus (checked again below)
         with self._bus_lock:
             bus = self._bus
         if bus is None:
@@ -251,6 +253,8 @@ class CanBridge(ThreadGuard, ManagedNode):
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, QUIET_SIGNALS) if logging else None
         try:
             with self._tx_lock:
+                if not self._sending:  # deactivate went quiet while this frame was made
+                    return
                 try:
                     bus.send(message, timeout=0.01)
                 except (can.CanError, OSError) as err:
@@ -286,10 +290,12 @@ class CanBridge(ThreadGuard, ManagedNode):
             now = time.monotonic()
             if now >= next_cyclic:
                 next_cyclic = max(next_cyclic + self._tx_period, now)
-                self._cyclic()
+                if self._sending:  # inactive: not even encoded (the E2E counters stand still)
+                    self._cyclic()
             if now >= next_beat:
                 next_beat = max(next_beat + self._heartbeat_period, now)
-                self._heartbeat()
+                if self._sending:
+                    self._heartbeat()
             with self._bus_lock:
                 bus = self._bus
             if bus is None:
