@@ -96,7 +96,6 @@ class CanBridge(ThreadGuard, ManagedNode):
         self._diag_timer = self.create_timer(period, self._publish_diagnostics,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._made = False  # configure has run once (there is a link and counts to report)
-        self._sending = False
         self._rx_thread: threading.Thread | None = None
         self._bus: can.BusABC | None = None
         self._raw_log: can.Listener | None = None
@@ -175,10 +174,6 @@ class CanBridge(ThreadGuard, ManagedNode):
         self._rx_thread = guarded_thread(self, self._rx_loop, RX_THREAD, self._on_failure)
         self.get_logger().info(f'can bridge, side {self._side}, {self._bus_args}, DBC {dbc}')
 
-    def activate(self) -> None:
-        """Frames out, and the received ones published."""
-        self._sending = True
-
     def deactivate(self) -> None:
         """The derailleur to idle once more, then silence; the bus stays open."""
         self._gear = self._idle_gear
@@ -189,12 +184,12 @@ class CanBridge(ThreadGuard, ManagedNode):
         # Under the send lock: a frame the receive thread is making now goes out before this
         # returns, or not at all (it checks again under the lock).
         with self._tx_lock:
-            self._sending = False
+            self.active = False
         self._gaps.pause()  # the silence is the operator's, not a gap in the stream
 
     def release(self) -> None:
         """Stop the receive thread, close the bus and the raw log."""
-        self._sending = self._running = False
+        self._running = False
         if self._rx_thread is not None and self._rx_thread.is_alive():
             self._rx_thread.join(timeout=1.0)
         self._rx_thread = None
@@ -239,7 +234,7 @@ class CanBridge(ThreadGuard, ManagedNode):
         message = can.Message(timestamp=time.time(), arbitration_id=frame_id, data=data,
                               is_extended_id=False, is_rx=False,
                               channel=self._bus_args['channel'])
-        if not self._sending:
+        if not self.active:
             return  # inactive (lifecycle): nothing goes on the bus (checked again below)
         with self._bus_lock:
             bus = self._bus
@@ -253,7 +248,7 @@ class CanBridge(ThreadGuard, ManagedNode):
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, QUIET_SIGNALS) if logging else None
         try:
             with self._tx_lock:
-                if not self._sending:  # deactivate went quiet while this frame was made
+                if not self.active:  # deactivate went quiet while this frame was made
                     return
                 try:
                     bus.send(message, timeout=0.01)
@@ -290,11 +285,11 @@ class CanBridge(ThreadGuard, ManagedNode):
             now = time.monotonic()
             if now >= next_cyclic:
                 next_cyclic = max(next_cyclic + self._tx_period, now)
-                if self._sending:  # inactive: not even encoded (the E2E counters stand still)
+                if self.active:  # inactive: not even encoded (the E2E counters stand still)
                     self._cyclic()
             if now >= next_beat:
                 next_beat = max(next_beat + self._heartbeat_period, now)
-                if self._sending:
+                if self.active:
                     self._heartbeat()
             with self._bus_lock:
                 bus = self._bus

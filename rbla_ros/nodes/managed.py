@@ -50,6 +50,8 @@ class ManagedNode(LifecycleNode):
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
+        #: True from activate's start (its publishers enabled) to deactivate's end; a
+        #: subclass's deactivate may clear it earlier, under a lock of its own.
         self.active = False
         self.configured = False
         #: The last failed transition, '' while none failed since the last successful configure.
