@@ -26,9 +26,9 @@ a network namespace of its own (ROS-ON-PIP.md: never multicast on the machine's 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from concurrent.futures import as_completed, ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import nullcontext
 import os
 from pathlib import Path
 import subprocess
@@ -271,7 +271,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             free.append(slot)
 
     live = (start_live_view(out, args.live_port, env=runners[0].env) if args.live else None)
-    with ThreadPoolExecutor(max_workers=jobs) as pool, _closing(live):
+    with ThreadPoolExecutor(max_workers=jobs) as pool, live or nullcontext():
         futures = {pool.submit(job, sc): sc for sc in scenarios}
         for future in as_completed(futures):
             sc, outcome = futures[future], future.result()
@@ -288,15 +288,6 @@ def cmd_run(args: argparse.Namespace) -> int:
           f'with {jobs} job(s)')
     print(f'report: {out / "report.md"}; JUnit: {out / "junit.xml"}')
     return 0 if all(o.passed for o in outcomes) else 1
-
-
-@contextmanager
-def _closing(proc: NodeProcess | None) -> Iterator[None]:
-    try:
-        yield
-    finally:
-        if proc is not None:
-            proc.close()
 
 
 def _evidence(outcome: report.Outcome) -> str:

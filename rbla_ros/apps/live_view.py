@@ -16,6 +16,8 @@ server says when a client's outbox overflows, not always by how much).
 
 Open it in Foxglove (or Lichtblick): *Open connection* -> *Foxglove WebSocket* ->
 ``ws://127.0.0.1:8765``, then import ``config/foxglove/rig_layout.json`` (docs/live-view.md).
+The server speaks the subprotocol ``foxglove.sdk.v1`` only (foxglove-sdk 0.30.3); a client
+built on ``@foxglove/ws-protocol`` 0.8.0 must offer it beside its own.
 """
 
 from __future__ import annotations
@@ -53,10 +55,6 @@ if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-#: The subprotocol the server speaks (foxglove-sdk 0.30.3).  A client built on
-#: ``@foxglove/ws-protocol`` 0.8.0 offers only ``foxglove.websocket.v1`` unless it is told to
-#: offer this one too (docs/live-view.md).
-SUBPROTOCOL = 'foxglove.sdk.v1'
 #: Queued messages a callback takes at once (see ``take_queued``).
 DRAIN = 64
 #: Depth of the view's readers: the last this many messages per topic.
