@@ -41,24 +41,13 @@ import sys
 import tempfile
 import time
 
-from common import DDS, dds_setup, DDS_SETUPS, ROOT
+from common import DDS, dds_setup, DDS_SETUPS, free_port, layout_topics, ROOT
 from common import DiagnosticsReader as Diagnostics
 
 GROUP = '239.74.163.11'
 SAMPLE_FRAMES = 4
 #: The live view's client: Foxglove's own (test/live_client), not counted in the graph.
 CLIENT = 'client (Foxglove, node)'
-#: Every topic config/foxglove/rig_layout.json shows.
-LAYOUT_TOPICS = ('/joint_states,/derailleur/gear,/derailleur/engaged,/rbla/mode,/demand,'
-                 '/rbla/truth,/rbla/faults,/diagnostics')
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return int(s.getsockname()[1])
 
 
 def cpu_s(pid: int) -> float:
@@ -90,7 +79,7 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, o
             'live_view', overrides={'port': port}, scratch_dir=tag), log_path=tag / 'live.log')
         procs[CLIENT] = NodeProcess(
             ['node', str(ROOT / 'test' / 'live_client' / 'client.js'),
-             '--url', f'ws://127.0.0.1:{port}', '--topics', LAYOUT_TOPICS,
+             '--url', f'ws://127.0.0.1:{port}', '--topics', ','.join(layout_topics()),
              '--seconds', str(seconds + 120), '--out', str(tag / 'decoded.json')],
             log_path=tag / 'client.log')
     procs['mode_controller'] = NodeProcess(node_command(

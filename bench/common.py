@@ -117,3 +117,20 @@ class DiagnosticsReader:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return int(s.getsockname()[1])
+
+
+def layout_topics() -> list[str]:
+    """Every topic that config/foxglove/rig_layout.json shows, in the layout's order."""
+    from rbla_ros.live.layout import layout_topics as of
+    from rbla_ros.live.layout import read_layout
+
+    return of(read_layout(ROOT / 'config' / 'foxglove' / 'rig_layout.json'))

@@ -17,24 +17,17 @@ A browser is not used: docs/live-view.md says why the Lichtblick web build canno
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
-import socket
 import subprocess
 import sys
 import tempfile
 
-ROOT = Path(__file__).resolve().parents[1]
+from common import free_port, layout_topics, ROOT  # also: DDS on loopback, a ROS domain
+
+from rbla_ros.live.layout import read_layout
+
 LAYOUT = ROOT / 'config' / 'foxglove' / 'rig_layout.json'
-TOPICS = ('/joint_states', '/rbla/truth', '/derailleur/gear', '/derailleur/engaged',
-          '/rbla/mode', '/rbla/faults', '/demand', '/diagnostics')
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return int(s.getsockname()[1])
 
 
 def run(scenario: Path, out: Path) -> dict[str, list[dict[str, object]]]:
@@ -45,7 +38,7 @@ def run(scenario: Path, out: Path) -> dict[str, list[dict[str, object]]]:
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     client = subprocess.run(
         ['node', str(ROOT / 'test' / 'live_client' / 'client.js'), '--url',
-         f'ws://127.0.0.1:{port}', '--topics', ','.join(TOPICS), '--seconds', '600',
+         f'ws://127.0.0.1:{port}', '--topics', ','.join(layout_topics()), '--seconds', '600',
          '--out', str(out / 'decoded.json'), '--connect-timeout', '60'],
         capture_output=True, text=True, timeout=900)
     hil_out = hil.communicate(timeout=900)[0]
@@ -84,7 +77,7 @@ def draw(got: dict[str, list[dict[str, object]]], png: Path, title: str) -> None
         t, v = [when(m) for m in msgs], [pick(m) for m in msgs]  # type: ignore[operator]
         return (t + [end], v + v[-1:]) if held and v else (t, v)
 
-    layout = json.loads(LAYOUT.read_text(encoding='utf-8'))['configById']
+    layout = read_layout(LAYOUT)['configById']
     fig = plt.figure(figsize=(15, 8.5))
     grid = fig.add_gridspec(3, 2, width_ratios=[1.4, 1], hspace=0.45, wspace=0.18)
     gears = fig.add_subplot(grid[0, 0])
@@ -147,10 +140,6 @@ def main() -> int:
     scenario = Path(sys.argv[1] if len(sys.argv) > 1 else
                     ROOT / 'config' / 'scenarios' / 'spring_angle_freeze_braking.yaml')
     png = Path(sys.argv[2] if len(sys.argv) > 2 else ROOT / 'docs' / 'img' / 'live_view.png')
-    from rbla_ros.nodes.common import prepare_environment
-
-    prepare_environment()
-    os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
     got = run(scenario, Path(tempfile.mkdtemp()))
     draw(got, png, f'rbla_hil run {scenario.name} --live')
     return 0
