@@ -33,6 +33,7 @@ graph, logger included, at <= 60% of one core at the default rates.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import os
 from pathlib import Path
 import signal
@@ -57,8 +58,12 @@ def cpu_s(pid: int) -> float:
     return process_cpu_seconds(pid)
 
 
-def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, object]:
-    """Run one configuration; its figures."""
+def graph(config: str, rate_hz: float, out: Path, seconds: float,
+          on_start: Callable[[dict[str, int]], None] | None = None) -> dict[str, object]:
+    """Run one configuration; its figures.
+
+    ``on_start`` gets each process's pid by name when the counted window starts (a profiler).
+    """
     from rbla_ros.apps.processes import node_command, NodeProcess
     from rbla_ros.apps.rig_demo import CanHop
 
@@ -146,6 +151,8 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float) -> dict[str, o
         at_start = {**rig_diag.find('plant_emulator'), **controller_diag.find('mode_controller')}
         samples0 = int(controller_diag.find('mode_controller').get('samples', 0))
         cpu0 = {name: cpu_s(p.process.pid) for name, p in procs.items()}
+        if on_start is not None:
+            on_start({name: p.process.pid for name, p in procs.items()})
         t0 = time.monotonic()
         end = t0 + seconds
         while time.monotonic() < end:

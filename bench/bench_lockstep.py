@@ -6,12 +6,19 @@ Run: .venv/bin/python bench/bench_lockstep.py
    every control period, exactly as the two nodes do (the ceiling).
 2. The ROS graph: plant_emulator (timing: lockstep) and mode_controller (use_sim_time) as two
    processes over DDS on config/sedan.yaml, for control periods of 0.1 s (the default), 0.05 s
-   and 0.25 s.  Also the peak RSS (VmHWM) of each node.  Target: >= 100x at the default.
+   and 0.25 s.  Also the peak RSS (VmHWM) of each node.  Target: >= 250x at the default.
+3. The baseline, in the same run: a bare rclpy ping-pong between two processes, one round trip
+   per control period of 0.1 s (a JointState out, a Header back, nothing else): the pinging
+   process on the EventsExecutor (as the lock-step plant), bench/echo_node.py answering on the
+   EventsExecutor (as mode_controller) and, for comparison, on the default executor.  Target:
+   the graph at >= 70% of the EventsExecutor pair.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -100,6 +107,52 @@ def graph(control_period_s: float, out: Path) -> tuple[float, float, dict[str, i
     return run.wall_s, run.energy['spring_delivered_j'], peaks
 
 
+PING = """
+import time, rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from rbla_ros.nodes.common import prepare_environment, STATE_QOS
+prepare_environment()
+rclpy.init()
+node = Node('ping')
+pub = node.create_publisher(JointState, 'joint_states', STATE_QOS)
+msg = JointState(name=['axle', 'spring', 'handle'], position=[0.0] * 3, velocity=[0.0] * 3,
+                 effort=[0.0] * 3)
+left = [STEPS]
+def on_ack(ack):
+    left[0] -= 1
+    if left[0] > 0:
+        pub.publish(msg)
+node.create_subscription(Header, 'rbla/step_ack', on_ack, STATE_QOS)
+executor = EventsExecutor()
+executor.add_node(node)
+while pub.get_subscription_count() == 0 or node.count_publishers('rbla/step_ack') == 0:
+    executor.spin_once(timeout_sec=0.05)
+time.sleep(0.5)
+t0 = time.perf_counter()
+pub.publish(msg)
+while left[0] > 0:
+    executor.spin_once(timeout_sec=1.0)
+print(time.perf_counter() - t0)
+"""
+
+
+def pingpong(events: bool, steps: int) -> float:
+    """The bare round trip's wall time for ``steps`` round trips [s]."""
+    echo = subprocess.Popen([sys.executable, str(ROOT / 'bench' / 'echo_node.py')]
+                            + (['--events'] if events else []),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    try:
+        done = subprocess.run([sys.executable, '-c', PING.replace('STEPS', str(steps))],
+                              capture_output=True, text=True, timeout=600, check=True)
+    finally:
+        echo.terminate()
+        echo.wait(30)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     print('full UDDS, 1369 s of cycle at 1 kHz model steps:')
     for period in (0.1, 0.05, 0.25):
@@ -107,6 +160,12 @@ def main() -> None:
         print(f'  core only, decision every {period:g} s: {wall:6.2f} s wall, '
               f'{steps / wall:10,.0f} steps/s, {1369 / wall:6.1f}x real time, '
               f'E_L {returned / 1e3:.2f} kJ')
+    steps = int(1369 / 0.1)
+    for events in (True, False):
+        wall = pingpong(events, steps)
+        print(f'  baseline, bare rclpy ping-pong ({steps} round trips, echo on the '
+              f'{"EventsExecutor" if events else "default executor"}): {wall:6.2f} s wall, '
+              f'{1369 / wall:6.1f}x real time at 0.1 s a step', flush=True)
     for period in (0.1, 0.05, 0.25):
         out = Path(tempfile.mkdtemp(prefix=f'lockstep_{period}_'))
         wall, returned, peaks = graph(period, out)

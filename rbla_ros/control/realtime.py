@@ -263,6 +263,50 @@ def host_steal_ns(stat: str = '/proc/stat') -> int:
     return int(fields[8]) * 1_000_000_000 // os.sysconf('SC_CLK_TCK')
 
 
+class _StatFile:
+    """/proc/stat kept open: a ``pread`` from its start costs half of open, read and close.
+
+    Only /proc/stat itself is kept open (a test's file is opened on each read).
+    """
+
+    KEPT = '/proc/stat'
+
+    def __init__(self) -> None:
+        self._fd: int | None = None
+
+    def cpu_lines(self, path: str) -> list[str]:
+        """The file's leading ``cpu`` lines (OSError if it cannot be read)."""
+        if path != self.KEPT:
+            fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+            try:
+                return self._read(fd)
+            finally:
+                os.close(fd)
+        if self._fd is None:
+            self._fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+        return self._read(self._fd)
+
+    @staticmethod
+    def _read(fd: int) -> list[str]:
+        size = 4096
+        while True:
+            text = os.pread(fd, size, 0).decode('ascii')
+            # Whole lines only, unless the file ended inside this read.
+            lines = text.split('\n') if len(text) < size else text.split('\n')[:-1]
+            if len(text) < size or any(not line.startswith('cpu') for line in lines):
+                break
+            size *= 4  # more CPUs than one read holds
+        found = []
+        for line in lines:
+            if not line.startswith('cpu'):
+                break
+            found.append(line)
+        return found
+
+
+_STAT = _StatFile()
+
+
 def steal_by_cpu(stat: str = '/proc/stat') -> dict[int, int]:
     """Steal of each CPU since boot [ns]; {} where there is none.
 
@@ -272,14 +316,11 @@ def steal_by_cpu(stat: str = '/proc/stat') -> dict[int, int]:
     found: dict[int, int] = {}
     tick_ns = 1_000_000_000 // os.sysconf('SC_CLK_TCK')
     try:
-        with open(stat, encoding='ascii') as f:
-            for line in f:
-                if not line.startswith('cpu'):
-                    break
-                fields = line.split()
-                if fields[0] != 'cpu' and len(fields) > 8:
-                    found[int(fields[0][3:])] = int(fields[8]) * tick_ns
-    except (OSError, ValueError):
+        for line in _STAT.cpu_lines(stat):
+            fields = line.split()
+            if fields[0] != 'cpu' and len(fields) > 8:
+                found[int(fields[0][3:])] = int(fields[8]) * tick_ns
+    except (OSError, ValueError, UnicodeDecodeError):
         return {}
     return found
 

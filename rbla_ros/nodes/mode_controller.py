@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any, cast
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
@@ -54,9 +54,12 @@ from rbla_ros.params.specs import (
     ParamValue,
 )
 
-READY_PERIOD_S = 0.25
-"""How long the endpoints must have been matched, and how long the plant must have been
-quiet, before the controller announces itself (wall time)."""
+READY_PERIOD_S = 0.05
+"""How often a lock-step controller checks its endpoints (wall time).  It announces itself at
+the first check that finds all three matched, and again after each whole period in which no
+sample arrived.  The announcement needs no margin: the ack writer is matched to the plant's
+reader, so it is delivered (reliable), and the plant sends only once its own writers are
+matched too."""
 #: Unmatched lock-step halves kept per side.
 PAIRING_CAPACITY = 64
 #: joint_states samples taken per wake-up: the whole queue (STATE_QOS depth) at most.
@@ -83,9 +86,10 @@ class ModeController(Node):
 
     * **Hand-shake.**  DDS matches a writer to a reader on each side separately, so a sample
       sent while only one side knows the other is lost.  The controller therefore announces
-      itself with a ``frame_id`` of ``ready`` once its own three endpoints have been matched for
-      a whole ``READY_PERIOD_S``, and again every period in which no sample arrived; the plant
-      starts (or re-sends its pending step) only on that.  Input from before the first
+      itself with a ``frame_id`` of ``ready`` once its own three endpoints are matched
+      (checked every ``READY_PERIOD_S``), and again every period in which no sample arrived;
+      the plant starts (or re-sends its pending step) only on that, and only once its own
+      writers are matched.  Input from before the first
       announcement is dropped and counted (``early_samples``).
     * **Pairing.**  The plant sends each step's demand stamped on ``rbla/step_demand``
       (sensor_msgs/JointState, one joint ``demand``, its value in ``position``) with the
@@ -110,6 +114,10 @@ class ModeController(Node):
 
     def __init__(self) -> None:
         super().__init__('mode_controller')
+        #: rclpy's EventsExecutor (common.spin): a fifth of the default's cost per wake-up.
+        #: It cannot hand a callback the message info, so the sample that wakes the controller
+        #: comes without its delivery time; the drain that follows takes the rest with theirs.
+        self.events_executor = True
         model = declare_model(self)
         self._values: dict[str, ParamValue] = declare_all(self, controller_specs(model)[1:])
         self._values['model'] = model
@@ -139,7 +147,6 @@ class ModeController(Node):
         self._answered = -1
         self._announced = False
         self._heard = False
-        self._matched_ticks = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._demand = 0.0
@@ -159,9 +166,8 @@ class ModeController(Node):
         self._ack_pub = self.create_publisher(Header, graph.STEP_ACK, STATE_QOS)
         self._ack = Header()
         self._ready = Header(frame_id=graph.encode_ack(None))
-        # Two arguments: rclpy hands the message info (reception time) to the callback too.
         self._js_sub = self.create_subscription(JointState, graph.JOINT_STATES,
-                                                cast(Any, self._on_joint_states), STATE_QOS)
+                                                self._on_joint_states, STATE_QOS)
         self._demand_sub = (
             self.create_subscription(JointState, graph.STEP_DEMAND, self._on_step_demand,
                                      STATE_QOS)
@@ -203,12 +209,19 @@ class ModeController(Node):
 
     # -- inputs ---------------------------------------------------------------------------
 
-    def _on_joint_states(self, msg: JointState, info: dict[str, Any]) -> None:
+    def _on_joint_states(self, msg: JointState) -> None:
+        """The sample that woke the controller, then the rest of the queue.
+
+        The woken sample is the oldest queued, and the executor took it without its delivery
+        time: its wait in the queue is not measured, but it is at least that of the next one,
+        which the drain measures.  A controller held up for a whole ``stale_timeout_s`` finds
+        at least one more sample queued behind it, so its own overrun is still seen.
+        """
         if self._lockstep:
             self._lockstep_sample(msg)
             return
         taken: list[Taken] = []
-        self._take(msg, info, taken)
+        self._take(msg, {}, taken)
         self._drain(taken)
         self._judge(taken)
 
@@ -326,8 +339,7 @@ class ModeController(Node):
         matched = (self._js_sub.get_publisher_count() > 0
                    and self._demand_sub.get_publisher_count() > 0
                    and self._ack_pub.get_subscription_count() > 0)
-        self._matched_ticks = self._matched_ticks + 1 if matched else 0
-        if self._matched_ticks >= 2 and not self._heard:
+        if matched and not self._heard:
             self._announced = True
             self._ready.stamp.sec, self._ready.stamp.nanosec = divmod(
                 max(self._answered, 0), 1_000_000_000)
