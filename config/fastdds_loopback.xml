@@ -43,5 +43,14 @@
         </builtin>
       </rtps>
     </participant>
+    <!-- A reliable writer asks its readers to acknowledge on each heartbeat, every 3 s by
+         default: a node that waited for its last messages to be acknowledged before it exited
+         (wait_for_all_acked) waited up to that long, and a lost sample was repaired as late.
+         Every 50 ms instead: a few small packets a second on loopback. -->
+    <data_writer profile_name="rbla_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
