@@ -33,7 +33,9 @@ import os
 from pathlib import Path
 import subprocess
 import sys
+import threading
 import time
+from types import ModuleType
 
 import yaml
 
@@ -61,7 +63,6 @@ from rbla_ros.params.specs import (
 )
 from rbla_ros.scenario import report
 from rbla_ros.scenario.checks import check_names, CheckContext, evaluate
-from rbla_ros.scenario.plots import plot_run
 from rbla_ros.scenario.scenario import Scenario
 
 #: Wall seconds a run may take beyond its model time (start-up, discovery, shutdown).
@@ -151,7 +152,15 @@ class Runner:
         folder.mkdir(parents=True, exist_ok=True)
         bag = folder / 'bag'
         outcome = report.Outcome(sc.name, sc.description, bag=str(bag))
-        started = time.monotonic()
+        started = mark = time.monotonic()
+        phases = outcome.phases
+
+        def phase(name: str) -> None:
+            nonlocal mark
+            now = time.monotonic()
+            phases[name] = round(now - mark, 3)
+            mark = now
+
         params_file, plant, controller = self.params(sc)
         procs: list[NodeProcess] = []
         try:
@@ -176,6 +185,10 @@ class Runner:
                                '-r', 'derailleur/engaged:=rig/derailleur/engaged']
             plant_proc = NodeProcess(plant_argv, log_path=folder / 'plant_emulator.log', env=env)
             procs.append(plant_proc)
+            phase('spawn')
+            outcome.spawned_at = time.time()
+            # matplotlib takes 0.2 s to import: while the nodes run, not after.
+            threading.Thread(target=_import_plots, daemon=True).start()
             limit = STARTUP_S + sc.duration_s * (LOCKSTEP_SLOWDOWN if sc.timing == 'lockstep'
                                                  else 1.5)
             try:
@@ -186,20 +199,32 @@ class Runner:
                 outcome.error = (f'plant did not finish within {limit:.0f} s' if code is None
                                  else f'plant exited with status {code} ({last_error(plant_proc)})'
                                  f'; see {plant_proc.log_path}')
+            phase('run')
         finally:
-            for proc in reversed(procs):
-                proc.close()
+            NodeProcess.close_all(list(reversed(procs)))
+        phase('shutdown')
         if not outcome.error:
             try:
                 rec = read_recording(bag, lockstep=sc.timing == 'lockstep')
+                phase('read bag')
                 ctx = self.context(sc, params_file, plant, controller)
                 outcome.checks = evaluate(rec, ctx, sc.checks)
-                outcome.plot = str(plot_run(rec, outcome.checks, folder / f'{sc.name}.png',
-                                            title=sc.name, duration_s=sc.duration_s))
+                phase('checks')
+                outcome.plot = str(_import_plots().plot_run(
+                    rec, outcome.checks, folder / f'{sc.name}.png', title=sc.name,
+                    duration_s=sc.duration_s))
+                phase('plot')
             except (BagError, ConfigError) as err:
                 outcome.error = str(err)
         outcome.wall_s = time.monotonic() - started
         return outcome
+
+
+def _import_plots() -> ModuleType:
+    """rbla_ros.scenario.plots (matplotlib), imported once, on first use."""
+    from rbla_ros.scenario import plots
+
+    return plots
 
 
 def start_publishers(sc: Scenario) -> list[str]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 import os
 from pathlib import Path
 import shutil
@@ -104,6 +105,8 @@ class NodeProcess:
                                         env=full_env)
         self.started_s = time.monotonic()
         self.returncode: int | None = None
+        #: SIGINT has been sent (by :meth:`close_all`): ``close()`` only waits.
+        self.signalled = False
 
     def alive(self) -> bool:
         """True while the process runs."""
@@ -114,10 +117,21 @@ class NodeProcess:
         if self.alive():
             self.process.send_signal(sig)
 
+    @staticmethod
+    def close_all(procs: Sequence[NodeProcess]) -> None:
+        """Stop every one of ``procs`` at once: the signals first, then the waits."""
+        for proc in procs:
+            if proc.returncode is None and not proc.signalled:
+                proc.send(signal.SIGINT)
+                proc.signalled = True
+        for proc in procs:
+            proc.close()
+
     def close(self, sig: signal.Signals = signal.SIGINT) -> int:
         """Stop the process with ``sig`` (SIGKILL after the timeout); return its exit code."""
         if self.returncode is None:
-            self.send(sig)
+            if not self.signalled:
+                self.send(sig)
             try:
                 self.returncode = self.process.wait(self.timeout_s)
             except subprocess.TimeoutExpired:

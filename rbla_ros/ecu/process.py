@@ -30,7 +30,6 @@ import time
 import traceback
 from typing import Any, TYPE_CHECKING
 
-from rbla_ros.can.codec import RigState
 from rbla_ros.control import realtime
 from rbla_ros.ecu.ring import ShmRing
 from rbla_ros.ecu.runner import PlantRunner
@@ -40,6 +39,7 @@ from rbla_ros.params import settings
 from rbla_ros.params.settings import CanPortSettings
 
 if TYPE_CHECKING:
+    from rbla_ros.can.codec import RigState
     from rbla_ros.can.failsafe import RigFailSafe
     from rbla_ros.can.rig_port import RigCanPort
 
@@ -221,6 +221,8 @@ class Ecu:
 
     def rig_sample(self) -> tuple[RigState, int]:
         """The sample the port sends now, stamped like joint_states, and the engaged gear."""
+        from rbla_ros.can.codec import RigState  # cantools: only for a rig on a bus
+
         runner = self.runner
         plant = runner.plant
         speed, angle = runner.measured()

@@ -12,7 +12,6 @@ from rclpy.duration import Duration
 from std_msgs.msg import UInt8
 
 from rbla_ros import graph
-from rbla_ros.can.rig_port import RigCanPort
 from rbla_ros.control import realtime
 from rbla_ros.ecu.report import count, plant_level
 from rbla_ros.ecu.runner import OneRow, PlantRunner
@@ -34,7 +33,6 @@ from rbla_ros.nodes.common import (
 from rbla_ros.nodes.managed import ManagedNode
 from rbla_ros.nodes.plant_lockstep import LockstepTopics
 from rbla_ros.nodes.plant_outputs import PlantOutputs
-from rbla_ros.nodes.plant_wall import WallRelay
 from rbla_ros.params import settings
 from rbla_ros.params.settings import CanPortSettings, PlantSettings, RealtimeSettings
 from rbla_ros.params.specs import plant_specs
@@ -42,6 +40,8 @@ from rbla_ros.params.specs import plant_specs
 if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.parameter import Parameter
+
+    from rbla_ros.nodes.plant_wall import WallRelay
 
 
 class PlantEmulator(ThreadGuard, ManagedNode):
@@ -90,7 +90,9 @@ class PlantEmulator(ThreadGuard, ManagedNode):
         s = settings.build(PlantSettings, values)
         self._timing, self._s = s.timing, s
         self._runner = PlantRunner(values, bus=bool(s.can_interface))  # checks every value
-        if s.can_interface:
+        if s.can_interface:  # python-can and cantools only for a rig on a bus (0.1 s)
+            from rbla_ros.can.rig_port import RigCanPort
+
             RigCanPort.from_settings(settings.build(CanPortSettings, values))  # checks the DBC
         self._out = out = PlantOutputs(self, model=model, faults=bool(s.fault_file),
                                        slow_ns=int(1e9 / s.publish_rate_hz),
@@ -106,7 +108,9 @@ class PlantEmulator(ThreadGuard, ManagedNode):
         if s.exit_when_finished:
             self.owned(self.create_timer(0.05, self._exit_if_finished,
                                          clock=RosClock(clock_type=ClockType.STEADY_TIME)))
-        if wall:
+        if wall:  # the rig's own process: its imports (cantools among them) only here
+            from rbla_ros.nodes.plant_wall import WallRelay
+
             self._wall = WallRelay(self, values, s, wanted, out, stall=injected_stall(),
                                    urgent=self.owned(
                                        self.create_guard_condition(self._publish_diagnostics),

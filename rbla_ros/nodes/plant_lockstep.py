@@ -57,8 +57,10 @@ class LockstepTopics:
         if not self.node.active:
             return
         action = self.stepper.poll(time.monotonic_ns(), matched=self.matched())
-        if action == 'start' and self.runner.faults is not None:
-            self.out.faults(0, self.runner.fault_report())
+        if action == 'start':
+            self.node.get_logger().info('starting: the controller is ready')
+            if self.runner.faults is not None:
+                self.out.faults(0, self.runner.fault_report())
         if action == 'resend':
             self.node.get_logger().warning('no rbla/step_ack for the last state; sending it '
                                            'again')

@@ -29,6 +29,10 @@ class Outcome:
     bag: str = ''
     plot: str = ''
     error: str = ''
+    #: Where the wall time went, by phase, in order [s] (``rbla_hil run``'s breakdown).
+    phases: dict[str, float] = field(default_factory=dict)
+    #: When the nodes had been started, on the wall clock that their logs' stamps read [s].
+    spawned_at: float = 0.0
 
     @property
     def passed(self) -> bool:
