@@ -11,7 +11,8 @@ own for the udp_multicast topologies (ROS-ON-PIP.md).
 
 Each configuration runs the rig plant on its looping operator profile for SECONDS (after a
 start-up that is not counted) with ``mode_controller``, ``mcap_logger`` recording every topic,
-and a monitor (a subscriber of joint_states, bench/null_subscriber.py), each its own process:
+and a monitor (a subscriber of joint_states on the EventsExecutor, as rbla_ros.apps.monitor;
+bench/null_subscriber.py), each its own process:
 
 * ``direct``: plant_emulator publishes joint_states and demand over DDS;
 * ``can virtual``: plant_emulator on its own CAN port and the controller-side bridge in one
@@ -25,10 +26,11 @@ and a monitor (a subscriber of joint_states, bench/null_subscriber.py), each its
 Reported per process: CPU share of one core and CPU per sensor sample [us]; per configuration:
 the whole graph's share of one core and of the machine, the controller's stale trips by cause,
 and the plant's deadline misses (from /diagnostics).  The baselines, in the same run and at the
-same rate: a bare rclpy pair (a JointState publisher that sleeps to each sample's time,
-and bench/echo_node.py answering each) and a bare python-can loop (4 prepacked frames a
-sample sent and received on one bus, no ROS, no cantools).  Target: the full HIL-over-CAN
-graph, logger included, at <= 60% of one core at the default rates.
+same rate: a bare rclpy pair (a JointState publisher that sleeps to each sample's time, and
+bench/echo_node.py answering each, on the default executor and on the EventsExecutor) and a
+bare python-can loop (4 prepacked frames a sample sent and received on one bus, no ROS, no
+cantools).  Targets: the default HIL graph at <= 30% of one core, the 1 kHz sensing graph at
+<= 80%, each node <= 1.5x the bare pair's CPU a sample.
 """
 
 from __future__ import annotations
@@ -95,7 +97,8 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float,
         'mcap_logger', overrides={'output': str(tag / 'bag'), **rt}, scratch_dir=tag),
         log_path=tag / 'logger.log')
     procs['monitor'] = NodeProcess([sys.executable, str(ROOT / 'bench' / 'null_subscriber.py'),
-                                    'joint_state', 'joint_states'], log_path=tag / 'monitor.log')
+                                    '--events', 'joint_state', 'joint_states'],
+                                   log_path=tag / 'monitor.log')
     rig_domain = here
     if config == 'direct':
         procs['plant_emulator'] = NodeProcess(node_command(
@@ -186,10 +189,15 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float,
             'scheduling': control.get('scheduling', '?')}
 
 
-def rclpy_pair(rate_hz: float, out: Path, seconds: float) -> tuple[float, int]:
-    """The bare rclpy echo pair: (share of one core, samples)."""
+def rclpy_pair(rate_hz: float, out: Path, seconds: float,
+               events: bool = False) -> tuple[float, int]:
+    """The bare rclpy echo pair: (share of one core, samples).
+
+    ``events``: the echo on rclpy's EventsExecutor (as mode_controller), else the default.
+    """
     bench = ROOT / 'bench'
-    echo = subprocess.Popen([sys.executable, str(bench / 'echo_node.py')],
+    echo = subprocess.Popen([sys.executable, str(bench / 'echo_node.py')]
+                            + (['--events'] if events else []),
                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     # A paced publisher that sleeps to each sample's time (one wake-up a sample, as the plant).
     code = f"""
@@ -301,9 +309,11 @@ def main() -> int:
                 sys.stdout.flush()
     print(f'\nThe rest on the default, {DDS.describe()}:')
     for rate in (200.0, 1000.0):
-        share, _ = rclpy_pair(rate, out, seconds)
-        print(f'  baseline, bare rclpy pair at {rate:g} Hz:            {100 * share:5.1f}% of a '
-              f'core ({1e6 * share / rate:6.1f} us/sample)')
+        for events in (False, True):
+            share, _ = rclpy_pair(rate, out, seconds, events)
+            print(f'  baseline, bare rclpy pair at {rate:g} Hz, echo on the '
+                  f'{"EventsExecutor" if events else "default executor"}: {100 * share:5.1f}% '
+                  f'of a core ({1e6 * share / rate:6.1f} us/sample)')
         for interface in ('virtual', 'udp_multicast'):
             share = bare_can(rate, seconds, interface)
             print(f'  baseline, bare python-can {interface:<13} at {rate:g} Hz: '

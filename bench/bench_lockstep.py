@@ -70,14 +70,14 @@ def core(control_period_s: float) -> tuple[float, int, float]:
 def graph(control_period_s: float, out: Path) -> tuple[float, float, dict[str, int]]:
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
 
     from rbla_ros.apps.monitor import RigMonitor
     from rbla_ros.apps.sedan_demo import run_sedan
 
     context = Context()
     rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = EventsExecutor(context=context)
     monitor = RigMonitor('bench_monitor', context=context)
     executor.add_node(monitor)
     peaks: dict[str, int] = {}

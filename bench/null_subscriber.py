@@ -1,10 +1,12 @@
 """The baseline for the logger benchmark: raw subscriptions that take each message and drop it.
 
-    python bench/null_subscriber.py [--drain] TYPE TOPICS...
+    python bench/null_subscriber.py [--drain] [--events] TYPE TOPICS...
 
 Same QoS as mcap_logger's (reliable, keep last 1000), same executor; prints ``TOPIC received
 N`` per topic when stopped with SIGINT.  With ``--drain`` each callback also takes what else is
-queued, as mcap_logger does, so that the comparison is of the writing alone.
+queued, as mcap_logger does, so that the comparison is of the writing alone.  With
+``--events`` it spins on rclpy's EventsExecutor, as the project's own monitor
+(rbla_ros.apps.monitor) does: bench_hil_cpu's monitor.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import sys
 import common  # noqa: F401 (environment)
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -23,8 +26,8 @@ from rbla_ros.nodes.common import prepare_environment
 
 
 def main() -> int:
-    drain = sys.argv[1] == '--drain'
-    args = sys.argv[2:] if drain else sys.argv[1:]
+    drain, events = '--drain' in sys.argv, '--events' in sys.argv
+    args = [a for a in sys.argv[1:] if a not in ('--drain', '--events')]
     kind, topics = args[0], args[1:]
     prepare_environment()
     rclpy.init()
@@ -36,7 +39,7 @@ def main() -> int:
     subs: dict[str, object] = {}
 
     def counter(topic: str):  # noqa: ANN202
-        def on(data: bytes, info: dict[str, int]) -> None:
+        def on(data: bytes) -> None:
             counts[topic] += 1
             if drain:
                 sub = subs[topic]
@@ -50,7 +53,13 @@ def main() -> int:
     for t in topics:
         subs[t] = node.create_subscription(cls, t, counter(t), qos, raw=True)
     try:
-        rclpy.spin(node)
+        if events:
+            executor = EventsExecutor()
+            executor.add_node(node)
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     for t in topics:

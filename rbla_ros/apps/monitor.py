@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String, UInt8
@@ -102,8 +103,11 @@ class RigMonitor(Node):
 
 @contextmanager
 def monitor_session(name: str, *, realtime_priority: int = 0,
-                    ) -> Iterator[tuple[Context, RigMonitor, SingleThreadedExecutor]]:
+                    ) -> Iterator[tuple[Context, RigMonitor, Executor]]:
     """A private rclpy context with a :class:`RigMonitor` on its own executor, cleaned up after.
+
+    The executor is rclpy's EventsExecutor: a fifth of the default's cost a message, which a
+    monitor of every sample of a lock-step run otherwise spends on the same two CPUs.
 
     The monitor times gear events by their arrival, so a demo gives it ``realtime_priority``
     (below the logger's) where allowed; the processes the demo starts do not inherit it.
@@ -114,7 +118,7 @@ def monitor_session(name: str, *, realtime_priority: int = 0,
     if grant.refused:
         print(f'{name}: scheduling {grant.describe()}', flush=True)
     monitor = RigMonitor(name, context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = EventsExecutor(context=context)
     executor.add_node(monitor)
     try:
         yield context, monitor, executor
@@ -124,7 +128,7 @@ def monitor_session(name: str, *, realtime_priority: int = 0,
         rclpy.try_shutdown(context=context)
 
 
-def spin_until(executor: SingleThreadedExecutor, context: Context, procs: list[NodeProcess],
+def spin_until(executor: Executor, context: Context, procs: list[NodeProcess],
                monitor: RigMonitor, done: Callable[[], bool], *, startup_timeout_s: float,
                timeout_s: float) -> float:
     """Spin until ``done()`` while watching the node processes.

@@ -25,7 +25,7 @@ import sys
 import time
 
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor
 
 from rbla_ros import graph
 from rbla_ros.apps.monitor import monitor_session, RigMonitor, spin_until
@@ -148,7 +148,7 @@ class IncompleteRunError(RuntimeError):
 
 
 def run_spring(stiffness: float, *, params_file: str, out_dir: Path,
-               context: Context, monitor: RigMonitor, executor: SingleThreadedExecutor,
+               context: Context, monitor: RigMonitor, executor: Executor,
                extra: dict[str, object] | None = None, bag: Path | None = None,
                hop: CanHop | None = None,
                controller_extra: dict[str, object] | None = None) -> SpringRun:

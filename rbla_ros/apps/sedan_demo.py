@@ -16,7 +16,7 @@ from pathlib import Path
 import sys
 
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor
 
 from rbla_ros.apps.monitor import monitor_session, RigMonitor, spin_until
 from rbla_ros.apps.processes import new_bag_path, node_command, NodeProcess
@@ -44,7 +44,7 @@ class SedanRun:
 
 
 def run_sedan(*, params_file: str, out_dir: Path, context: Context, monitor: RigMonitor,
-              executor: SingleThreadedExecutor, overrides: dict[str, object] | None = None,
+              executor: Executor, overrides: dict[str, object] | None = None,
               timeout_s: float = 600.0, bag: Path | None = None) -> SedanRun:
     """Drive the whole cycle once in lockstep and collect the results.
 

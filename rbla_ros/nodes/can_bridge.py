@@ -36,10 +36,12 @@ from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.errors import check_injected, injected_fault
 from rbla_ros.nodes.common import (
     AS_THE_PROCESS,
+    clock_ns,
     current_values,
     declare_all,
     DIAGNOSTICS_QOS,
     guarded_thread,
+    joint_state,
     LATCHED_QOS,
     live_view_readers,
     log_summary,
@@ -154,9 +156,7 @@ class CanBridge(ThreadGuard, ManagedNode):
             self._demand_pub = own(pub(Float64, graph.DEMAND, STATE_QOS))
             self._engaged_pub = own(pub(UInt8, graph.ENGAGED, LATCHED_QOS))
             own(sub(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS))
-            self._js = JointState(name=[graph.AXLE, graph.SPRING, graph.HANDLE,
-                                        graph.DERAILLEUR],
-                                  position=[0.0] * 4, velocity=[0.0] * 4, effort=[0.0] * 4)
+            self._js = joint_state([graph.AXLE, graph.SPRING, graph.HANDLE, graph.DERAILLEUR])
         else:
             self._gear_pub = own(pub(UInt8, graph.GEAR, LATCHED_QOS))
             self._state_sub = own(sub(JointState, graph.JOINT_STATES, self._on_state, STATE_QOS))
@@ -356,14 +356,16 @@ class CanBridge(ThreadGuard, ManagedNode):
 
     def _publish_state(self, s: RigState) -> None:
         js = self._js
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = clock_ns(self)
         stamp = self._link.sample_clock.stamp_ns(s.sample_time_us, now_ns)
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
         # The derailleur joint: the last GearStatus (NaN until one has arrived).
         engaged = math.nan if self._engaged is None else float(self._engaged)
-        js.position = [s.axle_angle, s.spring_angle, s.axle_angle, engaged]
-        js.velocity = [s.axle_speed, s.spring_speed, s.axle_speed, float(self._shifting)]
-        js.effort = [s.axle_torque, s.spring_torque, s.handle_torque, 0.0]
+        pos, vel, eff = js.position, js.velocity, js.effort  # filled in place
+        pos[0], pos[1], pos[2], pos[3] = s.axle_angle, s.spring_angle, s.axle_angle, engaged
+        vel[0], vel[1], vel[2], vel[3] = (s.axle_speed, s.spring_speed, s.axle_speed,
+                                          float(self._shifting))
+        eff[0], eff[1], eff[2] = s.axle_torque, s.spring_torque, s.handle_torque
         self._dds.call(self._js_pub.publish, js)
         self._counts['published'] += 1
         self._sample_bridged(stamp, self._frame_rx_ns)

@@ -13,12 +13,13 @@ import sys
 import threading
 import time
 import traceback
-from typing import Any, TypeVar
+from typing import Any, cast, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import ClockType, ROSClock
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -27,6 +28,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import uninstall_signal_handlers
+from sensor_msgs.msg import JointState
 
 from rbla_ros import graph
 from rbla_ros.control import realtime
@@ -237,6 +239,32 @@ def diagnostic_level(value: int | bytes) -> int:
 #: GIL switch interval for nodes with a second thread on the data path [s].  CPython's
 #: default of 5 ms lets one thread hold the GIL for up to 5 ms while the other has work due.
 SWITCH_INTERVAL_S = 1e-4
+
+
+def joint_state(names: list[str]) -> JointState:
+    """A JointState of ``names`` with its three arrays allocated once, filled in place."""
+    msg = JointState()
+    msg.name = list(names)
+    msg.position = array.array('d', [0.0] * len(names))
+    msg.velocity = array.array('d', [0.0] * len(names))
+    msg.effort = array.array('d', [0.0] * len(names))
+    return msg
+
+
+def clock_ns(node: Node) -> int:
+    """The node's clock now [ns], read as cheaply as it can be, and exactly.
+
+    A ROS clock without active sim time reads the system clock, and a steady clock the
+    monotonic one (rcutils), so those are read directly; only sim time goes through rclpy's
+    ``Clock.now()``, which builds a Time object under the clock's lock on every call.
+    """
+    clock = node.get_clock()
+    kind = clock.clock_type
+    if kind == ClockType.STEADY_TIME:
+        return time.monotonic_ns()
+    if kind == ClockType.ROS_TIME and cast(ROSClock, clock).ros_time_is_active:
+        return clock.now().nanoseconds
+    return time.time_ns()
 
 
 def take_queued(subscription: Any, limit: int) -> Iterator[Any]:

@@ -27,6 +27,7 @@ from rbla_ros.errors import ConfigError
 from rbla_ros.model.drivetrain import Mode
 from rbla_ros.model.vehicle import VehicleConfig
 from rbla_ros.nodes.common import (
+    clock_ns,
     declare_all,
     declare_model,
     DIAGNOSTICS_QOS,
@@ -251,7 +252,7 @@ class ModeController(Node):
         if sample is None:
             return
         speed, angle, stamp = sample.axle_speed_rad_s, sample.spring_angle_rad, sample.stamp_ns
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = clock_ns(self)
         if abs(now_ns - stamp) > FOREIGN_STAMP_NS:
             self._counts['foreign_stamps'] += 1
             stamp = now_ns
@@ -271,7 +272,7 @@ class ModeController(Node):
             self._watchdog.reset()
 
     def _judge(self, taken: list[Taken]) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = clock_ns(self)
         verdict = self._staleness.evaluate(now_ns, time.time_ns(), taken,
                                            host=realtime.host_view(self._schedstat))
         # Late data mean idle whoever was late: the controller, or the host that took its CPU.
@@ -368,7 +369,7 @@ class ModeController(Node):
 
     def _decide(self, now_ns: int | None = None) -> None:
         if now_ns is None:
-            now_ns = self.get_clock().now().nanoseconds
+            now_ns = clock_ns(self)
         previous = self._decision
         self._decision = self._policy.decide(PolicyInput(
             now_ns=now_ns, demand=self._demand, spring_angle_rad=self._spring,

@@ -26,21 +26,12 @@ from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.ecu import record as rec
 from rbla_ros.model.vehicle import ACCOUNT_LABELS
 from rbla_ros.nodes.common import (
+    joint_state,
     LATCHED_QOS,
     STATE_QOS,
     status_item,
     step_demand,
 )
-
-
-def joint_state(names: list[str]) -> JointState:
-    """A JointState of ``names`` with its three arrays allocated once, filled in place."""
-    msg = JointState()
-    msg.name = list(names)
-    msg.position = array.array('d', [0.0] * len(names))
-    msg.velocity = array.array('d', [0.0] * len(names))
-    msg.effort = array.array('d', [0.0] * len(names))
-    return msg
 
 
 def stamp(msg: JointState | DiagnosticArray, ns: int) -> None:
