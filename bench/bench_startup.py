@@ -53,6 +53,8 @@ def one(scenario: Path, out: Path) -> dict[str, float]:
     if done.returncode != 0:
         raise RuntimeError(f'rbla_hil failed:\n{done.stdout}\n{done.stderr}')
     doc = json.loads((out / 'results.json').read_text(encoding='utf-8'))
+    if 'phases' not in doc['scenarios'][0]:  # a checkout from before the breakdown
+        return {'total': total}
     phases: dict[str, float] = doc['scenarios'][0]['phases']
     folder = out / scenario.stem
     logs = {n: stamps(folder / f'{n}.log') for n in NODES if (folder / f'{n}.log').exists()}
@@ -97,7 +99,7 @@ def main() -> int:
     print(f'one lock-step scenario ({name}), rbla_hil run, {runs} runs [s]:')
     table = [one(scenario, Path(tempfile.mkdtemp(prefix='startup_'))) for _ in range(runs)]
     for key in table[0]:
-        print(f'  {key:<15}' + ''.join(f'{row[key]:8.3f}' for row in table))
+        print(f'  {key:<15}' + ''.join(f'{row.get(key, 0.0):8.3f}' for row in table))
     print('import of each node module (fresh interpreter, less a bare one) [s]:')
     for module, seconds in imports().items():
         print(f'  {module:<15}{seconds:8.3f}')

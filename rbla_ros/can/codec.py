@@ -244,6 +244,10 @@ class TurnUnwrapper:
 STALE_BEHIND = 5
 
 
+#: Each frame's E2E counter signal.
+_COUNTER_KEYS = {name: f'{name}_Counter' for name in STATE_FRAMES}
+
+
 class StateAssembler:
     """Puts the A, B, C and D frames of one sample together by their common counter.
 
@@ -258,11 +262,15 @@ class StateAssembler:
         self.incomplete = 0
 
     def add(self, name: str, values: Mapping[str, float]) -> RigState | None:
-        """Add one decoded state frame; the whole sample once its four frames are in."""
-        counter = int(values[f'{name}_Counter'])
-        self._give_up(counter, STALE_BEHIND)
+        """Add one decoded state frame; the whole sample once its four frames are in.
+
+        ``values`` is kept as it is, not copied (a decoded frame's own dict).
+        """
+        counter = int(values[_COUNTER_KEYS[name]])
+        if len(self._parts) > 1 or counter not in self._parts:
+            self._give_up(counter, STALE_BEHIND)  # only another sample's parts can be stale
         parts = self._parts.setdefault(counter, {})
-        parts[name] = dict(values)
+        parts[name] = values
         if len(parts) < len(STATE_FRAMES):
             return None
         del self._parts[counter]
