@@ -256,7 +256,7 @@ class StateAssembler:
     """
 
     def __init__(self) -> None:
-        self._parts: dict[int, dict[str, dict[str, float]]] = {}
+        self._parts: dict[int, dict[str, Mapping[str, float]]] = {}
         self._turns = TurnUnwrapper()
         #: Samples given up with parts missing.
         self.incomplete = 0
