@@ -215,8 +215,9 @@ class ModeController(Node):
 
         The woken sample is the oldest queued, and the executor took it without its delivery
         time: its wait in the queue is not measured, but it is at least that of the next one,
-        which the drain measures.  A controller held up for a whole ``stale_timeout_s`` finds
-        at least one more sample queued behind it, so its own overrun is still seen.
+        which the drain measures.  So an own overrun is seen once the controller was held up
+        for more than ``stale_timeout_s`` plus one sample period (15 + 5 ms by default), not
+        from ``stale_timeout_s`` on; the newest stamp's age is judged as before.
         """
         if self._lockstep:
             self._lockstep_sample(msg)

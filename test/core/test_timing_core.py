@@ -146,6 +146,33 @@ def test_watchdog_own_overrun() -> None:
     assert (w.stale_streams, w.own_overruns, w.backlogs) == (0, 1, 0)
 
 
+def test_watchdog_own_overrun_without_the_woken_samples_delivery_time() -> None:
+    """mode_controller's EventsExecutor hands over the sample that wakes it without its message
+    info (its delivery time 0 here); the drain takes the rest with theirs.
+
+    The consumer sleeps 40 ms while samples arrive every 5 ms, as above.  The woken sample
+    (stamp 0) is the oldest and is not measured; the next one (stamp 5 ms, delivered 5.2 ms)
+    waited 40.3 - 5.2 = 35.1 ms > 15 ms: still its own overrun.  The cost: an overrun less
+    than one sample period past the timeout can go unseen.  Woken at 19.3 ms the oldest waited
+    19.1 ms, but the next one only 14.1 ms: fresh; woken at 20.3 ms the next waited 15.1 ms:
+    seen.  A lone on-time sample without its delivery time is fresh.
+    """
+    w = StalenessWatchdog(0.015)
+    taken = [Taken(0)] + [Taken(k * 5 * MS, k * 5 * MS + 200_000) for k in range(1, 9)]
+    wake = 40 * MS + 300_000
+    assert w.evaluate(wake, wake, taken) is Staleness.OWN_OVERRUN
+    assert (w.stale_streams, w.own_overruns) == (0, 1)
+    for wake, verdict in ((19 * MS + 300_000, Staleness.FRESH),
+                          (20 * MS + 300_000, Staleness.OWN_OVERRUN)):
+        w = StalenessWatchdog(0.015)
+        queued = [Taken(0)] + [Taken(k * 5 * MS, k * 5 * MS + 200_000)
+                               for k in range(1, 5) if k * 5 * MS < wake]
+        assert w.evaluate(wake, wake, queued) is verdict, wake
+    w = StalenessWatchdog(0.015)
+    assert w.evaluate(300_000, 300_000, [Taken(0)]) is Staleness.FRESH
+    assert (w.stale_streams, w.own_overruns, w.worst_queue_wait_ns) == (0, 0, 0)
+
+
 def test_watchdog_drained_backlog_is_not_a_fault() -> None:
     """Woken 9 ms late with two samples queued, both received 0.2 ms after their stamps: each
     waited at most 9 ms < 15 ms, so fresh, and counted as one backlog of one extra sample."""

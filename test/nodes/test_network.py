@@ -186,6 +186,58 @@ def test_plant_and_controller_run_in_a_namespace_with_only_lo(tmp_path: Path) ->
     assert BRAKE in result['commanded'] and result['samples'] > 100, result
 
 
+#: A subscriber in a process of its own: a reliable reader that acknowledges what it gets.
+ACK_READER = """
+import rclpy
+from std_msgs.msg import Float64
+from rbla_ros.nodes.common import prepare_environment, STATE_QOS
+prepare_environment()
+rclpy.init()
+node = rclpy.create_node('ack_reader')
+node.create_subscription(Float64, 'ack_probe', lambda msg: None, STATE_QOS)
+try:
+    rclpy.spin(node)
+except BaseException:
+    pass
+"""
+
+
+def test_on_the_default_profile_readers_acknowledge_within_a_heartbeat(
+        ros: tuple[object, object], tmp_path: Path) -> None:
+    """The profile's reliable writers heartbeat every 50 ms (Fast DDS's default is 3 s).
+
+    A reader acknowledges on a heartbeat, and a node that exits when it is done waits for its
+    readers' acknowledgements first (``wait_for_all_acked``): a plant's exit used to wait 2.5-3
+    s for them.  Five messages 0.3 s apart are each acknowledged within 1 s.  With the 3 s
+    heartbeat at most two of the five can be (a heartbeat due within 1 s of each publish: the
+    next one after it would be 3 s later).
+    """
+    from rclpy.duration import Duration
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from rbla_ros.nodes.common import STATE_QOS
+
+    context, _ = ros
+    reader = NodeProcess([sys.executable, '-c', ACK_READER], log_path=tmp_path / 'reader.log')
+    node = Node('ack_writer', context=context)  # type: ignore[arg-type]
+    try:
+        pub = node.create_publisher(Float64, 'ack_probe', STATE_QOS)
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert pub.get_subscription_count() == 1, reader.log()
+        acked = []
+        for k in range(5):
+            pub.publish(Float64(data=float(k)))
+            acked.append(pub.wait_for_all_acked(Duration(seconds=1.0)))
+            time.sleep(0.3)
+        assert acked == [True] * 5, acked
+    finally:
+        node.destroy_node()
+        reader.close()
+
+
 if __name__ == '__main__' and sys.argv[1] == 'inside':
     Path(sys.argv[2]).write_text(json.dumps(_inside()))
 elif __name__ == '__main__':
