@@ -44,7 +44,7 @@ import sys
 import tempfile
 import time
 
-from common import DDS, dds_setup, DDS_SETUPS, free_port, layout_topics, ROOT
+from common import DDS, dds_setup, DDS_SETUPS, free_port, in_own_netns, layout_topics, ROOT
 from common import DiagnosticsReader as Diagnostics
 
 GROUP = '239.74.163.11'
@@ -278,16 +278,11 @@ def report(config: str, rate_hz: float, figures: dict[str, object]) -> None:
 def main() -> int:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
     only_live = sys.argv[2:3] == ['live']
-    from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
     from rbla_ros.nodes.common import prepare_environment
 
-    if os.environ.get(NETNS_MARK) != '1':
-        reason = netns_unavailable()
-        if reason:
-            print(f'bench_hil_cpu: needs a network namespace for udp_multicast: {reason}')
-            return 2
-        return subprocess.run(netns_command([sys.executable, *sys.argv]),
-                              env=dict(os.environ, **{NETNS_MARK: '1'})).returncode
+    outside = in_own_netns('bench_hil_cpu')
+    if outside is not None:
+        return outside
     prepare_environment()
     out = Path(tempfile.mkdtemp())
     print(f'HIL graph CPU, {seconds:g} s per configuration on {os.cpu_count()} CPUs '

@@ -134,3 +134,21 @@ def layout_topics() -> list[str]:
     from rbla_ros.live.layout import read_layout
 
     return of(read_layout(ROOT / 'config' / 'foxglove' / 'rig_layout.json'))
+
+
+def in_own_netns(script: str) -> int | None:
+    """Re-run this script in a network namespace of its own (udp_multicast, ROS-ON-PIP.md).
+
+    Returns None inside the namespace (go on), else the re-run's exit status, or 2 with the
+    reason printed if no namespace can be made.
+    """
+    from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
+
+    if os.environ.get(NETNS_MARK) == '1':
+        return None
+    reason = netns_unavailable()
+    if reason:
+        print(f'{script}: needs a network namespace for udp_multicast: {reason}')
+        return 2
+    return subprocess.run(netns_command([sys.executable, *sys.argv]),
+                          env=dict(os.environ, **{NETNS_MARK: '1'})).returncode

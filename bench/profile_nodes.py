@@ -8,13 +8,13 @@ graph is bench_hil_cpu's, started the same way; once its start-up is over, ``py-
 process it prints its busiest functions: *inclusive* is the share of the process's busy samples
 with the function anywhere on the stack, *self* with it on top.  A C call (rclpy's take and
 deserialization, a publish) counts for the Python frame that made it; ``--native`` adds the C
-frames (slower to sample).  Needs py-spy (``pip install py-spy``) and root.
+frames (slower to sample; on this project's VM it recorded nothing).  Needs py-spy
+(``pip install py-spy``, not a dependency of the package) and root.
 """
 
 from __future__ import annotations
 
 from collections import Counter
-import os
 from pathlib import Path
 import re
 import shutil
@@ -23,7 +23,7 @@ import sys
 import tempfile
 
 from bench_hil_cpu import CLIENT, graph, report
-from common import ROOT
+from common import in_own_netns, ROOT
 
 #: py-spy's frame: ``name (path:line)``; grouped by name and file.
 FRAME = re.compile(r'^(?P<name>.*?) \((?P<file>[^:()]+)(?::\d+)?\)$')
@@ -71,16 +71,12 @@ def main() -> int:
     if not Path(spy).exists():
         print('profile_nodes: needs py-spy: pip install py-spy')
         return 2
-    from rbla_ros.apps.processes import netns_command, NETNS_MARK, netns_unavailable
     from rbla_ros.nodes.common import prepare_environment
 
-    if config.endswith('udp_multicast') and os.environ.get(NETNS_MARK) != '1':
-        reason = netns_unavailable()
-        if reason:
-            print(f'profile_nodes: needs a network namespace for udp_multicast: {reason}')
-            return 2
-        return subprocess.run(netns_command([sys.executable, *sys.argv]),
-                              env=dict(os.environ, **{NETNS_MARK: '1'})).returncode
+    if config.endswith('udp_multicast'):
+        outside = in_own_netns('profile_nodes')
+        if outside is not None:
+            return outside
     prepare_environment()
     out = Path(tempfile.mkdtemp(prefix='profile_'))
     spies: dict[str, tuple[subprocess.Popen[bytes], Path]] = {}
