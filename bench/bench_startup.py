@@ -84,8 +84,7 @@ def imports() -> dict[str, float]:
         return best
 
     bare = timed('pass')
-    return {name: timed(f'import rbla_ros.nodes.{name}') - bare
-            for name in ('mode_controller', 'plant_emulator', 'mcap_logger', 'can_bridge')}
+    return {name: timed(f'import rbla_ros.nodes.{name}') - bare for name in NODES}
 
 
 def main() -> int:

@@ -16,13 +16,12 @@ import sys
 import common  # noqa: F401 (environment)
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from rbla_ros.nodes.common import prepare_environment
+from rbla_ros.nodes.common import prepare_environment, spin, take_queued
 
 
 def main() -> int:
@@ -42,24 +41,14 @@ def main() -> int:
         def on(data: bytes) -> None:
             counts[topic] += 1
             if drain:
-                sub = subs[topic]
-                for _ in range(255):
-                    with sub.handle:  # type: ignore[attr-defined]
-                        if sub.handle.take_message(cls, True) is None:  # type: ignore
-                            break
-                    counts[topic] += 1
+                counts[topic] += sum(1 for _ in take_queued(subs[topic], 255))
         return on
 
     for t in topics:
         subs[t] = node.create_subscription(cls, t, counter(t), qos, raw=True)
+    node.events_executor = events  # type: ignore[attr-defined]  # read by spin()
     try:
-        if events:
-            executor = EventsExecutor()
-            executor.add_node(node)
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-        else:
-            rclpy.spin(node)
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     for t in topics:

@@ -244,25 +244,6 @@ class GcPauses:
 GC = GcPauses()
 
 
-def host_steal_ns(stat: str = '/proc/stat') -> int:
-    """CPU time the hypervisor took from this machine's CPUs since boot [ns] (0 on bare metal).
-
-    On a virtual machine the host can deschedule a virtual CPU while a real-time thread runs
-    on it; no guest priority prevents that, and the guest sees the time as *steal*.
-    ``/proc/stat`` counts it in clock ticks, so it resolves 1/CLK_TCK (10 ms) steps.  The sum
-    over all CPUs: a figure for a summary, not for explaining one thread's silence
-    (:func:`steal_by_cpu`, :class:`WaitSplit`).
-    """
-    try:
-        with open(stat, encoding='ascii') as f:
-            fields = f.readline().split()
-    except OSError:
-        return 0
-    if len(fields) < 9 or fields[0] != 'cpu':
-        return 0
-    return int(fields[8]) * 1_000_000_000 // os.sysconf('SC_CLK_TCK')
-
-
 class _StatFile:
     """/proc/stat kept open: a ``pread`` from its start costs half of open, read and close.
 
@@ -305,6 +286,25 @@ class _StatFile:
 
 
 _STAT = _StatFile()
+
+
+def host_steal_ns(stat: str = '/proc/stat') -> int:
+    """CPU time the hypervisor took from this machine's CPUs since boot [ns] (0 on bare metal).
+
+    On a virtual machine the host can deschedule a virtual CPU while a real-time thread runs
+    on it; no guest priority prevents that, and the guest sees the time as *steal*.
+    ``/proc/stat`` counts it in clock ticks, so it resolves 1/CLK_TCK (10 ms) steps.  The sum
+    over all CPUs: a figure for a summary, not for explaining one thread's silence
+    (:func:`steal_by_cpu`, :class:`WaitSplit`).
+    """
+    try:
+        lines = _STAT.cpu_lines(stat)
+    except (OSError, UnicodeDecodeError):
+        return 0
+    fields = lines[0].split() if lines else []
+    if len(fields) < 9 or fields[0] != 'cpu':
+        return 0
+    return int(fields[8]) * 1_000_000_000 // os.sysconf('SC_CLK_TCK')
 
 
 def steal_by_cpu(stat: str = '/proc/stat') -> dict[int, int]:

@@ -209,8 +209,8 @@ def test_on_the_default_profile_readers_acknowledge_within_a_heartbeat(
     A reader acknowledges on a heartbeat, and a node that exits when it is done waits for its
     readers' acknowledgements first (``wait_for_all_acked``): a plant's exit used to wait 2.5-3
     s for them.  Five messages 0.3 s apart are each acknowledged within 1 s.  With the 3 s
-    heartbeat at most two of the five can be (a heartbeat due within 1 s of each publish: the
-    next one after it would be 3 s later).
+    heartbeat at most three of the five can be: the five waits and pauses last at most 6.5 s,
+    so at most three heartbeats fall in them.
     """
     from rclpy.duration import Duration
     from rclpy.node import Node
