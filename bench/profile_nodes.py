@@ -1,14 +1,14 @@
 """Where each node's CPU goes: py-spy on every process of one HIL graph, while it runs.
 
-    python bench/profile_nodes.py [SECONDS=20] [CONFIG=direct] [RATE_HZ=200] [--native]
+    python bench/profile_nodes.py [SECONDS=20] [CONFIG=direct] [RATE_HZ=200]
 
 CONFIG is one of bench_hil_cpu's (``direct``, ``can virtual``, ``can udp_multicast``).  The
 graph is bench_hil_cpu's, started the same way; once its start-up is over, ``py-spy record``
 (non-blocking, 400 samples/s, idle threads left out) samples each process for SECONDS.  For each
 process it prints its busiest functions: *inclusive* is the share of the process's busy samples
 with the function anywhere on the stack, *self* with it on top.  A C call (rclpy's take and
-deserialization, a publish) counts for the Python frame that made it; ``--native`` adds the C
-frames (slower to sample; on this project's VM it recorded nothing).  Needs py-spy
+deserialization, a publish) counts for the Python frame that made it (py-spy's ``--native``,
+which would show the C frames, recorded nothing on this project's VM).  Needs py-spy
 (``pip install py-spy``, not a dependency of the package) and root.
 """
 
@@ -62,8 +62,7 @@ def digest(raw: Path) -> tuple[int, Counter[str], Counter[str]]:
 
 
 def main() -> int:
-    args = [a for a in sys.argv[1:] if not a.startswith('--')]
-    native = '--native' in sys.argv
+    args = sys.argv[1:]
     seconds = float(args[0]) if args else 20.0
     config = args[1] if len(args) > 1 else 'direct'
     rate = float(args[2]) if len(args) > 2 else 200.0
@@ -88,7 +87,7 @@ def main() -> int:
             raw = out / (re.sub(r'\W+', '_', name) + '.txt')
             cmd = [spy, 'record', '--pid', str(pid), '--duration', f'{seconds:g}',
                    '--rate', '400', '--format', 'raw', '--nonblocking', '--subprocesses',
-                   '--output', str(raw)] + (['--native'] if native else [])
+                   '--output', str(raw)]
             spies[name] = (subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
                                             stderr=subprocess.DEVNULL), raw)
 
