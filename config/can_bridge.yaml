@@ -20,6 +20,7 @@ can_bridge:
     heartbeat_period_s: 0.1
     kernel_filters: true          # socketcan: DBC IDs only, in the kernel
     start_subscribers: 1          # controller side: readers before the first gear command
+    commander: /mode_controller   # controller side: derailleur/gear from this node only
     realtime_priority: 70         # SCHED_FIFO where allowed, above the controller
     cpu_affinity: ''
     lock_memory: true

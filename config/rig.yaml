@@ -48,6 +48,7 @@ plant_emulator:
     can_rx_timeout_s: 0.05
     can_failsafe: true           # the rig idles on its own when the controller falls silent (docs/can.md)
     wait_for_controller: false
+    commander: /mode_controller  # derailleur/gear is taken from this node only (docs/security.md)
     # Scripted operator: spin the handle up to 2 rev/s, brake, hold in idle, then let go.
     profile.phase_names: [spin_up, brake, hold, launch]
     profile.drive: [speed, speed, speed, torque]

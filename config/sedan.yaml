@@ -60,6 +60,7 @@ plant_emulator:
     can_rx_timeout_s: 0.05
     can_failsafe: true           # the rig idles on its own when the controller falls silent (docs/can.md)
     wait_for_controller: false
+    commander: /mode_controller  # derailleur/gear is taken from this node only (docs/security.md)
     diagnostics_period_s: 1.0
     fault_file: ''                        # a scenario file (config/scenarios) to inject its faults
     run_for_s: 0.0                        # 0: the run ends with the cycle

@@ -34,6 +34,7 @@ from rbla_ros.can.link import CanLink, DROP_KINDS, SampleGaps
 from rbla_ros.control import realtime
 from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.errors import check_injected, injected_fault
+from rbla_ros.nodes.commander import CommandInput, worse
 from rbla_ros.nodes.common import (
     AS_THE_PROCESS,
     clock_ns,
@@ -150,12 +151,15 @@ class CanBridge(ThreadGuard, ManagedNode):
         self._rx_scheduling: ThreadScheduling | None = None
         self._min_readers = s.start_subscribers
         self._released = self._side == 'rig'
+        self._commands: CommandInput | None = None
         pub, sub, own = self.create_lifecycle_publisher, self.create_subscription, self.owned
         if self._side == 'controller':
             self._js_pub = own(pub(JointState, graph.JOINT_STATES, STATE_QOS))
             self._demand_pub = own(pub(Float64, graph.DEMAND, STATE_QOS))
             self._engaged_pub = own(pub(UInt8, graph.ENGAGED, LATCHED_QOS))
-            own(sub(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS))
+            self._commands = CommandInput(self, self._on_gear,
+                                          on_change=self._publish_diagnostics)
+            own(self._commands.subscription)
             self._js = joint_state([graph.AXLE, graph.SPRING, graph.HANDLE, graph.DERAILLEUR])
         else:
             self._gear_pub = own(pub(UInt8, graph.GEAR, LATCHED_QOS))
@@ -375,9 +379,10 @@ class CanBridge(ThreadGuard, ManagedNode):
 
     # -- topics -> frames ---------------------------------------------------------------------
 
-    def _on_gear(self, msg: UInt8) -> None:
-        changed = msg.data != self._gear
-        self._gear = int(msg.data)
+    def _on_gear(self, gear: int) -> None:
+        """A command from the commander (the gate dropped everyone else's)."""
+        changed = gear != self._gear
+        self._gear = gear
         if changed and self._may_command():
             self._send(self._link.encode('GearCommand', {'GearIndex': self._gear}))
 
@@ -491,6 +496,10 @@ class CanBridge(ThreadGuard, ManagedNode):
         if self._side == 'controller':
             values['rig_shifting'] = self._shifting
             values['rig_fault'] = self._peer_fault
+        if self._commands is not None and self.active and self._failure is None:
+            gate = self._commands.report()
+            level, text = worse(level, text, gate)
+            values.update(gate[2])
         self._diag_pub.publish(status(self, level, text, values))
 
     def _rx_described(self) -> str:

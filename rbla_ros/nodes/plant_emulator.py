@@ -16,6 +16,7 @@ from rbla_ros.control import realtime
 from rbla_ros.ecu.report import count, plant_level
 from rbla_ros.ecu.runner import OneRow, PlantRunner
 from rbla_ros.ecu.stepping import FollowStepper
+from rbla_ros.nodes.commander import CommandInput, worse
 from rbla_ros.nodes.common import (
     current_values,
     dds_transports,
@@ -79,7 +80,14 @@ class PlantEmulator(ThreadGuard, ManagedNode):
         self._exiting = False
         self.controller_seen = False
         self.events_executor = str(self.get_parameter('timing').value) == 'lockstep'
-        self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
+        # Lock-step takes its gears from rbla/step_ack, on the EventsExecutor (which cannot
+        # give the message info the commander's gate needs); wall and follow through the gate.
+        self._commands: CommandInput | None = None
+        if self.events_executor:
+            self.create_subscription(UInt8, graph.GEAR, self._on_gear, LATCHED_QOS)
+        else:
+            self._commands = CommandInput(self, self._on_gear_command,
+                                          on_change=self._publish_diagnostics)
         self.lock_parameters()
         self.autostart()
 
@@ -88,6 +96,8 @@ class PlantEmulator(ThreadGuard, ManagedNode):
         values = current_values(self, self._specs)
         values['model'] = model = self._model
         s = settings.build(PlantSettings, values)
+        if self._commands is not None:
+            self._commands.configure()  # a ConfigError names commander
         self._timing, self._s = s.timing, s
         self._runner = PlantRunner(values, bus=bool(s.can_interface))  # checks every value
         if s.can_interface:  # python-can and cantools only for a rig on a bus (0.1 s)
@@ -152,11 +162,15 @@ class PlantEmulator(ThreadGuard, ManagedNode):
     # -- inputs and the start ---------------------------------------------------------------
 
     def _on_gear(self, msg: UInt8) -> None:
+        self._on_gear_command(int(msg.data))
+
+    def _on_gear_command(self, gear: int) -> None:
+        """A command from the commander (the gate dropped everyone else's)."""
         self.controller_seen = True
         if self._wall is not None:
-            self._wall.link.gear(int(msg.data))  # the rig's process checks and counts it
+            self._wall.link.gear(gear)  # the rig's process checks and counts it
         elif self._timing == 'follow':
-            why = self._runner.command(int(msg.data))
+            why = self._runner.command(gear)
             if why:
                 self.get_logger().warning(f'rejected derailleur/gear command: {why}')
 
@@ -202,6 +216,10 @@ class PlantEmulator(ThreadGuard, ManagedNode):
         values = self._out.values(st, timing=self._timing, controller_publishers=controllers,
                                   node_scheduling=self._grant.describe(),
                                   **self.lifecycle_values())
+        if self._commands is not None:
+            gate = self._commands.report()
+            level, message = worse(level, message, gate)
+            values.update(gate[2])
         values.setdefault('scheduling', self._grant.describe())
         values.setdefault('gc_pauses', realtime.GC.describe())
         self._out.diag_pub.publish(status(self, bytes([level]), message, values))

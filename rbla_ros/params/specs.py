@@ -62,6 +62,12 @@ MODEL = _spec('model', 'rig', '-', "plant model: 'rig' (benchtop §6) or 'sedan'
 #: The idle gear: the plant's and the controller's, and what a CAN bridge's deactivate sends.
 IDLE_GEAR = _spec('idle_gear', 1, '-', 'gear index whose ratio equals R_A', 0, 254)
 
+#: Whose derailleur/gear commands a node takes: the plant's and the controller-side bridge's.
+COMMANDER = _spec('commander', '/mode_controller', '-', 'fully qualified name of the node whose '
+                  "derailleur/gear commands are taken (a relative name is in this node's "
+                  'namespace); a command from any other publisher is dropped, counted and '
+                  'named on /diagnostics (docs/security.md)')
+
 #: The gear train, shared by both models and both nodes (``/**`` in the YAML files).
 GEARING = (
     _spec('ratio_a', 1.0, '-', 'R_A, fixed countershaft-A ratio', 0.01, 100.0),
@@ -226,6 +232,7 @@ PLANT_LOOP = (
           'wall, follow: hold the plant at t=0 until the first derailleur/gear command '
           'arrives and start_subscribers joint_states readers are matched (lockstep always '
           'waits for its controller)'),
+    COMMANDER,
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
     _spec('fault_file', '', '-', "scenario or fault YAML whose faults and seed are injected "
           "(docs/faults.md); '' injects none.  With faults the plant also publishes "
@@ -394,6 +401,7 @@ CAN_BRIDGE_PARAMS = (
     _spec('start_subscribers', 1, '-', 'controller side: send no gear command (so the rig '
           'does not start) before this many joint_states readers are matched (a live '
           "view's come on top)", 1, 1000),
+    COMMANDER,
     *_realtime('bridge', 70, lock=True, how='SCHED_FIFO for its receive thread and SCHED_RR '
                'one below for the rest of the process'),
     _spec('diagnostics_period_s', 1.0, 's', '/diagnostics period', 0.01, 60.0),
