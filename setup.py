@@ -67,6 +67,7 @@ setup(
             'can_hop = rbla_ros.apps.can_hop:main',
             'rbla_hil = rbla_ros.apps.hil:main',
             'live_view = rbla_ros.apps.live_view:main',
+            'stray_commander = rbla_ros.apps.stray_commander:main',
         ],
     },
 )

@@ -117,7 +117,7 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float,
         procs['plant_emulator'] = NodeProcess(node_command(
             'plant_emulator', params_file=rig_yaml,
             overrides={**plant_overrides, 'wait_for_controller': False,
-                       'start_subscribers': 1}, scratch_dir=tag),
+                       'start_subscribers': 1, 'commander': '/can_bridge'}, scratch_dir=tag),
             log_path=tag / 'plant.log', env=rig_env)
     else:
         mode = config.split()[1]

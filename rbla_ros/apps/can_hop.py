@@ -10,8 +10,9 @@ plant's ``--ros-args`` (its params files).
     can_hop --rig-domain 11 --controller-domain 10 -- --ros-args --params-file config/rig.yaml
 
 Without plant arguments it runs both can_bridge sides instead (the plant then runs as a ROS
-node on the rig domain behind ``side: rig``).  Exits 0 after SIGINT/SIGTERM, 2 for refused
-parameters, 1 if a node's thread died.
+node on the rig domain behind ``side: rig``, whose node is ``/can_bridge_rig``: give the plant
+``commander:=/can_bridge_rig``, or it refuses the bridge's gear commands).  Exits 0 after
+SIGINT/SIGTERM, 2 for refused parameters, 1 if a node's thread died.
 """
 
 from __future__ import annotations

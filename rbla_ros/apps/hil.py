@@ -51,6 +51,7 @@ from rbla_ros.apps.processes import (
     start_live_view,
 )
 from rbla_ros.errors import BagError, ConfigError
+from rbla_ros.faults.spec import GRAPH, of_class
 from rbla_ros.nodes.common import prepare_environment
 from rbla_ros.params.paths import config_file
 from rbla_ros.params.specs import (
@@ -183,6 +184,9 @@ class Runner:
                 # Only the bus joins the rig to the controller: its own gear topics are private.
                 plant_argv += ['-r', 'derailleur/gear:=rig/derailleur/gear',
                                '-r', 'derailleur/engaged:=rig/derailleur/engaged']
+            if of_class(sc.schedule.faults, GRAPH):  # another node on the graph: its own process
+                procs.append(NodeProcess(node_command('stray_commander'),
+                                         log_path=folder / 'stray_commander.log', env=env))
             plant_proc = NodeProcess(plant_argv, log_path=folder / 'plant_emulator.log', env=env)
             procs.append(plant_proc)
             phase('spawn')
@@ -231,13 +235,13 @@ def start_publishers(sc: Scenario) -> list[str]:
     """The writers the logger must hear before the plant may start (its ``start_publishers``).
 
     Every writer that exists before the plant starts: each node's /diagnostics (the controller,
-    the plant and, over CAN, the controller-side bridge), the controller's latched gear and
-    mode, and the plant's truth and faults (a scenario always gives it a fault file).  The plant
-    waits for the logger's joint_states reader (over CAN the bridge does), which the logger
-    creates only then; so a check never reads a recording that missed a writer's first messages
-    to slow discovery.
+    the plant and, over CAN, the controller-side bridge; with a graph fault, its node), the
+    controller's latched gear and mode, and the plant's truth and faults (a scenario always
+    gives it a fault file).  The plant waits for the logger's joint_states reader (over CAN the
+    bridge does), which the logger creates only then; so a check never reads a recording that
+    missed a writer's first messages to slow discovery.
     """
-    nodes = 3 if sc.topology == 'can' else 2
+    nodes = (3 if sc.topology == 'can' else 2) + bool(of_class(sc.schedule.faults, GRAPH))
     return [f'{graph.DIAGNOSTICS}={nodes}', f'/{graph.GEAR}=1', f'/{graph.MODE}=1',
             f'/{graph.TRUTH}=1', f'/{graph.FAULTS}=1']
 

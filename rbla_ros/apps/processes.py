@@ -24,6 +24,7 @@ EXECUTABLES = {
     'can_bridge': 'rbla_ros.nodes.can_bridge',
     'can_hop': 'rbla_ros.apps.can_hop',
     'live_view': 'rbla_ros.apps.live_view',
+    'stray_commander': 'rbla_ros.apps.stray_commander',
 }
 
 

@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 import math
 from pathlib import Path
+from typing import Any
 
 import cantools
 from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
@@ -88,6 +89,11 @@ class CanCodec:
         attribute = self.by_name[name].dbc
         value = attribute.attributes.get('GenMsgCycleTime') if attribute else None
         return 0.0 if value is None else int(value.value) * 1e-3
+
+    def choices(self, name: str, signal: str) -> dict[int, str]:
+        """The DBC's value table (VAL_) of ``signal`` in frame ``name``: number -> name."""
+        table: Mapping[Any, Any] = self.by_name[name].get_signal_by_name(signal).choices or {}
+        return {int(k): str(v) for k, v in table.items()}
 
     def protected(self, name: str) -> bool:
         """True if ``name`` carries an E2E CRC and counter."""

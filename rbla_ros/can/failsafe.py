@@ -19,6 +19,11 @@ firmware specification and derives every time below; in short:
 * **Hearing again.**  Commands are taken again only once the controller has been heard for
   ``rehear_s`` without a gap (every command cycle and a heartbeat in it): a flapping bus then
   cannot shift the derailleur faster than a shift takes.
+* **Two senders.**  When the rig can no longer tell its controller's GearCommand frames from a
+  second sender's (``CanLink.take_contest``), it idles on its own as if the controller had
+  fallen silent (:meth:`RigFailSafe.contested`), and takes commands again only once they have
+  come for ``rehear_s`` with no such frame.  A second sender it can tell apart is refused by
+  the link, and the rig goes on following its controller.
 * **Interlock.**  Whatever is commanded, the rig refuses the brake gear while its own spring
   angle is at or above ``interlock_rad`` (the stop less one shift's travel in the brake gear
   and a margin), and idles if it is braking there: the last line if the controller brakes on
@@ -33,6 +38,9 @@ from rbla_ros.errors import ConfigError
 
 #: The status key that says the fail-safe holds idle (the rig port writes it, the plant reads it).
 FAILSAFE_HOLDING = 'can_failsafe_holding'
+#: The status key that names a second GearCommand sender (the rig port writes it, the plant
+#: reads it; CanLink.sender_fault).
+SENDER_FAULT = 'can_sender_fault'
 #: Heartbeat cycles without one before the controller counts as silent.
 HEARTBEAT_CYCLES = 3
 #: The interlock's margin below the stop, beyond one shift's travel [rad].
@@ -114,6 +122,15 @@ class RigFailSafe:
             self.state = 'following'
         elif self.state == 'silent':
             self.state, self._heard_since = 'hearing', now_s
+
+    def contested(self, now_s: float, why: str) -> bool:
+        """The commands' sender is in doubt: idle now; True if that is a new trip."""
+        was = self.state
+        self.state, self.reason, self._heard_since = 'silent', why, None
+        if was == 'following':
+            self.trips += 1
+            return True
+        return False
 
     def silence(self, now_s: float) -> str:
         """Why the controller counts as silent now ('' if it does not)."""

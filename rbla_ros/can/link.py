@@ -12,6 +12,15 @@ CAN itself, as the rig's firmware would.
   controller side, gear commands on the rig side.  A heartbeat or a gear status alone is no
   sample.  After ``rx_timeout_s`` of silence the link is timed out: the state assembler, the
   counters and the sample clock start afresh.
+* **One commander** (the rig side).  GearCommand's counter is told apart from a second
+  sender's by :class:`~rbla_ros.control.commander.Sequences` (docs/can.md "One commander on
+  the bus"): a frame that continues another sequence once two were seen at once is refused
+  and counted as ``second_sender``.  One that continues both contests the link: the rig can
+  no longer tell who is who (:meth:`CanLink.take_contest`: its fail-safe idles), and every
+  GearCommand is refused (``contested``) until one counter sequence alone has come for
+  ``sender_quiet_s``; that one is then the sender's.  :meth:`CanLink.sender_fault`
+  names the cause for GearStatus and /diagnostics until the other sequence has been quiet for
+  :data:`SENDER_QUIET_CYCLES` controller heartbeats.
 * **Heartbeats.**  This side's State is fault on bus-off, starting until the first frame it
   exists for, degraded while timed out or when frames were dropped since the last heartbeat,
   and running otherwise.
@@ -32,10 +41,22 @@ from rbla_ros.can.codec import (
     STATE_FRAMES,
     StateAssembler,
 )
+from rbla_ros.control.commander import AMBIGUOUS, OTHER, REPEAT, Sequences
 from rbla_ros.errors import ConfigError, FrameError, RblaError
 
 SIDES = ('controller', 'rig')
-DROP_KINDS = ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame', 'range')
+DROP_KINDS = ('crc', 'counter', 'dlc', 'unknown_id', 'error_frame', 'range', 'second_sender',
+              'contested')
+#: The frame whose sender the rig side must be sure of.
+COMMAND = 'GearCommand'
+#: A counter sequence that goes on after the sender's own was silent this many command cycles
+#: is the sender after lost frames (which leave at least two cycles of silence), not a second
+#: sender beside it (docs/can.md).
+RESYNC_CYCLES = 1.5
+#: A second sender counts as gone after this many controller heartbeat cycles without a frame.
+SENDER_QUIET_CYCLES = 10
+#: GearStatus FaultCause, as the DBC's VAL_ table numbers it.
+LINK_LOST, CONTROLLER_SILENT, SECOND_SENDER, INDISTINGUISHABLE = 1, 2, 3, 4
 #: SocketCAN error class bit for bus-off in an error frame's ID (linux/can/error.h CAN_ERR_BUSOFF).
 CAN_ERR_BUSOFF = 0x40
 #: Heartbeat State values, as in the DBC's VAL_ table.
@@ -72,7 +93,19 @@ class CanLink:
         #: Frames this side sends; a bus that loops them back must not feed them to the checks.
         self.own_ids = codec.sent_by('CONTROLLER' if side == 'controller' else 'RIG')
         self.expected = (STATE_FRAMES + ('GearStatus',) if side == 'controller'
-                         else ('GearCommand',))
+                         else (COMMAND,))
+        #: The rig side's view of who sends GearCommand (None on the controller side).
+        self.senders = None if side == 'controller' else Sequences(
+            modulo=16, max_step=counter_tolerance, resync=True, repeats=True,
+            resync_after_s=RESYNC_CYCLES * (codec.cycle_time_s(COMMAND) or 0.01))
+        self.sender_quiet_s = SENDER_QUIET_CYCLES * (
+            codec.cycle_time_s('ControllerHeartbeat') or 0.1)
+        self.second_sender_s = 0.0  # the last frame of a second sender [s], 0: none
+        self.contested_s = 0.0  # the last frame either sender could have sent [s], 0: none
+        self._contest = ''
+        self._contest_last: int | None = None  # contested: the last counter of any sender
+        self._one_since_s = 0.0  # contested: one sequence alone since then
+        self.fault_causes = codec.choices('GearStatus', 'FaultCause')
         self.counts = {k: 0 for k in DROP_KINDS} | {
             'rx_frames': 0, 'tx_frames': 0, 'bus_off': 0, 'rx_timeouts': 0, 'echoes': 0}
         self.assembler = StateAssembler()
@@ -118,7 +151,10 @@ class CanLink:
             return None
         try:
             name, values = self.codec.decode(frame_id, data)
-            if self.codec.protected(name):
+            if name == COMMAND and self.senders is not None:
+                if not self._one_sender(int(values[f'{name}_Counter']), now_s):
+                    return None
+            elif self.codec.protected(name):
                 self.counters.check(name, int(values[f'{name}_Counter']))
         except FrameError as err:
             self.counts[err.kind] += 1
@@ -137,20 +173,100 @@ class CanLink:
             self.timed_out = False
         return Received(name, values)
 
+    def _one_sender(self, counter: int, now_s: float) -> bool:
+        """Whether a GearCommand with ``counter`` is the controller's (see the module docstring).
+
+        Raises:
+            FrameError: kind 'counter' for a repeat, or a jump that may yet be the sender's own.
+
+        """
+        senders = self.senders
+        assert senders is not None
+        if self._contest_last is not None:
+            return self._contested(counter, now_s)
+        last = senders.own
+        verdict = senders.classify(counter, now_s)
+        if verdict == REPEAT:
+            raise FrameError('counter', f'{COMMAND}: counter {counter} repeated')
+        if verdict == OTHER and not senders.two_at_once:
+            raise FrameError('counter', f'{COMMAND}: counter jumped {last} -> {counter}')
+        if verdict == OTHER:
+            self.counts['second_sender'] += 1
+            self.second_sender_s = now_s
+            self.error = (f'{COMMAND}: a second sender on the bus (counter {counter}, the '
+                          f"controller's at {senders.own})")
+            return False
+        if verdict == AMBIGUOUS:
+            self.counts['second_sender'] += 1
+            self.second_sender_s = self.contested_s = self._one_since_s = now_s
+            self._contest_last = counter
+            self._contest = (f"{COMMAND} counter {counter} continues both senders' sequences: "
+                             'the rig can no longer tell which is the controller')
+            self.error = self._contest
+            return False
+        return True
+
+    def _contested(self, counter: int, now_s: float) -> bool:
+        """While contested, whether to take a GearCommand: no, until one sequence alone has come.
+
+        Once one counter sequence alone has come for ``sender_quiet_s``, it is the sender's,
+        and this frame is taken.
+        """
+        senders = self.senders
+        assert senders is not None
+        last = self._contest_last
+        if last is None or not (0 <= (counter - last) % 16 <= senders.max_step):
+            self._one_since_s = now_s  # a break: two sequences still
+        self._contest_last = counter
+        if now_s - self._one_since_s < self.sender_quiet_s:
+            self.counts['contested'] += 1
+            self.contested_s = now_s
+            return False
+        self.contested_s, self._contest_last = 0.0, None
+        senders.reset()
+        senders.classify(counter, now_s)
+        return True
+
+    def take_contest(self) -> str:
+        """Why the rig can no longer tell its controller's commands from another's, or ''.
+
+        Given once per contested frame.
+        """
+        why, self._contest = self._contest, ''
+        return why
+
+    def sender_fault(self, now_s: float) -> tuple[int, str]:
+        """GearStatus's FaultCause for the senders (0 for none) and a sentence for it."""
+        if self._contest_last is not None or (
+                self.contested_s and now_s - self.contested_s <= self.sender_quiet_s):
+            return INDISTINGUISHABLE, ('two GearCommand senders the rig cannot tell apart: it '
+                                       'idles on its own')
+        if self.second_sender_s and now_s - self.second_sender_s <= self.sender_quiet_s:
+            return SECOND_SENDER, (f'a second GearCommand sender on the bus: '
+                                   f'{self.counts["second_sender"]} of its frames refused')
+        if self.senders is not None and self.senders.two_at_once:
+            self.senders.forget_other()  # quiet long enough: one sender again
+        return 0, ''
+
     def check_timeout(self, now_s: float) -> bool:
         """True if the link has just timed out (once per silence)."""
         if self.timed_out or now_s - self.last_rx_s <= self.rx_timeout_s:
             return False
         self.timed_out = True
         self.counts['rx_timeouts'] += 1
+        self._contest_last = None
         self.assembler.reset()
         self.counters.reset()
+        if self.senders is not None:
+            self.senders.reset()
         self.sample_clock.reset()
         return True
 
     def reset_counters(self) -> None:
         """Forget the E2E counters (after a reconnect)."""
         self.counters.reset()
+        if self.senders is not None:
+            self.senders.reset()
 
     # -- send ---------------------------------------------------------------------------------
 
@@ -197,18 +313,23 @@ class CanLink:
         self._alive = (self._alive + 1) % 256
         return frame
 
-    def gear_status(self, engaged: int, commanded: int | None, *,
+    def gear_status(self, engaged: int, commanded: int | None, now_s: float, *,
                     fault: bool = False) -> Frame | None:
         """The rig side's GearStatus frame.
 
-        Shifting while the engaged gear is not the commanded one; a fault while a command was
-        given and the link has since timed out, or while ``fault`` (the rig's fail-safe holds
-        idle on its own).
+        Shifting while the engaged gear is not the commanded one.  A fault, and its cause:
+        two senders the rig cannot tell apart or a second sender (:meth:`sender_fault`), the
+        rig's fail-safe holding idle on its own (``fault``: the controller silent), or a
+        command given and the link since timed out.
         """
         shifting = int(commanded is not None and commanded != engaged)
-        lost = commanded is not None and self.timed_out
+        cause, _ = self.sender_fault(now_s)
+        if not cause and fault:
+            cause = CONTROLLER_SILENT
+        if not cause and commanded is not None and self.timed_out:
+            cause = LINK_LOST
         return self.encode('GearStatus', {'EngagedGear': engaged, 'Shifting': shifting,
-                                          'Fault': int(lost or fault)})
+                                          'Fault': int(cause != 0), 'FaultCause': cause})
 
     def peer_description(self) -> str:
         """The other side's last heartbeat State, or 'never'."""

@@ -21,7 +21,7 @@ import can
 
 from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState
-from rbla_ros.can.failsafe import FAILSAFE_HOLDING, RigFailSafe
+from rbla_ros.can.failsafe import FAILSAFE_HOLDING, RigFailSafe, SENDER_FAULT
 from rbla_ros.can.link import CanLink
 from rbla_ros.errors import ConfigError
 from rbla_ros.faults.bus import BusFaults, BusFrame
@@ -69,6 +69,9 @@ class RigCanPort:
             if cycle <= 0:
                 raise ConfigError('dbc_file', f'{name} has no GenMsgCycleTime')
         self._bus: can.BusABC | None = None
+        #: A second node's connection to the bus (the second_sender fault), opened with it.
+        self._intruder: can.BusABC | None = None
+        self._now_s = 0.0
         self._next_open_s = 0.0
         self._next_status_s = 0.0
         self._next_heartbeat_s = 0.0
@@ -89,9 +92,13 @@ class RigCanPort:
             return BusFrame(frame.name, frame.frame_id,
                             codec.with_counter(frame.name, frame.data, counter))
 
+        def encode(name: str, values: dict[str, float], counter: int) -> BusFrame:
+            frame = codec.encode(name, values, counter)
+            return BusFrame(name, frame.frame_id, frame.data)
+
         schedule = injector.schedule
         faults = BusFaults(schedule.faults, schedule.seed, protected=codec.protected,
-                           reencode=reencode)
+                           reencode=reencode, encode=encode)
         self.faults = faults if faults else None
         injector.external = faults.affected  # the live counts, read when a report is made
 
@@ -123,6 +130,11 @@ class RigCanPort:
         self._bus = bus
         self.counts['bus_opens'] += 1
         self.error = ''
+        if self.faults is not None and self.faults.has_second_sender and self._intruder is None:
+            try:
+                self._intruder = open_bus(self.bus_args, self.link.codec, kernel_filters=True)
+            except OPEN_ERRORS as err:
+                plant.get_logger().warning(f'the second sender cannot open the bus: {err}')
         return bus
 
     def _fail(self, plant: PlantSide, now_s: float, why: str) -> None:
@@ -164,6 +176,7 @@ class RigCanPort:
 
     def poll(self, plant: PlantSide, now_s: float) -> None:
         """Take the frames queued on the bus (without waiting) and act on the gear commands."""
+        self._now_s = now_s
         bus = self._open(plant, now_s)
         deaf = self.faults is not None and self.faults.silent(plant.model_time_s)
         for _ in range(POLL_LIMIT):
@@ -186,6 +199,11 @@ class RigCanPort:
             safe = self.failsafe
             if safe is not None and self.link.peer_seen_s != beat:
                 safe.heard_heartbeat(now_s)
+            contest = self.link.take_contest()
+            if contest and safe is not None and safe.contested(now_s, contest):
+                plant.get_logger().warning(f'fail-safe: derailleur to idle ({contest})')
+                self._commanded = safe.config.idle_gear
+                plant.apply_gear_command(safe.config.idle_gear)
             if got is not None and got.name == 'GearCommand':
                 gear = int(got.values['GearIndex'])
                 if safe is not None:
@@ -206,6 +224,10 @@ class RigCanPort:
             extra = faults.due(now_s) + faults.babble(t_s, now_s)
             for out in ([] if faults.silent(t_s) else extra):
                 self._put(plant, Frame(out.frame_id, out.data), now_s)
+            for out in faults.second_sender(t_s, now_s):  # another node: its own connection
+                if self._intruder is not None:
+                    self._intruder.send(can.Message(arbitration_id=out.frame_id, data=out.data,
+                                                    is_extended_id=False), timeout=0.001)
         state, engaged = plant.rig_sample()
         safe = self.failsafe
         if safe is not None:
@@ -220,7 +242,7 @@ class RigCanPort:
             self._engaged = engaged
             self._next_status_s = now_s + self._status_cycle_s
             self._send(plant, self.link.gear_status(
-                engaged, self._commanded, fault=safe is not None and safe.active), now_s)
+                engaged, self._commanded, now_s, fault=safe is not None and safe.active), now_s)
         if now_s >= self._next_heartbeat_s:
             self._next_heartbeat_s = now_s + self._heartbeat_cycle_s
             self._send(plant, self.link.heartbeat(), now_s)
@@ -232,6 +254,7 @@ class RigCanPort:
         values['can_link'] = ('timed out' if self.link.timed_out else 'up')
         values['can_peer_heartbeat'] = self.link.peer_description()
         values['can_error'] = self.error or 'none'
+        values[SENDER_FAULT] = self.link.sender_fault(self._now_s)[1]
         if self.failsafe is not None:
             values['can_failsafe'] = self.failsafe.describe()
             values[FAILSAFE_HOLDING] = self.failsafe.active
@@ -239,7 +262,9 @@ class RigCanPort:
         return values
 
     def close(self) -> None:
-        """Close the bus; idempotent."""
+        """Close the bus (and the second sender's connection); idempotent."""
         bus, self._bus = self._bus, None
         if bus is not None:
             bus.shutdown()
+        intruder, self._intruder = self._intruder, None
+        shutdown_quietly(intruder)

@@ -62,17 +62,24 @@ class Sequences:
 
     ``modulo`` is the counter's range (16 for an E2E profile 2 counter, None for unbounded
     numbers), ``max_step`` the largest forward step that still counts as the sender's own (1
-    plus the lost messages tolerated).  With ``repeats``, the sender's last number again is a
-    duplicate of its own (a CAN frame received twice); without, it is another sender's (a DDS
-    writer never repeats a number).  With ``resync``, a second sequence that goes on twice
-    with none of the sender's own numbers between is the sender itself after a jump (a restart,
-    or more lost messages than tolerated), as long as no two senders were seen at once.
+    plus the lost messages tolerated), ``now_s`` the caller's clock.
+
+    With ``repeats``, the sender's last number again is a duplicate of its own (a CAN frame
+    received twice); without, it is another sender's (a DDS writer never repeats a number).
+
+    With ``resync``, a second sequence that goes on twice with none of the sender's own
+    numbers between is the sender itself after a jump (a restart, or more lost messages than
+    tolerated), as long as no two senders were seen at once and the sender's own sequence has
+    been silent for ``resync_after_s``: a sender that lost frames is silent over them, one
+    beside a second sender is not.
     """
 
-    def __init__(self, *, modulo: int | None, max_step: int, resync: bool,
-                 repeats: bool) -> None:
+    def __init__(self, *, modulo: int | None, max_step: int, resync: bool, repeats: bool,
+                 resync_after_s: float = 0.0) -> None:
         self.modulo, self.max_step, self.resync, self.repeats = modulo, max_step, resync, repeats
+        self.resync_after_s = resync_after_s
         self.own: int | None = None
+        self.own_s = 0.0  # when the sender's own sequence last went on
         self.other: int | None = None
         #: Two senders have been seen at once (until :meth:`forget_other`).
         self.two_at_once = False
@@ -84,17 +91,17 @@ class Sequences:
     def _next(self, last: int | None, seq: int) -> bool:
         return last is not None and 1 <= self._ahead(last, seq) <= self.max_step
 
-    def classify(self, seq: int) -> str:
+    def classify(self, seq: int, now_s: float = 0.0) -> str:
         """OWN, REPEAT (a duplicate), OTHER or AMBIGUOUS (the next of either sequence)."""
         if self.own is None:
-            self.own = seq
+            self.own, self.own_s = seq, now_s
             return OWN
         mine = self._next(self.own, seq)
-        theirs = self.other is not None and (self._next(self.other, seq) or seq == self.other)
+        theirs = self._next(self.other, seq)
         if mine and theirs:
             return AMBIGUOUS  # neither sequence moves: the next message may still tell
         if mine:
-            self.own = seq
+            self.own, self.own_s = seq, now_s
             self._own_since_other = self.other is not None
             return OWN
         if seq == self.own and self.repeats and not theirs:
@@ -103,10 +110,13 @@ class Sequences:
             self.other = seq
             if self._own_since_other:
                 self.two_at_once = True
-            elif self.resync and not self.two_at_once:
-                self.own, self.other = seq, None  # the sender jumped; this is its sequence now
+            elif (self.resync and not self.two_at_once
+                  and now_s - self.own_s >= self.resync_after_s):
+                self.own, self.own_s, self.other = seq, now_s, None  # the sender jumped
                 return OWN
             return OTHER
+        if seq == self.other:
+            return OTHER  # the other sender's last number again
         self.other, self._own_since_other = seq, False
         return OTHER
 

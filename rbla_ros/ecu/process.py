@@ -151,7 +151,7 @@ class Ecu:
         self.started_s = time.monotonic()
         self._next_status_s = 0.0
         self._edges_sent = 0
-        self._edge_sent: tuple[bool, tuple[bool, int] | None] | None = None
+        self._edge_sent: tuple[bool, tuple[bool, int] | None, int] | None = None
         self.failure = self.failure_kind = ''
 
     @staticmethod
@@ -202,8 +202,9 @@ class Ecu:
             self.send({'type': 'faults', 'stamp_ns': self.runner.stamp_ns(),
                        'faults': self.runner.fault_report()})
         failsafe = None if self.port is None else self.port.failsafe
+        senders = 0 if self.port is None else self.port.link.sender_fault(now_ns * 1e-9)[0]
         edge = (self.runner.inactive,
-                None if failsafe is None else (failsafe.active, failsafe.trips))
+                None if failsafe is None else (failsafe.active, failsafe.trips), senders)
         if now_ns * 1e-9 >= self._next_status_s or edge != self._edge_sent:
             self._next_status_s = now_ns * 1e-9 + STATUS_PERIOD_S
             self._edge_sent = edge

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from rbla_ros.can.failsafe import FAILSAFE_HOLDING
+from rbla_ros.can.failsafe import FAILSAFE_HOLDING, SENDER_FAULT
 
 #: /diagnostics levels (diagnostic_msgs/DiagnosticStatus).
 OK, WARN, ERROR = 0, 1, 2
@@ -30,7 +30,8 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
     WARN for skipped steps, refused gear commands, limit events, a lost controller, the rig's
     fail-safe holding idle, lock-step time-outs, rows the ring dropped, or a wall-time plant
     on Fast DDS's shared memory (which can block a publish 333 ms); ERROR for a failure (the
-    rig's loop or a node thread died).
+    rig's loop or a node thread died) and for a second GearCommand sender on the rig's bus
+    (``can_sender_fault``: refused, or the rig cannot tell the senders apart and idles).
     """
     holding = bool(status.get(FAILSAFE_HOLDING, False))
     trouble = any(count(status, k) for k in ('skipped_steps', 'rejected_gear_commands',
@@ -39,6 +40,9 @@ def plant_level(status: Mapping[str, object], *, failure: str, waiting_for: str,
     level = WARN if trouble else OK
     if failure:
         return ERROR, failure
+    sender = str(status.get(SENDER_FAULT, '') or '')
+    if sender and not inactive:
+        return ERROR, f'rig CAN: {sender}'
     if inactive:
         message = 'inactive (lifecycle): the derailleur idle, nothing published'
     elif waiting_for:

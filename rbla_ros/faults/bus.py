@@ -26,6 +26,10 @@ when :meth:`BusFaults.due` releases them.  Per kind, while active:
   taken (E2E cannot tell them from true frames; a real fault of this kind is one frame);
 * ``heartbeat_silence``: the RigHeartbeat frames alone are not sent;
 * ``bus_off``: nothing is sent, and what arrives is discarded (:meth:`silent`);
+* ``second_sender``: a second node sends GearCommand frames for ``gear`` at ``rate_hz``, each
+  valid (its own counter sequence from ``counter``, or a seeded draw for -1, and a valid CRC)
+  through a bus connection of its own (:meth:`second_sender`), so the rig's receive checks
+  see them as a frame from another node: the rig must refuse them, and say so;
 * ``babbler``: another node floods the bus with ``frame_id`` at ``rate_hz``
   (:meth:`babble`), and wins arbitration: each of the rig's frames, whose IDs are all higher,
   is lost with ``starve``.
@@ -65,6 +69,10 @@ class BusFrame:
 
 #: Re-packs a protected frame with a new counter (and so a valid CRC for it).
 Reencode = Callable[[BusFrame, int], BusFrame]
+#: Packs frame ``name`` from its values with a counter (the codec's encode).
+Encode = Callable[[str, dict[str, float], int], BusFrame]
+#: The frame a second sender sends.
+COMMAND = 'GearCommand'
 #: How far back "another moment" reaches: frames of the same identifier.
 HISTORY = 16
 #: The nearest other moment: this many frames back (sample periods, for a state frame).
@@ -75,11 +83,16 @@ class BusFaults:
     """The bus faults of a schedule; see the module docstring."""
 
     def __init__(self, faults: Sequence[FaultSpec], seed: int, *,
-                 protected: Callable[[str], bool], reencode: Reencode) -> None:
+                 protected: Callable[[str], bool], reencode: Reencode,
+                 encode: Encode | None = None) -> None:
         self.faults = tuple(f for f in faults if f.fault_class == BUS)
         self._rngs = {f.label: f.rng(seed) for f in self.faults}
         self._protected = protected
         self._reencode = reencode
+        self._encode = encode
+        self._counters = {f.label: int(f.params['counter']) if f.params['counter'] >= 0
+                          else self._rngs[f.label].randrange(16)
+                          for f in self.faults if f.kind == 'second_sender'}
         self._burst = {f.label: 0 for f in self.faults}
         self._held: dict[str, BusFrame | None] = {f.label: None for f in self.faults}
         self._delayed: list[tuple[float, int, BusFrame]] = []
@@ -208,23 +221,54 @@ class BusFaults:
             out.append(heapq.heappop(self._delayed)[2])
         return out
 
+    def _due(self, f: FaultSpec, t_s: float, now_s: float) -> int:
+        """How many of ``f``'s own frames (at its ``rate_hz``) are due by ``now_s``."""
+        if not f.active(t_s):
+            self._babble_due[f.label] = -1.0
+            return 0
+        period = 1.0 / f.params['rate_hz']
+        due = self._babble_due[f.label]
+        if due < 0.0:
+            due = now_s
+        n = 0
+        while due <= now_s:
+            n += 1
+            due += period
+        self._babble_due[f.label] = due
+        return n
+
     def babble(self, t_s: float, now_s: float) -> list[BusFrame]:
         """The babbler's frames due by ``now_s`` (its payload: 8 random bytes each)."""
         out = []
         for f in self.faults:
-            if f.kind != 'babbler':
+            if f.kind == 'babbler':
+                rng = self._rngs[f.label]
+                out += [BusFrame('babbler', int(f.params['frame_id']),
+                                 bytes(rng.getrandbits(8) for _ in range(8)))
+                        for _ in range(self._due(f, t_s, now_s))]
+        return out
+
+    @property
+    def has_second_sender(self) -> bool:
+        """True if a second sender is scheduled (it needs a bus connection of its own)."""
+        return any(f.kind == 'second_sender' for f in self.faults)
+
+    def second_sender(self, t_s: float, now_s: float) -> list[BusFrame]:
+        """The second sender's GearCommand frames due by ``now_s``.
+
+        Raises:
+            ValueError: if the schedule has a second sender and no ``encode`` was given.
+
+        """
+        out = []
+        for f in self.faults:
+            if f.kind != 'second_sender':
                 continue
-            if not f.active(t_s):
-                self._babble_due[f.label] = -1.0
-                continue
-            period = 1.0 / f.params['rate_hz']
-            due = self._babble_due[f.label]
-            if due < 0.0:
-                due = now_s
-            rng = self._rngs[f.label]
-            while due <= now_s:
-                out.append(BusFrame('babbler', int(f.params['frame_id']),
-                                    bytes(rng.getrandbits(8) for _ in range(8))))
-                due += period
-            self._babble_due[f.label] = due
+            for _ in range(self._due(f, t_s, now_s)):
+                if self._encode is None:
+                    raise ValueError('a second sender needs the codec (encode)')
+                counter = self._counters[f.label]
+                out.append(self._encode(COMMAND, {'GearIndex': f.params['gear']}, counter))
+                self._counters[f.label] = (counter + 1) % 16
+                self.affected[f.label] += 1
         return out

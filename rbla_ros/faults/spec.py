@@ -12,7 +12,11 @@ end".  Each kind belongs to one class, which says who applies it:
 * ``sensor`` (target ``axle_speed`` or ``spring_angle``): :mod:`rbla_ros.faults.sensors`, on
   what the plant publishes or puts on the bus; the model itself is untouched.
 * ``derailleur`` and ``mechanism``: :mod:`rbla_ros.faults.plant`, on the model between steps.
-* ``bus``: :mod:`rbla_ros.faults.bus`, on the frames the emulated rig sends (CAN topology).
+* ``bus``: :mod:`rbla_ros.faults.bus`, on the frames the emulated rig sends (CAN topology),
+  and a second sender of gear commands on its bus.
+* ``graph``: a node of its own on the ROS graph (``rbla_ros.apps.stray_commander``, which the
+  scenario runner starts): it publishes derailleur/gear while the plant reports the fault
+  active on rbla/faults.  The plant only schedules and reports it.
 
 Every random draw comes from a generator seeded with the scenario's ``seed`` and the fault's
 index in the list, so the same file gives the same fault sequence.
@@ -27,8 +31,8 @@ import random
 
 from rbla_ros.errors import ConfigError
 
-SENSOR, DERAILLEUR, MECHANISM, BUS = 'sensor', 'derailleur', 'mechanism', 'bus'
-CLASSES = (SENSOR, DERAILLEUR, MECHANISM, BUS)
+SENSOR, DERAILLEUR, MECHANISM, BUS, GRAPH = 'sensor', 'derailleur', 'mechanism', 'bus', 'graph'
+CLASSES = (SENSOR, DERAILLEUR, MECHANISM, BUS, GRAPH)
 #: The sensor signals a sensor fault can target.
 SENSOR_TARGETS = ('axle_speed', 'spring_angle')
 
@@ -63,6 +67,10 @@ KINDS: dict[str, tuple[str, dict[str, tuple[float | None, float, float]]]] = {
     'bus_off': (BUS, {}),
     'babbler': (BUS, {'rate_hz': (2000.0, 1.0, 20000.0), 'frame_id': (1.0, 0.0, 0x7FF),
                       'starve': (0.5, 0.0, 1.0)}),
+    'second_sender': (BUS, {'rate_hz': (20.0, 0.1, 2000.0), 'gear': (0.0, 0.0, 15.0),
+                            'counter': (-1.0, -1.0, 15.0)}),
+    # The ROS graph: another node publishes the gear commands (rbla_ros.apps.stray_commander).
+    'stray_commander': (GRAPH, {'rate_hz': (20.0, 0.1, 1000.0), 'gear': (0.0, 0.0, 254.0)}),
 }
 #: Tolerance of a fault's edges [s]: model times are whole steps, and sums of decimal seconds
 #: are not exact in binary.

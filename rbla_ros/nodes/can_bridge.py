@@ -30,7 +30,7 @@ from std_msgs.msg import Float64, UInt8
 from rbla_ros import graph
 from rbla_ros.can.bus import open_bus, OPEN_ERRORS, shutdown_quietly
 from rbla_ros.can.codec import CanCodec, Frame, RigState, STATE_FRAMES
-from rbla_ros.can.link import CanLink, DROP_KINDS, SampleGaps
+from rbla_ros.can.link import CanLink, DROP_KINDS, INDISTINGUISHABLE, SampleGaps, SECOND_SENDER
 from rbla_ros.control import realtime
 from rbla_ros.control.timing import BlockedCalls
 from rbla_ros.errors import check_injected, injected_fault
@@ -124,6 +124,7 @@ class CanBridge(ThreadGuard, ManagedNode):
         self._raw_log_path = s.raw_log
         self._kernel_filters = s.kernel_filters
         self._peer_fault = 0
+        self._peer_cause = 0  # GearStatus FaultCause (the DBC's VAL_ table)
         self._reported: dict[str, int] = {}
         self._gaps = SampleGaps()
         self._frame_rx_ns = 0  # the kernel's receive time of the frame in hand [wall ns]
@@ -342,6 +343,7 @@ class CanBridge(ThreadGuard, ManagedNode):
             if values['Fault'] and not self._peer_fault:
                 self._counts['peer_faults'] += 1
             self._peer_fault = int(values['Fault'])
+            self._peer_cause = int(values['FaultCause'])
             self._shifting = int(values['Shifting'])
             engaged = int(values['EngagedGear'])
             if engaged != self._engaged:
@@ -404,7 +406,7 @@ class CanBridge(ThreadGuard, ManagedNode):
 
     def _send_status(self) -> None:
         if self._engaged is not None:
-            self._send(self._link.gear_status(self._engaged, self._gear))
+            self._send(self._link.gear_status(self._engaged, self._gear, time.monotonic()))
 
     def _heartbeat(self) -> None:
         self._send(self._link.heartbeat())
@@ -463,8 +465,17 @@ class CanBridge(ThreadGuard, ManagedNode):
                                                   f'nothing received for {self._rx_timeout} s')
         elif link.bus_off:
             level, text = DiagnosticStatus.ERROR, 'bus-off'
+        elif link.senders is not None and link.sender_fault(time.monotonic())[0]:
+            level, text = DiagnosticStatus.ERROR, link.sender_fault(time.monotonic())[1]
+        elif self._peer_fault and self._peer_cause in (SECOND_SENDER, INDISTINGUISHABLE):
+            level, text = DiagnosticStatus.ERROR, (
+                f'the rig reports a {link.fault_causes[self._peer_cause]} of GearCommand on '
+                'the bus: it refuses commands that are not ours'
+                + (' and idles on its own' if self._peer_cause == INDISTINGUISHABLE else ''))
         elif self._peer_fault or link.peer_state == 3:
-            level, text = DiagnosticStatus.WARN, 'the other side reports a fault'
+            cause = link.fault_causes.get(self._peer_cause, '') if self._peer_cause else ''
+            level, text = DiagnosticStatus.WARN, ('the other side reports a fault'
+                                                  + (f': {cause}' if cause else ''))
         elif peer_age is not None and peer_age > HEARTBEAT_LOSS_CYCLES * self._peer_cycle_s:
             level, text = DiagnosticStatus.WARN, (f'{link.peer_heartbeat} silent for '
                                                   f'{peer_age:.2f} s')
@@ -496,6 +507,7 @@ class CanBridge(ThreadGuard, ManagedNode):
         if self._side == 'controller':
             values['rig_shifting'] = self._shifting
             values['rig_fault'] = self._peer_fault
+            values['rig_fault_cause'] = link.fault_causes.get(self._peer_cause, 'unknown')
         if self._commands is not None and self.active and self._failure is None:
             gate = self._commands.report()
             level, text = worse(level, text, gate)

@@ -97,11 +97,14 @@ def worse(level: Any, message: str,
           gate: tuple[int, str, dict[str, object]]) -> tuple[Any, str]:
     """A node's own level and message, with the gate's put first where it is as bad or worse.
 
-    The level is an int or rclpy's one-byte form, and comes back in the form it was given.
+    A milder gate message goes after the node's own.  The level is an int or rclpy's one-byte
+    form, and comes back in the form it was given.
     """
     own = level[0] if isinstance(level, bytes) else int(level)
     g_level, g_message, _ = gate
-    if not g_level or g_level < own:
+    if not g_level:
         return level, message
+    if g_level < own:
+        return level, f'{message}; {g_message}' if message else g_message
     text = g_message + ('' if own == 0 or not message else f'; {message}')
     return (bytes([g_level]) if isinstance(level, bytes) else g_level), text

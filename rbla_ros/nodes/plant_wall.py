@@ -14,7 +14,7 @@ import time
 from typing import Any
 
 from rbla_ros import graph
-from rbla_ros.can.failsafe import FAILSAFE_HOLDING
+from rbla_ros.can.failsafe import FAILSAFE_HOLDING, SENDER_FAULT
 from rbla_ros.ecu.link import EcuLink
 from rbla_ros.errors import injected_fault, InjectedFaultError
 from rbla_ros.nodes.common import guarded_thread, live_view_readers
@@ -81,7 +81,8 @@ class WallRelay:
                 self.out.dds.call(time.sleep, self._stall[1])  # a publish that blocks
                 self._stall = None
             was, self.status = self.status, self.out.relay(rows, lines) or self.status
-            if self.urgent and self.status.get(FAILSAFE_HOLDING) != was.get(FAILSAFE_HOLDING):
+            if self.urgent and any(self.status.get(k) != was.get(k)
+                                   for k in (FAILSAFE_HOLDING, SENDER_FAULT)):
                 self.urgent.trigger()  # the rig idled (or let go) on its own: say so now
         self.status = link.final
         kind, text = str(link.final.get('failure_kind', '')), str(link.final.get('failure', ''))

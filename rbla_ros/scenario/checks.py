@@ -32,6 +32,12 @@ scenario that is not a bus fault, or every fault for the bus checks).
     within one sample period of its own stamp.  The bus faults make every frame a receiver
     must drop carry values no true sample had at its time (``faults.bus``), so one that got
     through shows here.
+``commands_refused``
+    Each matching fault's other sender (``stray_commander``, ``second_sender``) was refused:
+    ``node``'s count ``key`` (default the plant's ``refused_commands``; a list is summed) is at
+    least ``min_fraction`` of what the faults sent, and more than none.  A graph fault's node
+    reports what it sent on /diagnostics (``<label> sent``); a bus fault counts its own frames
+    (``affected``).
 ``energy_balance`` (rig)
     On every stretch without a fault, the handle's work equals the change in kinetic and spring
     energy plus the drag's work, within ``tolerance`` of the largest term:
@@ -56,6 +62,8 @@ from rbla_ros.scenario.scenario import CheckSpec
 #: Diagnostic levels, as diagnostic_msgs/DiagnosticStatus numbers them.
 LEVELS = {'OK': 0, 'WARN': 1, 'ERROR': 2, 'STALE': 3}
 BUS_CHECKS = frozenset({'frames_counted', 'never_acted_on'})
+#: The kinds whose other sender sends gear commands, and what reports how many it sent.
+SENDERS = {'stray_commander': 'stray_commander', 'second_sender': ''}
 
 
 @dataclass(frozen=True)
@@ -276,6 +284,31 @@ def frames_counted(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> CheckR
     return CheckResult(spec.label, True, f'{text}; none reached the controller')
 
 
+def commands_refused(rec: Recording, ctx: CheckContext, spec: CheckSpec) -> CheckResult:
+    """See the module docstring."""
+    del ctx
+    node = str(spec.params.get('node', 'plant_emulator'))
+    keys = spec.params.get('key', 'refused_commands')
+    keys = [str(keys)] if isinstance(keys, str) else [str(k) for k in keys]
+    fraction = _float(spec, 'min_fraction', 1.0)
+    windows = [w for w in _windows(rec, spec) if w.kind in SENDERS]
+    if not windows:
+        return CheckResult(spec.label, False, 'no stray_commander or second_sender fault')
+    sent = 0
+    for w in windows:
+        reporter = SENDERS[w.kind]
+        sent += (int(rec.last_values(reporter).get(f'{w.label} sent', '0')) if reporter
+                 else w.affected)
+    values = rec.last_values(node)
+    missing = [k for k in keys if k not in values]
+    if missing:
+        return CheckResult(spec.label, False, f'{node} reported no {missing[0]!r} count')
+    refused = sum(int(values[k]) for k in keys)
+    text = (f'{refused} commands refused ({" + ".join(keys)} of {node}), {sent} sent by the '
+            'other sender')
+    return CheckResult(spec.label, sent > 0 and refused >= fraction * sent, text)
+
+
 def _strays(rec: Recording, ctx: CheckContext) -> list[int]:
     """Indices of the published samples that no true sample within one period matches."""
     truth, seen = rec.truth, rec.measured
@@ -372,6 +405,7 @@ def _balance(s: Series, ctx: CheckContext, lo: int, hi: int) -> tuple[float, flo
 
 
 CHECKS: dict[str, Callable[[Recording, CheckContext, CheckSpec], CheckResult]] = {
+    'commands_refused': commands_refused,
     'spring_limit': spring_limit,
     'idle_while_faulted': idle_while_faulted,
     'diagnostics_error': diagnostics_error,

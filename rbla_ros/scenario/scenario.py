@@ -31,6 +31,7 @@ import yaml
 
 from rbla_ros.errors import ConfigError
 from rbla_ros.faults.schedule import FaultSchedule
+from rbla_ros.faults.spec import GRAPH, of_class
 
 MODELS = ('rig', 'sedan')
 TOPOLOGIES = ('direct', 'can')
@@ -118,11 +119,16 @@ class Scenario:
             checks.append(CheckSpec(str(item['check']), params))
         if not checks:
             raise ConfigError('checks', 'a scenario needs at least one check')
+        schedule = FaultSchedule.from_mapping(doc)
+        graph_faults = of_class(schedule.faults, GRAPH)
+        if graph_faults and timing != 'wall':
+            raise ConfigError('timing', f'{graph_faults[0].label} needs timing: wall (lock-step '
+                              'takes its gears from rbla/step_ack, not derailleur/gear)')
         name = str(doc.get('name') or path.stem)
         return cls(path=path, name=name, description=str(doc.get('description', '')),
                    model=str(doc.get('model', 'rig')), topology=str(topology),
                    timing=str(timing), duration_s=float(duration),
-                   schedule=FaultSchedule.from_mapping(doc),
+                   schedule=schedule,
                    plant_params=dict(doc.get('plant_emulator') or {}),
                    controller_params=dict(doc.get('mode_controller') or {}),
                    checks=tuple(checks))

@@ -7,8 +7,11 @@ The expected verdicts follow from one fact each side: a DDS writer numbers its s
 
 from __future__ import annotations
 
+from conftest import ROOT
 import pytest
 
+from rbla_ros.can.codec import CanCodec
+from rbla_ros.can.link import CanLink, INDISTINGUISHABLE, SECOND_SENDER
 from rbla_ros.control.commander import (
     AMBIGUOUS,
     CommanderGate,
@@ -154,3 +157,125 @@ def test_names() -> None:
     assert 'unnamed' in endpoint_node(UNKNOWN_NODE, '_NODE_NAMESPACE_UNKNOWN_')
     with pytest.raises(ConfigError, match='commander'):
         fully_qualified('mode controller', '/')
+
+
+# -- the bus: the rig side of the CAN link --------------------------------------------------
+
+DBC = ROOT / 'config' / 'rbla_rig.dbc'
+
+
+@pytest.fixture(scope='module')
+def codec() -> CanCodec:
+    return CanCodec(DBC)
+
+
+def command(codec: CanCodec, counter: int, gear: int = 1) -> tuple[int, bytes]:
+    frame = codec.encode('GearCommand', {'GearIndex': gear}, counter)
+    return frame.frame_id, frame.data
+
+
+def test_the_rig_follows_one_sender_over_a_lost_frame_and_a_duplicate(codec: CanCodec) -> None:
+    # Counters 0..9 every 10 ms, 4 lost, 7 received twice: with tolerance 2, nothing but the
+    # duplicate is refused, and no second sender is named.
+    link = CanLink(codec, 'rig', rx_timeout_s=0.05, counter_tolerance=2)
+    got = [link.receive(*command(codec, c), 0.01 * i) is not None
+           for i, c in enumerate([0, 1, 2, 3, 5, 6, 7, 7, 8, 9])]
+    assert got == [True] * 7 + [False, True, True]
+    assert link.counts['counter'] == 1 and link.counts['second_sender'] == 0
+    assert link.sender_fault(0.1) == (0, '')
+
+
+def test_a_second_sender_is_refused_named_and_forgotten(codec: CanCodec) -> None:
+    # The controller at 100 Hz from counter 0; from 0.1 s a second node sends counter 9, 10,
+    # ... every 50 ms (gear 0).  Its first frame is a jump (counted as 'counter'); once the
+    # controller's sequence went on after it and its own went on, every one of its frames is a
+    # second sender's.  Its counters (9 + k) and the controller's (10 + 5k at its k-th frame)
+    # never coincide for k < 4 (10 + 5k - 9 - k = 1 + 4k, never 0 mod 16), so none is in
+    # doubt.  GearStatus names the cause until it has been quiet for 10 heartbeats (1 s).
+    link = CanLink(codec, 'rig', rx_timeout_s=0.05)
+    taken: list[int] = []
+    t, c = 0.0, 0
+    for step in range(27):  # 0.27 s of the controller
+        t = step * 0.01
+        if link.receive(*command(codec, c % 16), t) is not None:
+            taken.append(1)
+        c += 1
+        if step >= 10 and step % 5 == 0:  # the second sender, at 0.10, 0.15, ... 0.25 s
+            k = (step - 10) // 5
+            assert link.receive(*command(codec, (9 + k) % 16, gear=0), t + 0.001) is None
+    assert taken == [1] * 27  # every controller frame taken
+    assert link.counts['counter'] == 1 and link.counts['second_sender'] == 3
+    assert link.sender_fault(0.3)[0] == SECOND_SENDER
+    frame = link.gear_status(1, 1, 0.3)
+    assert frame is not None
+    status = codec.decode(frame.frame_id, frame.data)[1]
+    assert (status['Fault'], status['FaultCause']) == (1, SECOND_SENDER)
+    assert link.sender_fault(1.26)[0] == 0 and not link.senders.two_at_once  # type: ignore[union-attr]
+
+
+def test_senders_the_rig_cannot_tell_apart_contest_the_link_until_one_is_left(
+        codec: CanCodec) -> None:
+    # The controller at 4, 5; a second sequence 1, 2, 3, 4 interleaved; then 5 from both
+    # ... the first 5 is the second's (it continues 4 -> 5 and repeats the controller's 5);
+    # 6 continues both: the rig can no longer tell, the link is contested, every GearCommand
+    # is refused ('contested') and FaultCause says so.  When only the controller is left, its
+    # unbroken sequence for 1 s (10 heartbeat cycles) ends the contest.
+    link = CanLink(codec, 'rig', rx_timeout_s=5.0)
+    for i, c in enumerate([4, 1, 5, 2, 3, 4, 5]):
+        link.receive(*command(codec, c), 0.01 * i)
+    assert link.take_contest() == ''
+    assert link.receive(*command(codec, 6), 0.07) is None
+    assert 'can no longer tell' in link.take_contest() and link.take_contest() == ''
+    assert link.sender_fault(0.08)[0] == INDISTINGUISHABLE
+    t, c, taken = 0.08, 7, []
+    while t < 1.2:
+        taken.append(link.receive(*command(codec, c % 16), t) is not None)
+        if len(taken) == 40:  # mid-contest: GearStatus says why
+            frame = link.gear_status(1, 1, t)
+            assert frame is not None
+            assert codec.decode(frame.frame_id, frame.data)[1]['FaultCause'] == INDISTINGUISHABLE
+        t, c = t + 0.01, c + 1
+    assert not any(taken[:99]) and taken[-1]  # 1 s of one sequence, then it is followed
+    assert link.counts['contested'] >= 99
+
+
+def test_a_contest_idles_the_rig_and_it_hears_again_after_rehear_s() -> None:
+    from rbla_ros.can.failsafe import FailSafeConfig, RigFailSafe
+
+    safe = RigFailSafe(FailSafeConfig(command_timeout_s=0.05, heartbeat_timeout_s=0.3,
+                                      rehear_s=0.3, interlock_rad=4.6, idle_gear=1,
+                                      brake_gear=0))
+    safe.heard_command(0.0)
+    assert safe.contested(0.01, 'two senders') is True and safe.active and safe.trips == 1
+    assert not safe.allow(2, 1.0)
+    assert safe.contested(0.02, 'two senders') is False  # already idle: no second trip
+    safe.heard_command(0.03)
+    for k in range(32):  # 0.31 s heard, past rehear_s
+        safe.heard_command(0.03 + 0.01 * k)
+        safe.heard_heartbeat(0.03 + 0.01 * k)
+        safe.tick(0.03 + 0.01 * k, 1.0, 1)
+    assert safe.state == 'following'
+
+
+def test_the_second_sender_fault_sends_valid_commands_on_its_own_counters(
+        codec: CanCodec) -> None:
+    # 20 Hz for 1 s from model time 1 s: 20 frames (the first at once), gear 0, counters 5, 6,
+    # ... each with a valid E2E CRC for its counter.
+    from rbla_ros.faults.bus import BusFaults, BusFrame
+    from rbla_ros.faults.spec import parse_faults
+
+    faults = parse_faults([{'kind': 'second_sender', 'start_s': 1.0, 'duration_s': 1.0,
+                            'rate_hz': 20, 'counter': 5}])
+
+    def encode(name: str, values: dict[str, float], counter: int) -> BusFrame:
+        frame = codec.encode(name, values, counter)
+        return BusFrame(name, frame.frame_id, frame.data)
+
+    bus = BusFaults(faults, 1, protected=codec.protected, reencode=lambda f, c: f,
+                    encode=encode)
+    assert bus.has_second_sender
+    sent = [f for k in range(2500) for f in bus.second_sender(k * 0.001, k * 0.001)]
+    decoded = [codec.decode(f.frame_id, f.data)[1] for f in sent]
+    assert len(sent) == 20 and bus.affected['f0 second_sender'] == 20
+    assert [int(d['GearCommand_Counter']) for d in decoded] == [(5 + k) % 16 for k in range(20)]
+    assert {d['GearIndex'] for d in decoded} == {0.0}

@@ -40,6 +40,8 @@ def test_the_library_covers_every_fault_kind_at_least_once() -> None:
     ('duration_s: 5\nchecks: [{check: spring_limit}]\nfaults: [{kind: melt, start_s: 1}]\n',
      'faults[0].kind'),
     ('duration_s: 5\nseed: -3\nchecks: [{check: spring_limit}]\n', 'seed'),
+    ('duration_s: 5\nchecks: [{check: spring_limit}]\nfaults: [{kind: stray_commander, '
+     'start_s: 1}]\n', 'timing'),  # lock-step takes its gears from rbla/step_ack
 ])
 def test_a_bad_scenario_names_the_file_and_the_key(tmp_path: Path, text: str, key: str) -> None:
     path = tmp_path / 'bad.yaml'
@@ -145,6 +147,29 @@ def test_frames_counted_and_never_acted_on() -> None:
     assert one(rec, 'never_acted_on').passed  # within one 0.01 rad/s step of the truth
     rec.measured.spring_angle = rec.measured.spring_angle + 0.3
     assert not one(rec, 'never_acted_on').passed
+
+
+def test_commands_refused_holds_the_refusals_to_what_the_other_sender_sent() -> None:
+    """The stray node reports 22 commands sent; the plant 22 refused passes, 21 fails.  Over
+    the bus the fault counts its own 28 frames; 20 + 6 refused is 26 of 28: 0.9 passes, 1.0
+    fails."""
+    stray = FaultWindow('f0 stray_commander', 'stray_commander', 'graph', 7.5, 8.9, 0)
+    sent = DiagnosticRecord(9.0, 'rbla_ros: /stray_commander', 0, 'idle',
+                            {'f0 stray_commander sent': '22'})
+    plant = DiagnosticRecord(9.0, 'rbla_ros: /plant_emulator', 2, 'refusing',
+                             {'refused_commands': '22'})
+    rec = recording([], faults=[stray], diags=[sent, plant])
+    assert one(rec, 'commands_refused').passed
+    plant.values['refused_commands'] = '21'
+    assert not one(rec, 'commands_refused').passed
+    bus = FaultWindow('f0 second_sender', 'second_sender', 'bus', 7.5, 8.9, 28)
+    port = DiagnosticRecord(9.0, 'rbla_ros: /plant_emulator', 2, 'rig CAN',
+                            {'can_second_sender': '20', 'can_contested': '6'})
+    rec = recording([], faults=[bus], diags=[port])
+    keys = ['can_second_sender', 'can_contested']
+    assert one(rec, 'commands_refused', key=keys, min_fraction=0.9).passed
+    assert not one(rec, 'commands_refused', key=keys, min_fraction=1.0).passed
+    assert not one(recording([], faults=[FREEZE]), 'commands_refused').passed  # no sender
 
 
 def test_the_reports_and_the_comparison(tmp_path: Path) -> None:

@@ -394,6 +394,85 @@ def stalled_node() -> dict[str, object]:
 SCENARIOS['stalled_node'] = stalled_node
 
 
+def stray_on_bridge() -> dict[str, object]:
+    """The controller-side bridge takes derailleur/gear from /mode_controller only.
+
+    The commander (a node named mode_controller) commands gear 1; a second node's publisher
+    appears (a WARN before it sends), then it publishes gear 0 ten times; then the commander
+    commands gear 2.  A plain python-can listener records every GearCommand on the bus.
+    """
+    import can
+    import cantools
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import UInt8
+
+    from rbla_ros.apps.processes import node_command, NodeProcess
+    from rbla_ros.nodes.common import LATCHED_QOS, STATE_QOS
+
+    db = cantools.database.load_file(str(ROOT / 'config' / 'rbla_rig.dbc'))
+    bus = can.Bus(**CAN_ARGS)
+    reader = can.BufferedReader()
+    notifier = can.Notifier(bus, [reader])
+    scratch = Path(tempfile.mkdtemp())
+    bridge = NodeProcess(node_command('can_bridge', overrides={
+        'side': 'controller', 'rx_timeout_s': 5.0, 'diagnostics_period_s': 0.2, **CAN_ARGS},
+        scratch_dir=scratch), log_path=scratch / 'bridge.log')
+    rclpy.init()
+    commander, stray = Node('mode_controller'), Node('stray_publisher')
+    statuses: list[tuple[int, str, dict[str, str]]] = []
+    commander.create_subscription(JointState, 'joint_states', lambda m: None, STATE_QOS)
+    commander.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.extend(
+        (s.level[0], s.message, {kv.key: kv.value for kv in s.values})
+        for s in m.status if 'can_bridge' in s.name), 10)
+    gear = commander.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
+
+    def spin(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(commander, timeout_sec=0.02)
+
+    def commanded() -> list[int]:
+        seen = []
+        while (msg := reader.get_message(timeout=0.0)) is not None:
+            if msg.arbitration_id == db.get_message_by_name('GearCommand').frame_id:
+                seen.append(int(db.decode_message(msg.arbitration_id, msg.data)['GearIndex']))
+        return seen
+
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and gear.get_subscription_count() == 0:
+        spin(0.05)
+    spin(0.5)
+    gear.publish(UInt8(data=1))
+    spin(1.0)
+    phases: dict[str, object] = {'commander': commanded()}
+    mark = len(statuses)
+    stray_pub = stray.create_publisher(UInt8, 'derailleur/gear', LATCHED_QOS)
+    spin(1.0)
+    phases['before_send'] = statuses[mark:]
+    mark = len(statuses)
+    commanded()
+    for _ in range(10):
+        stray_pub.publish(UInt8(data=0))
+        spin(0.05)
+    spin(0.6)
+    phases['stray'] = commanded()
+    phases['after_send'] = statuses[mark:]
+    gear.publish(UInt8(data=2))
+    spin(0.5)
+    phases['commander_again'] = commanded()
+    bridge.close()
+    notifier.stop()
+    bus.shutdown()
+    rclpy.try_shutdown()
+    return {**phases, 'log': bridge.log()}
+
+
+SCENARIOS['stray_on_bridge'] = stray_on_bridge
+
+
 if __name__ == '__main__':
     result = SCENARIOS[sys.argv[1]]()
     Path(sys.argv[2]).write_text(json.dumps(result), encoding='utf-8')

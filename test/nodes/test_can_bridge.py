@@ -295,3 +295,28 @@ def test_socketcan_vcan0_round_trip() -> None:
         got = bus.recv(timeout=1.0)
     assert got is not None
     assert codec.decode(got.arbitration_id, bytes(got.data))[1]['GearIndex'] == 2
+
+
+def test_the_controller_side_bridge_takes_gear_commands_from_its_commander_only(
+        tmp_path: Path) -> None:
+    """A second publisher on derailleur/gear is a WARN before it sends and an ERROR naming it
+    once it does; none of its ten commands reaches the bus, the commander's still do."""
+    result = scenario('stray_on_bridge', tmp_path)
+    log = str(result['log'])[-3000:]
+    first = result['commander']
+    assert isinstance(first, list) and set(first) == {1}, log
+    before = result['before_send']
+    assert isinstance(before, list)
+    # (The bridge hears no rig here, so its own ERROR comes first; the WARN follows it.)
+    assert any(level >= 1 and '/stray_publisher besides the commander /mode_controller' in text
+               and values['refused_commands'] == '0'
+               for level, text, values in before), before[-3:]
+    during = result['stray']
+    assert isinstance(during, list) and set(during) == {1}, log  # the cyclic frames, gear 1
+    after = result['after_send']
+    assert isinstance(after, list)
+    errors = [(text, values) for level, text, values in after if level == 2]
+    assert errors and 'from /stray_publisher' in errors[-1][0], after[-3:]
+    assert errors[-1][1]['refused_commands'] == '10'
+    again = result['commander_again']
+    assert isinstance(again, list) and set(again) == {2}, log

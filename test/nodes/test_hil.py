@@ -7,6 +7,7 @@
 * A deliberately unsafe controller (supervision off, no slip margin) fails exactly the checks
   that guard against it, the runner exits 1, and ``rbla_hil compare`` lists what changed.
 * One wall-time CAN scenario runs in a network namespace of its own.
+* The two one-commander scenarios (a stray node on DDS, a second sender on the bus) pass.
 
 Budget: about 1.5 minutes, most of it the library (18 lock-step scenarios of 5 s each, two
 at a time).
@@ -179,3 +180,22 @@ def test_a_wall_time_can_scenario(tmp_path: Path) -> None:
     done = hil('run', str(SCENARIOS / 'can_bad_crc_counter_jump.yaml'), '--out', str(out))
     assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-4000:]
     assert all(verdicts(out, 'can_bad_crc_counter_jump').values())
+
+
+def test_the_rig_obeys_one_commander(tmp_path: Path) -> None:
+    """A stray node on DDS (stray_commander) and a second GearCommand sender on the bus
+    (can_second_sender) while the controller holds a full spring in idle: every check passes,
+    so the rig refused the brake commands, stayed in idle, and /diagnostics named the cause."""
+    reason = netns_unavailable()
+    names = ['stray_commander'] + ([] if reason else ['can_second_sender'])
+    out = tmp_path / 'one_commander'
+    done = hil('run', *(str(SCENARIOS / f'{n}.yaml') for n in names), '--out', str(out))
+    assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-4000:]
+    for name in names:
+        got = verdicts(out, name)
+        assert got and all(got.values()), (name, got)
+    assert set(verdicts(out, 'stray_commander')) == {
+        'spring_limit', 'idle_while_faulted(engaged)', 'commands_refused',
+        'diagnostics_error(from /stray_commander)'}
+    if reason:
+        skip_bus_test('netns', reason)
