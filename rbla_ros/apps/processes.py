@@ -14,6 +14,7 @@ import time
 from types import TracebackType
 
 from rbla_ros.middleware import environment
+from rbla_ros.middleware.security import enclave, security_enabled
 
 #: Executable name -> module, the same mapping as setup.py's console_scripts.
 EXECUTABLES = {
@@ -36,9 +37,12 @@ def node_command(executable: str, *, params_file: str | None = None,
     ``overrides`` go into a second params file, ``<scratch_dir>/<executable>.overrides.yaml``,
     under the node's own name.  A plain ``-p name:=value`` would not do: rcl ranks it with the
     ``/**`` wildcard, below the node-specific section of ``params_file``.  Later params files
-    win at equal rank, so the overrides file comes last.
+    win at equal rank, so the overrides file comes last.  With ``ROS_SECURITY_ENABLE=true`` the
+    process runs in its enclave, ``/rbla/<executable>`` (docs/security.md).
     """
     argv = [sys.executable, '-m', EXECUTABLES[executable], '--ros-args']
+    if security_enabled(dict(os.environ)):  # SROS 2: each process in its own enclave
+        argv += ['--enclave', enclave(executable)]
     if params_file:
         argv += ['--params-file', params_file]
     if overrides:

@@ -106,15 +106,18 @@ class RigFailSafe:
         self.interlocks = 0
         self.refused_commands = 0
         self.reason = ''
+        self._contested = False
 
     def heard_command(self, now_s: float) -> None:
-        """A valid GearCommand arrived."""
+        """A valid GearCommand arrived (the link passes none while it is contested)."""
+        self._contested = False
         self._heard(now_s)
         self._command_s = now_s
 
     def heard_heartbeat(self, now_s: float) -> None:
-        """A valid ControllerHeartbeat arrived."""
-        self._heard(now_s)
+        """A valid ControllerHeartbeat arrived (no hearing again on it alone while contested)."""
+        if not self._contested:
+            self._heard(now_s)
         self._heartbeat_s = now_s
 
     def _heard(self, now_s: float) -> None:
@@ -127,6 +130,7 @@ class RigFailSafe:
         """The commands' sender is in doubt: idle now; True if that is a new trip."""
         was = self.state
         self.state, self.reason, self._heard_since = 'silent', why, None
+        self._contested = True
         if was == 'following':
             self.trips += 1
             return True

@@ -254,7 +254,6 @@ class CanLink:
             return False
         self.timed_out = True
         self.counts['rx_timeouts'] += 1
-        self._contest_last = None
         self.assembler.reset()
         self.counters.reset()
         if self.senders is not None:

@@ -18,6 +18,7 @@ from std_srvs.srv import Trigger
 
 from rbla_ros import graph
 from rbla_ros.control import realtime
+from rbla_ros.control.commander import endpoint_node
 from rbla_ros.control.lockstep import Pair, StampPairer
 from rbla_ros.control.policy import Decision, FAULT_REASONS, ModePolicy, PolicyInput, Reason
 from rbla_ros.control.samples import JointReader
@@ -441,8 +442,25 @@ class ModeController(Node):
                                     sorted(self._supervisor.counts.items())) or 'none',
         }
         values.update(self._counts)
+        others = self._other_commanders()
+        values['other_gear_publishers'] = ', '.join(others) or 'none'
+        if others and level == DiagnosticStatus.OK:
+            level = DiagnosticStatus.WARN
+            message += (f'; another publisher on {self._gear_pub.topic_name}: '
+                        f'{", ".join(others)} (a plant that takes commands from this node '
+                        'refuses it)')
         self._diag_pub.publish(status(self, level, message, values))
 
+    def _other_commanders(self) -> list[str]:
+        """The other nodes that publish derailleur/gear: a second controller, a stray publisher.
+
+        Read from the graph's endpoints of the topic.
+        """
+        me = self.get_fully_qualified_name()
+        nodes = [endpoint_node(e.node_name, e.node_namespace)
+                 for e in self.get_publishers_info_by_topic(self._gear_pub.topic_name)]
+        twins = nodes.count(me) - 1
+        return [n for n in nodes if n != me] + [f'a second node named {me}'] * (twins > 0)
 
     def destroy_node(self) -> None:
         """Log the run's staleness figures before the node goes."""

@@ -219,8 +219,9 @@ def test_senders_the_rig_cannot_tell_apart_contest_the_link_until_one_is_left(
     # ... the first 5 is the second's (it continues 4 -> 5 and repeats the controller's 5);
     # 6 continues both: the rig can no longer tell, the link is contested, every GearCommand
     # is refused ('contested') and FaultCause says so.  When only the controller is left, its
-    # unbroken sequence for 1 s (10 heartbeat cycles) ends the contest.
-    link = CanLink(codec, 'rig', rx_timeout_s=5.0)
+    # unbroken sequence for 1 s (10 heartbeat cycles) ends the contest; the link's own 50 ms
+    # RX timeout (no command taken) does not.
+    link = CanLink(codec, 'rig', rx_timeout_s=0.05)
     for i, c in enumerate([4, 1, 5, 2, 3, 4, 5]):
         link.receive(*command(codec, c), 0.01 * i)
     assert link.take_contest() == ''
@@ -230,6 +231,7 @@ def test_senders_the_rig_cannot_tell_apart_contest_the_link_until_one_is_left(
     t, c, taken = 0.08, 7, []
     while t < 1.2:
         taken.append(link.receive(*command(codec, c % 16), t) is not None)
+        link.check_timeout(t)
         if len(taken) == 40:  # mid-contest: GearStatus says why
             frame = link.gear_status(1, 1, t)
             assert frame is not None
@@ -249,11 +251,14 @@ def test_a_contest_idles_the_rig_and_it_hears_again_after_rehear_s() -> None:
     assert safe.contested(0.01, 'two senders') is True and safe.active and safe.trips == 1
     assert not safe.allow(2, 1.0)
     assert safe.contested(0.02, 'two senders') is False  # already idle: no second trip
-    safe.heard_command(0.03)
-    for k in range(32):  # 0.31 s heard, past rehear_s
-        safe.heard_command(0.03 + 0.01 * k)
-        safe.heard_heartbeat(0.03 + 0.01 * k)
-        safe.tick(0.03 + 0.01 * k, 1.0, 1)
+    for k in range(10):  # heartbeats alone, 1 s of them: no hearing again while contested
+        safe.heard_heartbeat(0.1 * k)
+        safe.tick(0.1 * k, 1.0, 1)
+    assert safe.state == 'silent' and 'two senders' in safe.describe()
+    for k in range(32):  # commands again (the contest is over), 0.31 s: past rehear_s
+        safe.heard_command(1.0 + 0.01 * k)
+        safe.heard_heartbeat(1.0 + 0.01 * k)
+        safe.tick(1.0 + 0.01 * k, 1.0, 1)
     assert safe.state == 'following'
 
 

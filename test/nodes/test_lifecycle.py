@@ -138,7 +138,8 @@ def test_plant_transitions(ros: tuple[Any, Any], tmp_path: Path) -> None:
     gear = node.create_publisher(UInt8, GEAR, latched)
     params = AsyncParameterClient(node, 'plant_emulator')
     command = node_command('plant_emulator', params_file=RIG_YAML, scratch_dir=tmp_path,
-                           overrides={'autostart': False, 'diagnostics_period_s': 0.2})
+                           overrides={'autostart': False, 'diagnostics_period_s': 0.2,
+                                      'commander': '/lifecycle_probe'})  # this test commands
     command += ['-r', f'derailleur/gear:={GEAR}']
     with NodeProcess(command, log_path=tmp_path / 'plant.log') as plant:
         lc = Lifecycle(node, executor, '/plant_emulator')
@@ -298,7 +299,8 @@ def test_bridge_transitions(ros: tuple[Any, Any]) -> None:
     bridge = CanBridge(context=context, namespace=NS, parameter_overrides=[
         Parameter('autostart', value=False), Parameter('interface', value='virtual'),
         Parameter('channel', value=channel), Parameter('diagnostics_period_s', value=0.2),
-        Parameter('realtime_priority', value=0), Parameter('lock_memory', value=False)])
+        Parameter('realtime_priority', value=0), Parameter('lock_memory', value=False),
+        Parameter('commander', value='lifecycle_probe')])  # relative: in the bridge's namespace
     node = Node('lifecycle_probe', namespace=NS, context=context)
     executor.add_node(node)
     seen = Seen(node, 'can_bridge')
