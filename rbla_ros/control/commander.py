@@ -166,6 +166,17 @@ class CommanderGate:
             self.sequences.forget_other()
         self.sequences.resync = not self.foreign
 
+    @property
+    def undecided(self) -> bool:
+        """True while the graph cannot yet say who the commander is: it is not bound.
+
+        Discovery runs apart from the data: a message can come before the graph shows its
+        writer, or before the writer's participant has named its node.  Until
+        the commander's endpoint is bound, a message is neither taken nor refused; the caller
+        holds it and asks again (``CommandInput``, for up to 2 s).
+        """
+        return self.bound is None
+
     def check(self, seq: int | None, gid: bytes | None = None) -> bool:
         """Whether to take the message (counted either way); call :meth:`graph` first.
 

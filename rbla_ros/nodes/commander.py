@@ -4,8 +4,11 @@ The plant (wall and follow timing) and the controller-side ``can_bridge`` subscr
 ``derailleur/gear`` through :class:`CommandInput`.  Every message is checked by
 :class:`rbla_ros.control.commander.CommanderGate` against the topic's publisher endpoints
 (read from the graph for each message, about 17 us) and its message info; a refused one never
-reaches the node, so the rig holds the last command of its commander.  The first refusal, and
-every change of the gate's level, publishes /diagnostics at once (``on_change``).
+reaches the node, so the rig holds the last command of its commander.  Discovery runs apart
+from the data, so a message can come before the graph names its publisher: while the gate is
+undecided, the commands are held in order and decided again every 20 ms, for up to 2 s each
+(then refused).  The first refusal, and every change of the gate's level, publishes
+/diagnostics at once (``on_change``).
 
 It needs the message info, so the node must spin on rclpy's default executor: this rclpy's
 EventsExecutor cannot pass it to a callback (docs/timing.md).
@@ -14,6 +17,7 @@ EventsExecutor cannot pass it to a callback (docs/timing.md).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+import time
 from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -21,6 +25,13 @@ from std_msgs.msg import UInt8
 
 from rbla_ros import graph
 from rbla_ros.control.commander import CommanderGate, Endpoint, endpoint_node, fully_qualified
+
+#: How long a command waits for the graph to name its publisher before it is refused [s].
+UNDECIDED_S = 2.0
+#: How often the graph is asked again meanwhile [s].
+RETRY_S = 0.02
+#: Most commands held meanwhile (the oldest go first).
+PENDING = 32
 
 #: derailleur/gear as its readers take it: latched like LATCHED_QOS, but a deep history, so
 #: that a flood from another publisher cannot overwrite one of the commander's commands before
@@ -52,6 +63,10 @@ class CommandInput:
                                                      COMMAND_QOS)
         self.topic = self.subscription.topic_name  # as remapped
         self._level = 0
+        self._pending: list[tuple[int, int | None, bytes | None, float]] = []
+        self._retry: Any = None
+        #: Times a command had to wait for the graph to name its publisher.
+        self.held = 0
 
     def configure(self) -> None:
         """A fresh gate for the ``commander`` parameter's value now.
@@ -73,9 +88,36 @@ class CommandInput:
 
     def _on_message(self, msg: UInt8, info: Mapping[str, Any]) -> None:
         self.refresh()
-        taken = self.gate.check(info.get('publication_sequence_number'), _gid(info))
+        self._pending.append((int(msg.data), info.get('publication_sequence_number'),
+                              _gid(info), time.monotonic() + UNDECIDED_S))
+        del self._pending[:-PENDING]
+        self._drain()
+
+    def _drain(self) -> None:
+        """Decide the held commands in order; stop at one the graph cannot tell yet."""
+        while self._pending:
+            gear, seq, gid, until = self._pending[0]
+            if self.gate.undecided and time.monotonic() < until:
+                self.held += self._retry is None
+                if self._retry is None:
+                    self._retry = self.node.create_timer(RETRY_S, self._again)
+                return
+            self._pending.pop(0)
+            self._decide(gear, seq, gid)
+        if self._retry is not None:
+            self.node.destroy_timer(self._retry)
+            self._retry = None
+
+    def _again(self) -> None:
+        """The retry timer: the held commands, against the graph as it is now."""
+        self.refresh()
+        self._drain()
+
+    def _decide(self, gear: int, seq: int | None, gid: bytes | None) -> None:
+        """Take or refuse one command; /diagnostics at once on a change of level."""
+        taken = self.gate.check(seq, gid)
         if taken:
-            self.on_command(int(msg.data))
+            self.on_command(gear)
         level, _ = self.describe()
         if level != self._level or (not taken and self.gate.refused == 1):
             self._level = level
@@ -90,7 +132,7 @@ class CommandInput:
         self.refresh()
         level, message = self.describe()
         self._level = level
-        return level, message, self.gate.values()
+        return level, message, {**self.gate.values(), 'commands_held_for_the_graph': self.held}
 
 
 def worse(level: Any, message: str,

@@ -149,6 +149,21 @@ def test_a_writer_not_yet_in_the_graph_is_refused_until_its_numbers_are_the_comm
     assert [gate.check(n) for n in (5, 6, 1, 2, 3)] == [True, True, False, True, True]
 
 
+def test_the_gate_is_undecided_until_the_graph_names_the_commander() -> None:
+    # Discovery runs apart from the data: a message may come before its writer is in the
+    # graph, or before the writer's participant named its node.  Until the commander can be
+    # bound, the gate is undecided (the node holds the message and asks again).
+    gate = CommanderGate('/mode_controller')
+    gate.graph([])
+    assert gate.undecided
+    gate.graph([Endpoint(endpoint_node(UNKNOWN_NODE, '/'), ME.gid)])  # not named yet
+    assert gate.undecided and gate.bound is None
+    gate.graph([ME])
+    assert not gate.undecided and gate.bound == ME.gid and gate.check(1)
+    alone = fresh_gate(STRAY)  # the commander may be on its way: undecided, and if asked, no
+    assert alone.undecided and not alone.check(1)
+
+
 def test_names() -> None:
     assert fully_qualified('mode_controller', '/rig') == '/rig/mode_controller'
     assert fully_qualified('/a/b', '/rig') == '/a/b'

@@ -318,5 +318,6 @@ def test_the_controller_side_bridge_takes_gear_commands_from_its_commander_only(
     errors = [(text, values) for level, text, values in after if level == 2]
     assert errors and 'from /stray_publisher' in errors[-1][0], after[-3:]
     assert errors[-1][1]['refused_commands'] == '10'
-    again = result['commander_again']
-    assert isinstance(again, list) and set(again) == {2}, log
+    again = result['commander_again']  # gear 1's cyclic frames until gear 2 came, then 2 only
+    assert isinstance(again, list) and 2 in again, log
+    assert set(again[again.index(2):]) == {2}, log
