@@ -16,5 +16,5 @@ checks:
   - {check: idle_while_faulted, gear: engaged, within_s: 0.0}
   - {check: never_acted_on}
   - {check: diagnostics_error, node: plant_emulator, names: GearCommand sender, within_s: 0.5}
-  - {check: diagnostics_error, node: can_bridge, names: GearCommand sender, within_s: 1.5}
+  - {check: diagnostics_error, node: can_bridge, names: the rig refuses GearCommand frames, within_s: 1.5}
   - {check: commands_refused, key: [can_second_sender, can_contested], min_fraction: 0.9}

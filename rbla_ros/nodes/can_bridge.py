@@ -469,10 +469,10 @@ class CanBridge(ThreadGuard, ManagedNode):
             level, text = DiagnosticStatus.ERROR, link.sender_fault(time.monotonic())[1]
         elif self._peer_fault and self._peer_cause in (SECOND_SENDER, INDISTINGUISHABLE):
             level, text = DiagnosticStatus.ERROR, (
-                'the rig reports a second GearCommand sender on the bus: it refuses commands '
-                'that are not ours' if self._peer_cause == SECOND_SENDER else
-                'the rig reports two GearCommand senders on the bus that it cannot tell apart: '
-                'it refuses every command and idles on its own')
+                'the rig refuses GearCommand frames: a second sender on the bus (ours are '
+                'still taken)' if self._peer_cause == SECOND_SENDER else
+                'the rig refuses GearCommand frames: two senders on the bus that it cannot '
+                'tell apart, so it idles on its own')
         elif self._peer_fault or link.peer_state == 3:
             cause = link.fault_causes.get(self._peer_cause, '') if self._peer_cause else ''
             level, text = DiagnosticStatus.WARN, ('the other side reports a fault'

@@ -197,5 +197,7 @@ def test_the_rig_obeys_one_commander(tmp_path: Path) -> None:
     assert set(verdicts(out, 'stray_commander')) == {
         'spring_limit', 'idle_while_faulted(engaged)', 'commands_refused',
         'diagnostics_error(from /stray_commander)'}
+    if not reason:  # six checks, six labels: the plant's and the bridge's ERROR both judged
+        assert len(verdicts(out, 'can_second_sender')) == 6
     if reason:
         skip_bus_test('netns', reason)
