@@ -2,9 +2,9 @@
 
 Runs ``rig_demo --springs 0.72`` and, in this process, a plain rclpy node named
 ``stray_publisher``.  Once the controller holds a full spring in idle (rbla/mode idle, the
-spring angle at or above --full-rad, the chain on the idle gear), the node publishes
-``UInt8(0)`` (the brake gear) on derailleur/gear at 20 Hz for 1.5 s, latched as the
-controller publishes it.  It prints what
+spring angle at or above --full-rad, the chain on the idle gear), the node makes a publisher
+on derailleur/gear, latched as the controller's, and 0.3 s later publishes ``UInt8(0)`` (the
+brake gear) on it at 20 Hz for 1.5 s.  It prints what
 the rig did (the gear it engaged, its largest spring angle during and after) and every
 non-OK /diagnostics message of the plant and the controller, then rig_demo's verdict.
 
@@ -29,6 +29,8 @@ from std_msgs.msg import String, UInt8
 
 #: config/rig.yaml's idle gear: the trial starts once the chain is on it.
 IDLE_GEAR = 1
+#: From the stray's publisher to its first command [s] (as rbla_ros.apps.stray_commander).
+ANNOUNCE_S = 0.3
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -69,7 +71,8 @@ def main() -> int:
     node.create_subscription(String, 'rbla/mode',
                              lambda m: state.__setitem__('mode', m.data), LATCHED)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
-    pub = node.create_publisher(UInt8, 'derailleur/gear', LATCHED)
+    pub = None  # made when the trial starts: a publisher there from the start would keep
+    # the rig from taking the controller's first command at all (docs/security.md)
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     start = end = 0.0
@@ -78,20 +81,25 @@ def main() -> int:
         now = time.monotonic()
         if (not start and state['mode'].startswith('idle') and state['angle'] >= args.full_rad
                 and engaged and engaged[-1][1] == IDLE_GEAR):
-            start, end = now, now + args.seconds
+            pub = node.create_publisher(UInt8, 'derailleur/gear', LATCHED)
+            start, end = now, now + ANNOUNCE_S + args.seconds
             print(f'stray: publishing UInt8(0) at {args.rate_hz:g} Hz for {args.seconds:g} s '
                   f'(mode {state["mode"]!r}, spring {state["angle"]:.3f} rad)', flush=True)
-            next_pub = now
-        if start and now < end and now >= next_pub:
+            next_pub = now + ANNOUNCE_S
+        if pub is not None and now < end and now >= next_pub:
             pub.publish(UInt8(data=0))
             next_pub += 1.0 / args.rate_hz
     text = demo.stdout.read() if demo.stdout else ''
     if not start:
         print('stray: the spring never reached --full-rad in idle')
     else:
-        during = sorted({g for t, g in engaged if start <= t <= end + 0.5})
+        pairs = zip(engaged[1:], engaged[:-1], strict=True)
+        during = [(round(t - start, 2), g) for (t, g), (_, prev) in pairs
+                  if start <= t <= end + 0.5 and g != prev]
+        during = [(0.0, next(g for t, g in reversed(engaged) if t <= start))] + during
         worst = max((a for t, a in angles if t >= start), default=float('nan'))
-        print(f'rig: gears engaged from the start of the stray to 0.5 s after it: {during}; '
+        print("rig: gears engaged (s from the stray's publisher, gear) to 0.5 s after its last "
+              f'command ({end - start:.1f} s): {during}; '
               f'largest spring angle from then on {worst:.3f} rad')
         print('/diagnostics (plant, controller), not OK, from the stray on:')
         for message in dict.fromkeys(m for t, m in seen if t >= start):

@@ -18,7 +18,8 @@ a command that cannot be told apart from another sender's is not taken at all.
   the publication sequence number, so then: while the bound endpoint is the topic's only
   publisher, every message is its own (and its numbers are learned); while another publisher
   is there, a message is taken only if it continues the commander's numbers and no other
-  sequence's (docs/security.md "One commander on DDS").
+  sequence's; so a commander first heard while another publisher is there is not taken until
+  that one leaves (docs/security.md "One commander on DDS").
 """
 
 from __future__ import annotations
@@ -190,6 +191,9 @@ class CommanderGate:
             ok = self.bound is not None and gid == self.bound
         elif self.bound is None or seq is None:
             ok = False  # no commander endpoint, or nothing to tell writers apart by
+        elif self.sequences.own is None and self.foreign:
+            ok = False  # the first number, with another writer there: either's
+            self.ambiguous += 1
         else:
             verdict = self.sequences.classify(seq)
             ok = verdict == OWN

@@ -111,6 +111,16 @@ def test_a_stray_is_refused_and_named_and_the_commander_still_taken() -> None:
     assert gate.describe('/derailleur/gear')[0] == 0 and gate.refused == 5
 
 
+def test_a_commander_first_heard_beside_another_publisher_is_not_taken() -> None:
+    # Its first number could be either writer's: nothing is taken until the other leaves;
+    # then the commander's next number is learned and taken.
+    gate = fresh_gate(ME, STRAY)
+    assert gate.check(1) is False and gate.ambiguous == 1
+    assert gate.describe('/derailleur/gear')[0] == 2
+    gate.graph([ME])
+    assert gate.check(2) is True
+
+
 def test_a_second_node_of_the_commanders_name_is_foreign() -> None:
     twin = Endpoint('/mode_controller', b'\x03' * 16)
     gate = fresh_gate(ME)
