@@ -331,14 +331,15 @@ class _Executor(SingleThreadedExecutor):
 def spin(node: Node) -> None:
     """Spin ``node`` until shutdown, on the executor the node asks for.
 
-    A node with ``events_executor = True`` (only the lockstep plant) runs on rclpy's
-    EventsExecutor, because the default SingleThreadedExecutor rebuilds its wait set on every
-    iteration.  This rclpy's EventsExecutor is experimental: it can fire timers late and, under
-    load, lose subscription events.  So it is used only where a lost event cannot change a
-    result: the lockstep plant re-sends an unanswered state after ``lockstep_timeout_s`` and
-    the controller answers it again.  The controller, whose safety rests on its watchdog and
-    its answers, keeps the default executor.  EventsExecutor's ``spin()`` does not return
-    control here, so it is driven by ``spin_once``.
+    A node with ``events_executor = True`` (mode_controller, and the plant in lock-step) runs on
+    rclpy's EventsExecutor, because the default SingleThreadedExecutor rebuilds its wait set on
+    every iteration (docs/timing.md).  This rclpy's EventsExecutor is experimental: it can fire
+    timers late, under load lose subscription events, and it cannot pass a callback the message
+    info.  The lock-step plant re-sends an unanswered state after ``lockstep_timeout_s``; the
+    controller drains its queue itself and judges staleness by the samples' own stamps.  The
+    plant in wall and follow timing and ``can_bridge`` keep the default executor: the gate on
+    their gear commands needs the message info (:mod:`.commander`).  EventsExecutor's
+    ``spin()`` does not return control here, so it is driven by ``spin_once``.
 
     A message that rclpy cannot convert is dropped and counted (:class:`Unconvertible`).
     """
