@@ -215,8 +215,8 @@ class CanLink:
         senders = self.senders
         assert senders is not None
         last = self._contest_last
-        if last is None or not (0 <= (counter - last) % 16 <= senders.max_step):
-            self._one_since_s = now_s  # a break: two sequences still
+        if not (senders.follows(last, counter) or counter == last):
+            self._one_since_s = now_s  # a break (a duplicate is none): two sequences still
         self._contest_last = counter
         if now_s - self._one_since_s < self.sender_quiet_s:
             self.counts['contested'] += 1

@@ -172,6 +172,22 @@ class RigCanPort:
             return
         self.link.counts['tx_frames'] += 1
 
+    def _intrude(self, plant: PlantSide, frame: BusFrame) -> None:
+        """One frame of the second sender, on its own connection.
+
+        A failed send closes that connection: the fault's frames stop, the rig's bus goes on.
+        """
+        intruder = self._intruder
+        if intruder is None:
+            return
+        try:
+            intruder.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,
+                                      is_extended_id=False), timeout=0.001)
+        except (can.CanError, OSError) as err:
+            plant.get_logger().warning(f'the second sender stops: send failed: {err}')
+            self._intruder = None
+            shutdown_quietly(intruder)
+
     # -- once per tick ------------------------------------------------------------------------
 
     def poll(self, plant: PlantSide, now_s: float) -> None:
@@ -225,9 +241,7 @@ class RigCanPort:
             for out in ([] if faults.silent(t_s) else extra):
                 self._put(plant, Frame(out.frame_id, out.data), now_s)
             for out in faults.second_sender(t_s, now_s):  # another node: its own connection
-                if self._intruder is not None:
-                    self._intruder.send(can.Message(arbitration_id=out.frame_id, data=out.data,
-                                                    is_extended_id=False), timeout=0.001)
+                self._intrude(plant, out)
         state, engaged = plant.rig_sample()
         safe = self.failsafe
         if safe is not None:

@@ -46,15 +46,17 @@ def fully_qualified(name: str, namespace: str) -> str:
     if not _NAME.match(name):
         raise ConfigError('commander', f'{name!r} is not a node name (letters, digits, _ and /, '
                                        'e.g. /mode_controller)')
-    if name.startswith('/'):
-        return name
-    return namespace.rstrip('/') + '/' + name
+    return name if name.startswith('/') else _join(namespace, name)
 
 
 def endpoint_node(name: str, namespace: str) -> str:
     """The fully qualified name of an endpoint's node, as the graph gives the two parts."""
     if name == UNKNOWN_NODE:
         return 'an unnamed node (its participant has not announced its nodes yet)'
+    return _join(namespace, name)
+
+
+def _join(namespace: str, name: str) -> str:
     return namespace.rstrip('/') + '/' + name
 
 
@@ -89,7 +91,8 @@ class Sequences:
     def _ahead(self, last: int, seq: int) -> int:
         return seq - last if self.modulo is None else (seq - last) % self.modulo
 
-    def _next(self, last: int | None, seq: int) -> bool:
+    def follows(self, last: int | None, seq: int) -> bool:
+        """Whether ``seq`` is one of the next ``max_step`` numbers after ``last``."""
         return last is not None and 1 <= self._ahead(last, seq) <= self.max_step
 
     def classify(self, seq: int, now_s: float = 0.0) -> str:
@@ -97,8 +100,8 @@ class Sequences:
         if self.own is None:
             self.own, self.own_s = seq, now_s
             return OWN
-        mine = self._next(self.own, seq)
-        theirs = self._next(self.other, seq)
+        mine = self.follows(self.own, seq)
+        theirs = self.follows(self.other, seq)
         if mine and theirs:
             return AMBIGUOUS  # neither sequence moves: the next message may still tell
         if mine:
@@ -212,7 +215,6 @@ class CommanderGate:
 
     def describe(self, topic: str) -> tuple[int, str]:
         """The level (0 OK, 1 WARN, 2 ERROR) and a message for /diagnostics."""
-        others = ', '.join(self.intruders())
         if self.foreign and self.refused:
             n = self.refused
             why = (f"; {self.ambiguous} of them numbered as either sender's next, so not taken"
@@ -221,8 +223,8 @@ class CommanderGate:
                        f'commander {self.commander} ({n} command{"s" * (n != 1)} dropped, '
                        f'holding the last of {self.commander}{why})')
         if self.foreign:
-            return 1, f'{len(self.foreign) + (self.bound is not None)} publishers on {topic}: ' \
-                      f'{others} besides the commander {self.commander}'
+            return 1, (f'{len(self.foreign) + (self.bound is not None)} publishers on {topic}: '
+                       f'{", ".join(self.intruders())} besides the commander {self.commander}')
         if self.bound is None and self.refused:
             return 2, (f'refusing {topic}: the commander {self.commander} is not on it '
                        f'({self.refused} commands dropped)')

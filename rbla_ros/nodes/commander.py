@@ -98,8 +98,8 @@ class CommandInput:
         while self._pending:
             gear, seq, gid, until = self._pending[0]
             if self.gate.undecided and time.monotonic() < until:
-                self.held += self._retry is None
                 if self._retry is None:
+                    self.held += 1
                     self._retry = self.node.create_timer(RETRY_S, self._again)
                 return
             self._pending.pop(0)

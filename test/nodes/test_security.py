@@ -21,7 +21,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 import subprocess
-import time
 
 from conftest import RIG_YAML, ROOT, spin_until
 import pytest
@@ -104,7 +103,6 @@ def test_enforce_names_what_stops_a_secured_node_here(
     monkeypatch.setenv('ROS_SECURITY_KEYSTORE', str(keystore))
     argv = node_command('mode_controller', params_file=RIG_YAML)
     assert argv[argv.index('--enclave') + 1] == '/rbla/mode_controller'
-    started = time.monotonic()
     done = subprocess.run(argv, capture_output=True, text=True, timeout=60,
                           env=dict(os.environ))
     out = done.stdout + done.stderr
@@ -113,4 +111,3 @@ def test_enforce_names_what_stops_a_secured_node_here(
         assert "This Fast DDS version doesn't have the security libraries" in out, out[-2000:]
     else:
         assert f"'{keystore}/enclaves/rbla/mode_controller' does not exist" in out, out[-2000:]
-    assert time.monotonic() - started < 60
