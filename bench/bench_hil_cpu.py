@@ -1,10 +1,12 @@
 """CPU budget of the HIL graph per topology, logger and monitor included, against bare baselines.
 
-    python bench/bench_hil_cpu.py [SECONDS=60] [live]
+    python bench/bench_hil_cpu.py [SECONDS=60] [live | RATE_HZ]
 
-``live`` runs only the live view's rows: the direct graph, and the same with ``live_view`` and
-Foxglove's own client (test/live_client, Node) watching every topic of the rig layout, twice
-each, interleaved.  Target: the live view at <= 10% of one core at the default rates.
+A RATE_HZ (200 or 1000) runs only that rate's baselines and its ``can udp_multicast`` graph (at
+200 Hz the ``direct`` one too), then the targets.  ``live`` runs only the live view's rows: the
+direct graph, and the same with ``live_view`` and Foxglove's own client (test/live_client,
+Node) watching every topic of the rig layout, twice each, interleaved.  Target: the live view
+at <= 10% of one core at the default rates.
 
 Run as root (or with CAP_SYS_ADMIN): the script re-runs itself in a network namespace of its
 own for the udp_multicast topologies (ROS-ON-PIP.md).
@@ -29,8 +31,11 @@ and the plant's deadline misses (from /diagnostics).  The baselines, in the same
 same rate: a bare rclpy pair (a JointState publisher that sleeps to each sample's time, and
 bench/echo_node.py answering each, on the default executor and on the EventsExecutor) and a
 bare python-can loop (4 prepacked frames a sample sent and received on one bus, no ROS, no
-cantools).  Targets: the default HIL graph at <= 30% of one core, the 1 kHz sensing graph at
-<= 80%, each node <= 1.5x the bare pair's CPU a sample.
+cantools).  Targets, printed at the end as ratios of this run's own rows: the default HIL graph
+(``can udp_multicast`` at 200 Hz) at <= 30% of one core, the 1 kHz sensing graph at <= 80% with
+no stale trip and no deadline miss, each node <= 1.5x the bare pair's CPU a sample at its rate,
+and the bridge <= 2x the bare python-can loop plus one rclpy publish (the CPU of one
+``publish()`` call in the bare pair's publisher thread, the smaller of its two runs).
 """
 
 from __future__ import annotations
@@ -190,10 +195,12 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float,
 
 
 def rclpy_pair(rate_hz: float, out: Path, seconds: float,
-               events: bool = False) -> tuple[float, int]:
-    """The bare rclpy echo pair: (share of one core, samples).
+               events: bool = False) -> tuple[float, float, float]:
+    """The bare rclpy echo pair: (share of one core, the publisher's share alone, the CPU of
+    one ``publish()`` call in the publisher's thread [us]).
 
     ``events``: the echo on rclpy's EventsExecutor (as mode_controller), else the default.
+    The bridge's target counts one publish on top of the bare python-can loop.
     """
     bench = ROOT / 'bench'
     echo = subprocess.Popen([sys.executable, str(bench / 'echo_node.py')]
@@ -210,23 +217,28 @@ rclpy.init()
 pub = Node('paced_publisher').create_publisher(JointState, 'joint_states', STATE_QOS)
 msg = JointState(name=['axle', 'spring', 'handle'], position=[0.0] * 3, velocity=[0.0] * 3,
                  effort=[0.0] * 3)
-start, n = time.perf_counter(), 0
+start, n, inside = time.perf_counter(), 0, 0
 while time.perf_counter() - start < {seconds + 4}:
+    before = time.thread_time_ns()
     pub.publish(msg)
+    inside += time.thread_time_ns() - before
     n += 1
     time.sleep(max(start + n / {rate_hz} - time.perf_counter(), 0.0))
+print(inside / n / 1000)
 """
-    flood = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.DEVNULL,
-                             stderr=subprocess.STDOUT)
+    flood = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE,
+                             stderr=subprocess.DEVNULL, text=True)
     time.sleep(3.0)
     pids = (echo.pid, flood.pid)
-    cpu0, t0 = sum(cpu_s(p) for p in pids), time.monotonic()
+    cpu0, t0 = {p: cpu_s(p) for p in pids}, time.monotonic()
     time.sleep(seconds)
-    share = (sum(cpu_s(p) for p in pids) - cpu0) / (time.monotonic() - t0)
-    flood.wait(60)
+    cpu1, wall = {p: cpu_s(p) for p in pids}, time.monotonic() - t0
+    share = sum(cpu1[p] - cpu0[p] for p in pids) / wall
+    publisher_share = (cpu1[flood.pid] - cpu0[flood.pid]) / wall
+    publish_us = float(flood.communicate(timeout=60)[0].split()[-1])
     echo.send_signal(signal.SIGINT)
     echo.wait(30)
-    return share, int(rate_hz * seconds)
+    return share, publisher_share, publish_us
 
 
 def bare_can(rate_hz: float, seconds: float, interface: str) -> float:
@@ -275,9 +287,72 @@ def report(config: str, rate_hz: float, figures: dict[str, object]) -> None:
               f'{1e6 * used / samples:7.1f} us/sample')
 
 
+def targets(baselines: dict[float, dict[str, float]],
+            graphs: dict[tuple[str, float], dict[str, object]]) -> None:
+    """The issue's targets against this run's own baselines: each a ratio and a verdict."""
+    def verdict(ok: bool) -> str:
+        return 'met' if ok else 'NOT met'
+
+    print('\nTargets (this run):')
+    for (config, rate), figures in graphs.items():
+        if config not in ('can udp_multicast', 'direct'):
+            continue
+        base = baselines.get(rate)
+        cpu: dict[str, float] = figures['cpu']  # type: ignore[assignment]
+        wall = float(figures['wall'])  # type: ignore[arg-type]
+        samples = max(int(figures['samples']), 1)  # type: ignore[call-overload]
+        total = sum(used for name, used in cpu.items() if name != CLIENT) / wall
+        if config == 'can udp_multicast':
+            limit = 0.30 if rate == 200.0 else 0.80
+            clean = (figures['stale_streams'].startswith('0 ')  # type: ignore[attr-defined]
+                     and figures['missed_deadlines'].startswith('0 '))  # type: ignore[attr-defined]
+            print(f'  {config} at {rate:g} Hz: graph {100 * total:.0f}% of one core (target '
+                  f'{100 * limit:.0f}%), stale trips {figures["stale_streams"]}, deadline '
+                  f'misses {figures["missed_deadlines"]}: '
+                  f'{verdict(total <= limit and (rate == 200.0 or clean))}')
+        if base is None:
+            continue
+        for name, used in sorted(cpu.items(), key=lambda kv: -kv[1]):
+            if name in ('monitor', 'mcap_logger', CLIENT):
+                continue
+            per = 1e6 * used / samples
+            if name.startswith('can_bridge'):
+                bound = base['can'] + base['publish']
+                print(f'  {config} at {rate:g} Hz, {name}: {per:.0f} us = '
+                      f'{per / bound:.2f}x (bare python-can {base["can"]:.0f} + one publish '
+                      f'{base["publish"]:.0f} us; target 2x): {verdict(per <= 2 * bound)}')
+                continue
+            print(f'  {config} at {rate:g} Hz, {name}: {per:.0f} us = '
+                  f'{per / base["pair"]:.2f}x the default-executor pair ({base["pair"]:.0f} '
+                  f'us), {per / base["events pair"]:.2f}x the EventsExecutor pair '
+                  f'({base["events pair"]:.0f} us); target 1.5x: '
+                  f'{verdict(per <= 1.5 * base["pair"])}')
+
+
+def baseline_rows(rate: float, out: Path, seconds: float) -> dict[str, float]:
+    """The bare rclpy pairs and python-can loops at ``rate``, printed; us a sample by name."""
+    figures: dict[str, float] = {}
+    for events in (False, True):
+        share, publisher, publish_us = rclpy_pair(rate, out, seconds, events)
+        figures['events pair' if events else 'pair'] = 1e6 * share / rate
+        figures['publish'] = min(figures.get('publish', publish_us), publish_us)
+        print(f'  baseline, bare rclpy pair at {rate:g} Hz, echo on the '
+              f'{"EventsExecutor" if events else "default executor"}: {100 * share:5.1f}% '
+              f'of a core ({1e6 * share / rate:6.1f} us/sample; the publisher alone '
+              f'{1e6 * publisher / rate:6.1f}, of it in publish() {publish_us:5.1f})')
+    for interface in ('virtual', 'udp_multicast'):
+        share = bare_can(rate, seconds, interface)
+        if interface == 'udp_multicast':
+            figures['can'] = 1e6 * share / rate
+        print(f'  baseline, bare python-can {interface:<13} at {rate:g} Hz: '
+              f'{100 * share:5.1f}% of a core ({1e6 * share / rate:6.1f} us/sample)')
+    return figures
+
+
 def main() -> int:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
     only_live = sys.argv[2:3] == ['live']
+    only_rate = float(sys.argv[2]) if sys.argv[2:3] and not only_live else 0.0
     from rbla_ros.nodes.common import prepare_environment
 
     outside = in_own_netns('bench_hil_cpu')
@@ -293,9 +368,10 @@ def main() -> int:
                                         seconds))
             sys.stdout.flush()
         return 0
-    for setup in DDS_SETUPS:  # UDP's cost: the bare pair and the default graphs on both
+    # UDP's cost: the bare pair and the default graphs on both.
+    for setup in [] if only_rate else DDS_SETUPS:
         with dds_setup(setup):
-            share, _ = rclpy_pair(200.0, out / setup.split()[0], seconds)
+            share, _, _ = rclpy_pair(200.0, out / setup.split()[0], seconds)
             print(f'  [{setup}] baseline, bare rclpy pair at 200 Hz: {100 * share:5.1f}% of a '
                   f'core ({1e6 * share / 200.0:6.1f} us/sample)')
             for config in ('direct', 'can udp_multicast'):
@@ -303,21 +379,18 @@ def main() -> int:
                 report(config, 200.0, graph(config, 200.0, out / setup.split()[0], seconds))
                 sys.stdout.flush()
     print(f'\nThe rest on the default, {DDS.describe()}:')
-    for rate in (200.0, 1000.0):
-        for events in (False, True):
-            share, _ = rclpy_pair(rate, out, seconds, events)
-            print(f'  baseline, bare rclpy pair at {rate:g} Hz, echo on the '
-                  f'{"EventsExecutor" if events else "default executor"}: {100 * share:5.1f}% '
-                  f'of a core ({1e6 * share / rate:6.1f} us/sample)')
-        for interface in ('virtual', 'udp_multicast'):
-            share = bare_can(rate, seconds, interface)
-            print(f'  baseline, bare python-can {interface:<13} at {rate:g} Hz: '
-                  f'{100 * share:5.1f}% of a core ({1e6 * share / rate:6.1f} us/sample)')
+    rates = [only_rate] if only_rate else [200.0, 1000.0]
+    baselines = {rate: baseline_rows(rate, out, seconds) for rate in rates}
+    graphs: dict[tuple[str, float], dict[str, object]] = {}
     for config, rate in (('direct', 200.0), ('can virtual', 200.0),
                          ('can udp_multicast', 200.0), ('can udp_multicast', 1000.0),
                          ('before', 1000.0)):
-        report(config, rate, graph(config, rate, out, seconds))
+        if only_rate and (rate != only_rate or config in ('can virtual', 'before')):
+            continue
+        graphs[config, rate] = graph(config, rate, out, seconds)
+        report(config, rate, graphs[config, rate])
         sys.stdout.flush()
+    targets(baselines, graphs)
     return 0
 
 

@@ -119,18 +119,69 @@ class DeadlineSchedule:
         return Tick(run=run, missed=due - 1, skipped=due - run, late_ns=late)
 
 
-def wait_until(deadline_ns: int, *, spin_margin_ns: int,
+#: What the adaptive spin margin keeps above the oversleep's tracked quantile [ns].
+SPIN_GUARD_NS = 5_000
+#: The quantile of the oversleep that the spin covers: 99 % of wake-ups are exact.
+SPIN_QUANTILE = 0.99
+#: How far the tracked quantile moves down on a wake-up below it [ns]; it moves up by
+#: ``SPIN_STEP_NS * q / (1 - q)`` on one above it (19.8 us at q = 0.99), so it settles where 1 %
+#: of the wake-ups are above it, and one spike moves it by no more than that.
+SPIN_STEP_NS = 200
+
+
+class SpinMargin:
+    """How long before each deadline a loop stops sleeping and spins: learned from its wake-ups.
+
+    A sleep ends late by the timer's slack and the wake-up's latency: on this project's VM 15
+    to 20 us at 1 ns slack or SCHED_FIFO, 70 us at the default 50 us slack, with rare spikes of
+    hundreds, and on a quiet bare-metal PC a few.  A fixed margin must cover the worst host, and
+    at 1 kHz each 10 us of it is 1 % of a core spent spinning.  This margin tracks the
+    ``quantile`` of the oversleep (a step down of ``step_ns`` on each wake-up below it, a step
+    up of ``step_ns * quantile / (1 - quantile)`` on each above it: it settles where a
+    ``1 - quantile`` share of the wake-ups overslept it), plus ``guard_ns``, never more than
+    ``ceiling_ns``.  It starts at the ceiling, so the first wake-ups are exact, and comes down
+    by ``step_ns`` a wake-up to what the host needs (from 100 to 20 us in 0.4 s at 1 kHz).  A
+    rare spike does not hold it up, as a running maximum would.  ``ceiling_ns`` 0 turns
+    spinning off.
+    """
+
+    def __init__(self, ceiling_ns: int, *, guard_ns: int = SPIN_GUARD_NS,
+                 quantile: float = SPIN_QUANTILE, step_ns: int = SPIN_STEP_NS) -> None:
+        if ceiling_ns < 0:
+            raise ConfigError('spin_margin_us', f'{ceiling_ns * 1e-3:g} us is negative')
+        self.ceiling_ns = ceiling_ns
+        self.guard_ns = guard_ns
+        self.down_ns = step_ns
+        self.up_ns = round(step_ns * quantile / (1.0 - quantile))
+        #: The tracked quantile of the oversleep [ns].
+        self.quantile_ns = ceiling_ns
+        self.ns = ceiling_ns
+
+    def woke(self, overslept_ns: int) -> None:
+        """Account for one sleep that ended ``overslept_ns`` after the time asked for."""
+        q = self.quantile_ns
+        q = min(q + self.up_ns, self.ceiling_ns) if overslept_ns > q else max(q - self.down_ns, 0)
+        self.quantile_ns = q
+        self.ns = min(q + self.guard_ns, self.ceiling_ns)
+
+
+def wait_until(deadline_ns: int, *, spin_margin_ns: int | SpinMargin,
                now_ns: Callable[[], int] = time.monotonic_ns,
                sleep: Callable[[float], None] = time.sleep) -> int:
     """Sleep until ``spin_margin_ns`` before the deadline, spin for the rest; the wake time.
 
-    A sleeping thread wakes up tens of microseconds late even with 1 ns timer slack; the spin
-    costs ``spin_margin_ns`` of CPU per period and makes the wake-up exact.
+    A sleeping thread wakes up late (see :class:`SpinMargin`); the spin costs the margin's CPU
+    per period and makes the wake-up exact as long as the sleep overslept less than the
+    margin.  A :class:`SpinMargin` learns from each sleep how late it ended.
     """
+    learn = spin_margin_ns if isinstance(spin_margin_ns, SpinMargin) else None
+    margin = spin_margin_ns.ns if isinstance(spin_margin_ns, SpinMargin) else spin_margin_ns
     now = now_ns()
-    if deadline_ns - now > spin_margin_ns:
-        sleep((deadline_ns - now - spin_margin_ns) * 1e-9)
+    if deadline_ns - now > margin:
+        sleep((deadline_ns - now - margin) * 1e-9)
         now = now_ns()
+        if learn is not None:
+            learn.woke(max(now - (deadline_ns - margin), 0))
     while now < deadline_ns:
         now = now_ns()
     return now

@@ -20,6 +20,7 @@ from rbla_ros.control import realtime
 from rbla_ros.control.timing import (
     DeadlineSchedule,
     PeriodHistogram,
+    SpinMargin,
     StampAnchor,
     Tick,
     wait_until,
@@ -60,7 +61,9 @@ class WallLoop:
         self.steps_per_tick = steps_per_tick
         self.tick_ns = runner.dt_ns * steps_per_tick
         self.max_catchup = max(max_catchup_steps // steps_per_tick, 1)
-        self.spin_margin_ns = spin_margin_ns
+        #: The spin before each deadline, learned up to ``spin_margin_ns`` (SpinMargin).
+        self.spin = SpinMargin(spin_margin_ns)
+        self._margin_ns = spin_margin_ns  # the margin of the last wait
         self.inputs, self.outputs, self.on_tick = inputs, outputs, on_tick
         self.truth_per_tick = truth_per_tick
         self.wall_stamps = wall_stamps
@@ -135,7 +138,8 @@ class WallLoop:
                                     start_ns=start_ns, histogram=self.histogram)
         self.schedule = schedule
         while self.running:
-            now = wait_until(schedule.deadline_ns, spin_margin_ns=self.spin_margin_ns,
+            self._margin_ns = self.spin.ns
+            now = wait_until(schedule.deadline_ns, spin_margin_ns=self.spin,
                              now_ns=self._now_ns, sleep=self._sleep)
             self.tick(schedule.due(now), now)
 
@@ -195,7 +199,7 @@ class WallLoop:
             return False  # no schedstat here
         on_cpu, queued = self._schedstat()
         deadline = now_ns - tick.late_ns
-        asleep = max(0, deadline - self.spin_margin_ns - self._end_ns)
+        asleep = max(0, deadline - self._margin_ns - self._end_ns)
         unseen = (now_ns - self._end_ns - asleep - (on_cpu - self._sched[0])
                   - (queued - self._sched[1]))
         return unseen >= tick.late_ns - self.tick_ns
@@ -239,6 +243,7 @@ class WallLoop:
                 'period_error_p50_us': f'{p50:.1f}', 'period_error_p99_us': f'{p99:.1f}',
                 'period_error_max_us': f'{worst:.1f}', 'period_samples': samples,
                 'tick_period_ms': f'{self.tick_ns * 1e-6:g}',
+                'spin_margin_us': f'{self.spin.ns * 1e-3:.1f}',
                 'stamp_reanchors': self.anchor.reanchors}
 
 

@@ -183,6 +183,7 @@ class PlantOutputs:
         return {**{k: st.get(k, 0) for k in keys},
                 'period_error_p99_us': st.get('period_error_p99_us', '0.0'),
                 'period_error_max_us': st.get('period_error_max_us', '0.0'),
+                'spin_margin_us': st.get('spin_margin_us', '0.0'),
                 'middleware_stalls': self.dds.stalls,
                 'middleware_slow_publishes': self.dds.slow_calls,
                 'gc_slowed_publishes': self.dds.gc_slowed,

@@ -18,8 +18,15 @@ from rbla_ros.can.codec import CanCodec, RigState, split_turns, StateAssembler
 from rbla_ros.can.link import CanLink
 from rbla_ros.control.policy import Mode, ModePolicy, PolicyConfig, PolicyInput, Reason
 from rbla_ros.control.realtime import CPU_LATENCY_DEVICE, hold_cpu_latency, relinquish, request
-from rbla_ros.control.timing import BlockedCalls, DeadlineSchedule, PeriodHistogram, wait_until
+from rbla_ros.control.timing import (
+    BlockedCalls,
+    DeadlineSchedule,
+    PeriodHistogram,
+    SpinMargin,
+    wait_until,
+)
 from rbla_ros.control.watchdog import Staleness, StalenessWatchdog, Taken
+from rbla_ros.errors import ConfigError
 
 MS = 1_000_000
 
@@ -627,3 +634,89 @@ def test_an_own_overrun_says_where_the_consumers_time_went() -> None:
     assert dog.describe(125 * MS, 125 * MS).endswith(
         '; since the consumer last ran it ran 20.0 ms, queued 1.0 ms, neither 4.0 ms, '
         'steal of its CPUs 0 ms, of any CPU 0 ms')
+
+
+def test_spin_margin_comes_down_to_the_hosts_oversleep() -> None:
+    """Every sleep 15 us late, a 100 us ceiling: the tracked quantile starts at 100 us and falls
+    by 0.2 us a wake-up, so after 200 it is 60 us (the margin 60 + 5 = 65 us), and after 425 it
+    is 15 us.  From then on it is below 15 us after one more (14.8), 15 us is above it and it
+    steps up by 0.2 x 0.99 / 0.01 = 19.8 us to 34.6, and falls back in 99 wake-ups: a cycle of
+    100 with one wake-up above, the 1 % of the 99th percentile.  The margin stays in
+    [14.8 + 5, 34.6 + 5] us and no wake-up is late (15 us is always within it).
+    """
+    margin = SpinMargin(100_000)
+    assert margin.ns == 100_000
+    for _ in range(200):
+        margin.woke(15_000)
+    assert margin.ns == 65_000
+    for _ in range(300):
+        margin.woke(15_000)
+    seen = []
+    for _ in range(1000):
+        seen.append(margin.ns)
+        margin.woke(15_000)
+    assert min(seen) == 19_800 and max(seen) == 39_600
+    assert sum(1 for ns in seen if ns == 39_600) == 10  # one step up per 100 wake-ups
+
+
+def test_spin_margin_is_not_held_up_by_rare_spikes() -> None:
+    """Sleeps 10 us late but every 200th 80 us (0.5 %), a 100 us ceiling.
+
+    While the quantile is above 10 us it falls 0.2 us a wake-up and a spike lifts it 19.8 us
+    (if it is below 80): per 200 wake-ups net 199 x 0.2 - 19.8 = 20 us down, so it comes down
+    to 10 us.  There a 10 us wake-up above it lifts it to at most 9.8 + 19.8 = 29.6, a spike on
+    top to 49.4, and 99 falls bring it back below 29.6 before the next spike: the margin stays
+    at or below 49.4 + 5 us.  It never drops below 9.8 + 5 = 14.8 us, so no 10 us wake-up is
+    late; only the spikes are, 0.5 % of them.  (A running maximum would hold it at 80 us.)
+    """
+    margin = SpinMargin(100_000)
+    late = []
+    for k in range(10_000):
+        over = 80_000 if k % 200 == 199 else 10_000
+        if k >= 8_000:
+            late.append(over > margin.ns)
+            assert 14_800 <= margin.ns <= 54_400
+        margin.woke(over)
+    assert sum(late) == 10  # the 10 spikes of the last 2000 wake-ups
+
+
+def test_spin_margin_moves_one_step_on_a_spike_and_stops_at_the_ceiling() -> None:
+    margin = SpinMargin(100_000)
+    for _ in range(5000):
+        margin.woke(5_000)
+    low = margin.quantile_ns
+    assert 4_800 <= low <= 24_600
+    margin.woke(3_000_000)  # a host stall: one step up, not to the stall
+    assert margin.quantile_ns == low + 19_800
+    for _ in range(20):
+        margin.woke(3_000_000)
+    assert margin.ns == 100_000  # never above the ceiling
+    never = SpinMargin(0)
+    never.woke(50_000)
+    assert never.ns == 0
+    with pytest.raises(ConfigError, match='spin_margin_us'):
+        SpinMargin(-1)
+
+
+def test_wait_until_learns_the_margin_from_its_sleep() -> None:
+    """A fake sleep that ends 20 us late: the wait asks to wake 100 us (the margin) before the
+    1 ms deadline, wakes 80 us before it, spins to it, and learns from the oversleep."""
+    now = [0]
+
+    def clock() -> int:
+        return now[0]
+
+    def sleep(seconds: float) -> None:
+        now[0] += int(seconds * 1e9) + 20_000
+
+    def spin_clock() -> int:
+        now[0] += 1_000
+        return now[0]
+
+    margin = SpinMargin(100_000)
+    woke = wait_until(1 * MS, spin_margin_ns=margin, now_ns=spin_clock, sleep=sleep)
+    assert 1 * MS <= woke < 1 * MS + 1_000
+    # 21 us late (the clock reading after the sleep adds 1 us): below the 100 us start, a step
+    # down of 0.2 us.
+    assert margin.quantile_ns == 99_800
+    assert clock() == woke
