@@ -21,7 +21,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <!-- cantools has no rosdep key either: `pip install cantools==45.1.0`. -->
+  <!-- cantools has no rosdep key either: `pip install cantools==45.1.0` (crccheck, which
+       the codec imports too, comes with it). -->
   <!-- The mcap Python library has no rosdep key: `pip install mcap==1.6.0` (see README). -->
   <!-- The design tools: `pip install numba==0.68.1 distributed==2026.8.0 pyarrow==26.0.1`.
        Without numba the cycle evaluation runs interpreted (same numbers, about 30x slower);

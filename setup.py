@@ -30,12 +30,14 @@ setup(
          sorted(glob('config/foxglove/*.json'))),
     ],
     install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
-                      'cantools', 'python-can', 'scipy', 'numba', 'distributed', 'pyarrow',
-                      'foxglove-sdk'],
+                      'cantools', 'crccheck', 'python-can', 'scipy', 'numba', 'distributed',
+                      'pyarrow', 'foxglove-sdk'],
     extras_require={
         'venv': ROS_WHEELS + ['numpy==2.4.6', 'matplotlib==3.11.2', 'pyyaml==6.0.4',
                               'mcap==1.6.0', 'zstandard==0.26.0', 'cantools==45.1.0',
-                              'python-can==4.6.1', 'msgpack==1.2.4', 'scipy==1.17.1',
+                              # cantools' own CRC library; the codec's E2E table comes from it.
+                              'crccheck==1.3.1', 'python-can==4.6.1', 'msgpack==1.2.4',
+                              'scipy==1.17.1',
                               # The design tools: the compiled evaluation, Dask sweeps.
                               'numba==0.68.1', 'dask==2026.8.0', 'distributed==2026.8.0',
                               'pyarrow==26.0.1',

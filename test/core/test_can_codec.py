@@ -17,6 +17,7 @@ from rbla_ros.can.codec import (
     CanCodec,
     CounterCheck,
     encode_state,
+    profile2_crc,
     RigState,
     SampleClock,
     StateAssembler,
@@ -89,6 +90,19 @@ def test_profile2_crc_and_data_ids(codec: CanCodec) -> None:
             assert frame.data[1] & 0x0F == counter
             assert frame.data[0] == crc8_2f(frame.data[1:8] + bytes([(base + counter) % 256]))
     assert not codec.protected('RigHeartbeat')
+
+
+def test_profile2_crc_is_cantools_own() -> None:
+    """The codec's table-driven CRC is cantools.autosar's profile 2 CRC, for every data ID and
+    counter nibble and for random payloads of the DBC's 8 bytes (and of 2 and 5: the CRC covers
+    whatever follows byte 0)."""
+    from cantools.autosar.end_to_end import compute_profile2_crc
+
+    rng = random.Random(7)
+    for data_id in range(256):
+        for _ in range(8):
+            payload = bytes(rng.randrange(256) for _ in range(rng.choice((2, 5, 8, 8, 8))))
+            assert profile2_crc(payload, data_id) == compute_profile2_crc(payload, data_id)
 
 
 def test_out_of_range_names_the_signal(codec: CanCodec) -> None:
