@@ -189,6 +189,7 @@ def graph(config: str, rate_hz: float, out: Path, seconds: float,
             'stale_streams': during(control, 'stale_streams'),
             'own_overruns': during(control, 'own_overruns'),
             'missed_deadlines': during(plant, 'missed_deadlines'),
+            'host_missed': during(plant, 'host_missed_deadlines'),
             'gc': f'plant {plant.get("gc_pauses", "?")}, controller '
                   f'{control.get("gc_pauses", "?")}',
             'scheduling': control.get('scheduling', '?')}
@@ -280,7 +281,8 @@ def report(config: str, rate_hz: float, figures: dict[str, object]) -> None:
     print(f'\n{config} at {rate_hz:g} Hz: graph {100 * total:.0f}% of one core '
           f'({50 * total:.0f}% of the machine), {samples} samples at the controller; stale '
           f'trips {figures["stale_streams"]} stream / {figures["own_overruns"]} own overrun; '
-          f'plant deadline misses {figures["missed_deadlines"]}; GC {figures["gc"]}; '
+          f'plant deadline misses {figures["missed_deadlines"]}, of them the host\'s '
+          f'{figures["host_missed"]}; GC {figures["gc"]}; '
           f'controller {figures["scheduling"]}')
     for name, used in sorted(cpu.items(), key=lambda kv: -kv[1]):
         print(f'    {name:<26} {100 * used / wall:5.1f}% of a core  '
@@ -308,7 +310,8 @@ def targets(baselines: dict[float, dict[str, float]],
                      and figures['missed_deadlines'].startswith('0 '))  # type: ignore[attr-defined]
             print(f'  {config} at {rate:g} Hz: graph {100 * total:.0f}% of one core (target '
                   f'{100 * limit:.0f}%), stale trips {figures["stale_streams"]}, deadline '
-                  f'misses {figures["missed_deadlines"]}: '
+                  f'misses {figures["missed_deadlines"]} (the host\'s '
+                  f'{figures["host_missed"]}): '
                   f'{verdict(total <= limit and (rate == 200.0 or clean))}')
         if base is None:
             continue
