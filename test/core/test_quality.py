@@ -17,10 +17,12 @@ PACKAGE = ROOT / 'rbla_ros'
 #: The folders that may use ROS: the node shells and the apps that start and watch them.
 ROS_LAYERS = {'nodes', 'apps'}
 #: What the pure layers import beyond the standard library, numpy, scipy and yaml, per folder:
-#: the bag format is the mcap library's (its chunks zstd), frames are packed by cantools and
-#: sent by python-can, plots (of the design tools and the scenario runs) are matplotlib's, and a
-#: ROS install's share directory is found by ament_index_python.
-LAYER_IMPORTS = {'': {'numba'}, 'bag': {'mcap', 'zstandard'}, 'can': {'cantools', 'can'},
+#: the bag format is the mcap library's (its chunks zstd), frames are packed by cantools (their
+#: E2E CRC from a table that crccheck, cantools' CRC library, fills) and sent by python-can,
+#: plots (of the design tools and the scenario runs) are matplotlib's, and a ROS install's share
+#: directory is found by ament_index_python.
+LAYER_IMPORTS = {'': {'numba'}, 'bag': {'mcap', 'zstandard'},
+                 'can': {'cantools', 'crccheck', 'can'},
                  'evaluation': {'matplotlib', 'pyarrow', 'distributed'},
                  'params': {'ament_index_python'},
                  'scenario': {'matplotlib'}}
