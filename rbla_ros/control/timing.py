@@ -133,7 +133,7 @@ class SpinMargin:
     """How long before each deadline a loop stops sleeping and spins: learned from its wake-ups.
 
     A sleep ends late by the timer's slack and the wake-up's latency: on this project's VM 15
-    to 20 us at 1 ns slack or SCHED_FIFO, 70 us at the default 50 us slack, with rare spikes of
+    to 40 us at 1 ns slack or SCHED_FIFO, 70 us at the default 50 us slack, with rare spikes of
     hundreds, and on a quiet bare-metal PC a few.  A fixed margin must cover the worst host, and
     at 1 kHz each 10 us of it is 1 % of a core spent spinning.  This margin tracks the
     ``quantile`` of the oversleep (a step down of ``step_ns`` on each wake-up below it, a step

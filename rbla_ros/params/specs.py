@@ -208,8 +208,9 @@ PLANT_LOOP = (
           'most model steps run in one tick to catch up with the clock', 1, 100000),
     _spec('spin_margin_us', 100.0, 'us',
           'wall: the longest spin on the clock before each deadline instead of sleeping; the '
-          'loop learns from its wake-ups how much of it the host needs (the recent worst '
-          'oversleep + 10 us; costs about that x rate of one core); 0: never spin', 0.0, 1e5),
+          'loop learns from its wake-ups how much of it the host needs (the 99th percentile '
+          'of its oversleep + 5 us; costs about that x rate of one core); 0: never spin',
+          0.0, 1e5),
     *_realtime('plant', 80, lock=True, how="SCHED_FIFO for the rig's own process in wall time "
                '(a thread of the node with a virtual CAN bus) and SCHED_RR one below for the '
                'node'),
