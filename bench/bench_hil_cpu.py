@@ -2,11 +2,12 @@
 
     python bench/bench_hil_cpu.py [SECONDS=60] [live | RATE_HZ]
 
-A RATE_HZ (200 or 1000) runs only that rate's baselines and its ``can udp_multicast`` graph (at
-200 Hz the ``direct`` one too), then the targets.  ``live`` runs only the live view's rows: the
-direct graph, and the same with ``live_view`` and Foxglove's own client (test/live_client,
-Node) watching every topic of the rig layout, twice each, interleaved.  Target: the live view
-at <= 10% of one core at the default rates.
+A RATE_HZ (1000, 500, 200, ...: a whole number of milliseconds a sample) runs only that rate's
+baselines and its ``can udp_multicast`` graph (at 200 Hz the ``direct`` one too), then the
+targets.  ``live`` runs only the live view's rows: the direct graph, and the same with
+``live_view`` and Foxglove's own client (test/live_client, Node) watching every topic of the rig
+layout, twice each, interleaved.  Target: the live view at <= 10% of one core at the default
+rates.
 
 Run as root (or with CAP_SYS_ADMIN): the script re-runs itself in a network namespace of its
 own for the udp_multicast topologies (ROS-ON-PIP.md).
@@ -304,7 +305,7 @@ def targets(baselines: dict[float, dict[str, float]],
         wall = float(figures['wall'])  # type: ignore[arg-type]
         samples = max(int(figures['samples']), 1)  # type: ignore[call-overload]
         total = sum(used for name, used in cpu.items() if name != CLIENT) / wall
-        if config == 'can udp_multicast':
+        if config == 'can udp_multicast' and rate in (200.0, 1000.0):
             limit = 0.30 if rate == 200.0 else 0.80
             clean = (figures['stale_streams'].startswith('0 ')  # type: ignore[attr-defined]
                      and figures['missed_deadlines'].startswith('0 '))  # type: ignore[attr-defined]
@@ -355,7 +356,16 @@ def baseline_rows(rate: float, out: Path, seconds: float) -> dict[str, float]:
 def main() -> int:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
     only_live = sys.argv[2:3] == ['live']
-    only_rate = float(sys.argv[2]) if sys.argv[2:3] and not only_live else 0.0
+    try:
+        only_rate = float(sys.argv[2]) if sys.argv[2:3] and not only_live else 0.0
+    except ValueError:
+        print(f'bench_hil_cpu: {sys.argv[2]!r} is neither "live" nor a rate in Hz')
+        return 2
+    if sys.argv[2:3] and not only_live and (only_rate <= 0.0 or only_rate > 1000.0
+                                            or (1000.0 / only_rate) % 1.0):
+        print(f'bench_hil_cpu: no graph at {only_rate:g} Hz: the RigState cycle is a whole '
+              'number of milliseconds (1000 Hz, 500, 250, 200, ...)')
+        return 2
     from rbla_ros.nodes.common import prepare_environment
 
     outside = in_own_netns('bench_hil_cpu')
@@ -385,11 +395,12 @@ def main() -> int:
     rates = [only_rate] if only_rate else [200.0, 1000.0]
     baselines = {rate: baseline_rows(rate, out, seconds) for rate in rates}
     graphs: dict[tuple[str, float], dict[str, object]] = {}
-    for config, rate in (('direct', 200.0), ('can virtual', 200.0),
-                         ('can udp_multicast', 200.0), ('can udp_multicast', 1000.0),
-                         ('before', 1000.0)):
-        if only_rate and (rate != only_rate or config in ('can virtual', 'before')):
-            continue
+    configs = [('direct', 200.0), ('can virtual', 200.0), ('can udp_multicast', 200.0),
+               ('can udp_multicast', 1000.0), ('before', 1000.0)]
+    if only_rate:
+        configs = ([('direct', 200.0)] if only_rate == 200.0 else []) + [
+            ('can udp_multicast', only_rate)]
+    for config, rate in configs:
         graphs[config, rate] = graph(config, rate, out, seconds)
         report(config, rate, graphs[config, rate])
         sys.stdout.flush()
