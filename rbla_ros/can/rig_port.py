@@ -33,6 +33,19 @@ from rbla_ros.params.settings import CanPortSettings
 POLL_LIMIT = 32
 #: Wait between attempts to reopen a failed bus [s].
 REOPEN_S = 1.0
+#: Longest wait for room to send one frame [s]: the rig's tick must go on.
+SEND_TIMEOUT_S = 0.001
+
+
+def _send_frame(bus: can.BusABC, frame_id: int, data: bytes) -> None:
+    """One standard-ID data frame on ``bus``, waiting at most ``SEND_TIMEOUT_S``.
+
+    Raises:
+        can.CanError or OSError if it could not be sent.
+
+    """
+    bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False),
+             timeout=SEND_TIMEOUT_S)
 
 
 class PlantSide(Protocol):
@@ -164,8 +177,7 @@ class RigCanPort:
         if bus is None:
             return
         try:
-            bus.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,
-                                 is_extended_id=False), timeout=0.001)
+            _send_frame(bus, frame.frame_id, frame.data)
         except (can.CanError, OSError) as err:
             self.counts['tx_errors'] += 1
             self._fail(plant, now_s, f'send failed: {err}')
@@ -181,8 +193,7 @@ class RigCanPort:
         if intruder is None:
             return
         try:
-            intruder.send(can.Message(arbitration_id=frame.frame_id, data=frame.data,
-                                      is_extended_id=False), timeout=0.001)
+            _send_frame(intruder, frame.frame_id, frame.data)
         except (can.CanError, OSError) as err:
             plant.get_logger().warning(f'the second sender stops: send failed: {err}')
             self._intruder = None
