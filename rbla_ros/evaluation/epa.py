@@ -324,15 +324,16 @@ class CycleResult:
         return [MODES[c].value for c in self.mode_codes.tolist()]
 
 
-def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b: float,
-                gain_l: float, acc_b: float, acc_l: float, theta_smax: float, m: float,
-                k: float, zero_rb: bool, theta: Any, xc: Any,
+def cycle_steps(cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b: float, gain_l: float,
+                acc_b: float, acc_l: float, theta_smax: float, m: float, k: float,
+                zero_rb: bool, theta: Any, xc: Any,
                 modes: Any) -> tuple[float, float, float, float, float]:
-    """Steps (20)-(29) over the trace ``t``, ``v``, with ``decide`` for the mode.
+    """Steps (20)-(29) over the trace ``t``, ``v``, with the policy kernel for the mode.
 
-    ``decide`` is :func:`rbla_ros.control.policy.decide_step` (compiled or not), with its
-    ``cfg`` and state ``st``; ``theta``, ``xc`` and ``modes`` are filled in, one entry per
-    sample.  Written on plain numbers so that :mod:`rbla_ros.jit` can compile it.  Returns
+    The mode comes from :func:`rbla_ros.control.policy.decide_step` (compiled with this loop,
+    or not: ``jit.compiled(cycle_steps, decide_step=decide_step)``), with its ``cfg`` and
+    state ``st``; ``theta``, ``xc`` and ``modes`` are filled in, one entry per sample.
+    Written on plain numbers so that :mod:`rbla_ros.jit` can compile it.  Returns
     (E, E_L, released, absorbed, delivered); delivered is the released
     energy capped, step by step, at the kinetic energy the vehicle gains (a spring cannot do
     more work on the car than the trace takes; (27) can drop its angle further in one step).
@@ -353,8 +354,8 @@ def cycle_steps(decide: Any, cfg: Any, st: Any, t: Any, v: Any, r: float, gain_b
         th0 = theta[i - 1]
         x0 = xc[i - 1]
         now = int(round(t[i - 1] * 1e9))
-        mode = decide(cfg, st, now, a_r, th0, v[i - 1] / r, True, now, True, False,
-                      math.nan, math.nan, False)[0]
+        mode = decide_step(cfg, st, now, a_r, th0, v[i - 1] / r, True, now, True, False,
+                           math.nan, math.nan, False)[0]
         th = th0
         x = x0
         if mode == BRAKE:
@@ -422,9 +423,10 @@ def evaluate(design: Design, cycle: DriveCycle, vehicle: Vehicle | None = None,
         t, v = cycle.t_s, cycle.v_m_s
     else:  # interpreted: Python lists index faster than numpy arrays
         cfg, st, t, v = policy.kernel, policy.state, cycle.t_s.tolist(), cycle.v_m_s.tolist()
-    e, e_l, released, absorbed, delivered = (float(x) for x in jit.compiled(cycle_steps)(
-        jit.compiled(decide_step), cfg, st, t, v, r, gain_b, gain_l, acc_b, acc_l,
-        design.theta_smax, m, k, rb_attributed == 'zero', theta, xc, modes))
+    steps = jit.compiled(cycle_steps, decide_step=decide_step)
+    e, e_l, released, absorbed, delivered = (float(x) for x in steps(
+        cfg, st, t, v, r, gain_b, gain_l, acc_b, acc_l, design.theta_smax, m, k,
+        rb_attributed == 'zero', theta, xc, modes))
     policy.state = [int(x) for x in st]
     eta = vehicle.eta0_mpg * (1.0 + e_l / e) if e > 0 else vehicle.eta0_mpg  # (30)
     masses = gear_masses(design, vehicle) | {'spring': spring.mass_paper_kg}
