@@ -1,8 +1,9 @@
 """The numba cache: a second process reads the compiled cycle loop instead of compiling it,
 and a loop compiled with a callee is compiled afresh when the callee's file changes.
 
-Both run fresh interpreters on a cache folder of their own (``NUMBA_CACHE_DIR``), so neither
-depends on, nor touches, the cache beside the installed package.
+Both run fresh interpreters.  The first uses the cache beside the source tree, as every
+process of the suite does (a cold compile there is one the rest of the suite then skips); the
+second a cache folder of its own (``NUMBA_CACHE_DIR``).
 """
 
 from __future__ import annotations
@@ -35,22 +36,25 @@ EVALUATE = textwrap.dedent("""
 """)
 
 
-def fresh(code: str, cache: Path, *path: Path) -> dict[str, float]:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache),
-               PYTHONPATH=os.pathsep.join([*(str(p) for p in path), str(ROOT)]))
+def fresh(code: str, cache: Path | None, *path: Path) -> dict[str, float]:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([*(str(p) for p in path), str(ROOT)]))
     env.pop('RBLA_NO_JIT', None)
+    env.pop('NUMBA_CACHE_DIR', None)
+    if cache is not None:
+        env['NUMBA_CACHE_DIR'] = str(cache)
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           env=env, cwd=ROOT, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def test_a_second_process_reads_the_cycle_loop_from_the_cache(tmp_path: Path) -> None:
-    """The first process compiles cycle_steps (a miss, written to the cache); the second finds
-    it there (a hit, no miss) and computes the same E_L to the last digit."""
-    first = fresh(EVALUATE, tmp_path)
-    second = fresh(EVALUATE, tmp_path)
-    assert (first['hits'], first['misses']) == (0, 1)
+def test_a_second_process_reads_the_cycle_loop_from_the_cache() -> None:
+    """The first process reads cycle_steps from the cache or compiles it and writes it there
+    (one or the other, once); the second finds it there (a hit, no miss) and computes the same
+    E_L to the last digit.  With the kernel passed as an argument, every process missed."""
+    first = fresh(EVALUATE, None)
+    second = fresh(EVALUATE, None)
+    assert first['hits'] + first['misses'] == 1
     assert (second['hits'], second['misses']) == (1, 0)
     assert second['e_l'] == first['e_l'] > 0
 
@@ -58,7 +62,8 @@ def test_a_second_process_reads_the_cycle_loop_from_the_cache(tmp_path: Path) ->
 def test_a_changed_callee_is_compiled_afresh_not_read_stale(tmp_path: Path) -> None:
     """loop(x) returns step(x); step is x + 1, then its file says x + 2.  numba's cache stamps
     the loop's own file only, which did not change: without the callee's digest in the cached
-    name the second process would read the first one's code and answer 4 for x = 3, not 5."""
+    name the second process would read the first one's code and answer 4 for x = 3, not 5.
+    (The first test shows that a second process does read the cache.)"""
     package = tmp_path / 'src'
     package.mkdir()
     (package / 'callee.py').write_text('def step(x):\n    return x + 1\n', encoding='utf-8')
@@ -72,7 +77,6 @@ def test_a_changed_callee_is_compiled_afresh_not_read_stale(tmp_path: Path) -> N
     """)
     cache = tmp_path / 'cache'
     assert fresh(code, cache, package) == {'y': 4}
-    assert fresh(code, cache, package) == {'y': 4}  # read from the cache
     (package / 'callee.py').write_text('def step(x):\n    return x + 2\n', encoding='utf-8')
     assert fresh(code, cache, package) == {'y': 5}
 
