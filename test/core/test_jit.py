@@ -1,13 +1,9 @@
-"""The numba cache: a second process reads the compiled cycle loop instead of compiling it,
-and a loop compiled with a callee is compiled afresh when the callee's file changes.
-
-Both run fresh interpreters.  The first uses the cache beside the source tree, as every
-process of the suite does (a cold compile there is one the rest of the suite then skips); the
-second a cache folder of its own (``NUMBA_CACHE_DIR``).
-"""
+"""The numba cache: another process reads the compiled cycle loop instead of compiling it,
+and a loop compiled with a callee is compiled afresh when the callee's file changes."""
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 from pathlib import Path
@@ -36,49 +32,60 @@ EVALUATE = textwrap.dedent("""
 """)
 
 
-def fresh(code: str, cache: Path | None, *path: Path) -> dict[str, float]:
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([*(str(p) for p in path), str(ROOT)]))
-    env.pop('RBLA_NO_JIT', None)
-    env.pop('NUMBA_CACHE_DIR', None)
-    if cache is not None:
-        env['NUMBA_CACHE_DIR'] = str(cache)
-    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+def test_another_process_reads_the_cycle_loop_from_the_cache() -> None:
+    """This process evaluates the UDDS (reading cycle_steps from the cache beside the source
+    tree, or compiling it and writing it there); a fresh interpreter then finds it there (a
+    hit, no miss) and computes the same E_L to the last digit.  With the compiled kernel
+    passed to the loop as an argument, every process missed: numba types that argument by the
+    object's identity."""
+    from rbla_ros.evaluation.epa import evaluate, TABLE1
+    from rbla_ros.model.cycle import load_cycle
+
+    here = evaluate(TABLE1, load_cycle()).e_l_j
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    for name in ('RBLA_NO_JIT', 'NUMBA_CACHE_DIR'):
+        env.pop(name, None)
+    done = subprocess.run([sys.executable, '-c', EVALUATE], capture_output=True, text=True,
                           env=env, cwd=ROOT, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    there = json.loads(done.stdout.strip().splitlines()[-1])
+    assert (there['hits'], there['misses']) == (1, 0)
+    assert there['e_l'] == here > 0
 
 
-def test_a_second_process_reads_the_cycle_loop_from_the_cache() -> None:
-    """The first process reads cycle_steps from the cache or compiles it and writes it there
-    (one or the other, once); the second finds it there (a hit, no miss) and computes the same
-    E_L to the last digit.  With the kernel passed as an argument, every process missed."""
-    first = fresh(EVALUATE, None)
-    second = fresh(EVALUATE, None)
-    assert first['hits'] + first['misses'] == 1
-    assert (second['hits'], second['misses']) == (1, 0)
-    assert second['e_l'] == first['e_l'] > 0
-
-
-def test_a_changed_callee_is_compiled_afresh_not_read_stale(tmp_path: Path) -> None:
+def test_a_changed_callee_is_compiled_afresh_not_read_stale(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """loop(x) returns step(x); step is x + 1, then its file says x + 2.  numba's cache stamps
     the loop's own file only, which did not change: without the callee's digest in the cached
-    name the second process would read the first one's code and answer 4 for x = 3, not 5.
-    (The first test shows that a second process does read the cache.)"""
-    package = tmp_path / 'src'
-    package.mkdir()
-    (package / 'callee.py').write_text('def step(x):\n    return x + 1\n', encoding='utf-8')
-    (package / 'loop.py').write_text(
-        'from callee import step\n\n\ndef loop(x):\n    return step(x)\n', encoding='utf-8')
-    code = textwrap.dedent("""
-        import json
-        from rbla_ros import jit
-        import callee, loop
-        print(json.dumps({'y': jit.compiled(loop.loop, step=callee.step)(3)}))
-    """)
-    cache = tmp_path / 'cache'
-    assert fresh(code, cache, package) == {'y': 4}
-    (package / 'callee.py').write_text('def step(x):\n    return x + 2\n', encoding='utf-8')
-    assert fresh(code, cache, package) == {'y': 5}
+    name the new dispatcher would read the old code from the cache and answer 4 for x = 3,
+    not 5.  (Both modules are loaded afresh after the edit, as a new process loads them; the
+    cache is numba's own, beside them.)"""
+    if os.environ.get('NUMBA_CACHE_DIR'):
+        pytest.skip('NUMBA_CACHE_DIR moves the cache away from the modules')
+    (tmp_path / 'rbla_callee.py').write_text('def step(x):\n    return x + 1\n',
+                                             encoding='utf-8')
+    (tmp_path / 'rbla_loop.py').write_text(
+        'from rbla_callee import step\n\n\ndef loop(x):\n    return step(x)\n',
+        encoding='utf-8')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        import rbla_callee
+        import rbla_loop
+
+        first = jit.compiled(rbla_loop.loop, step=rbla_callee.step)
+        assert first(3) == 4
+        assert sum(first.stats.cache_misses.values()) == 1  # compiled, and written
+        (tmp_path / 'rbla_callee.py').write_text('def step(x):\n    return x + 2\n',
+                                                 encoding='utf-8')
+        importlib.invalidate_caches()
+        importlib.reload(rbla_callee)
+        importlib.reload(rbla_loop)
+        again = jit.compiled(rbla_loop.loop, step=rbla_callee.step)
+        assert again is not first
+        assert again(3) == 5
+    finally:
+        for name in ('rbla_callee', 'rbla_loop'):
+            sys.modules.pop(name, None)
 
 
 def test_a_callee_must_be_the_one_the_loop_calls() -> None:
