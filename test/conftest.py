@@ -60,10 +60,11 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
 
 
 class Background:
-    """Lock-step runs started when the session starts, so that they overlap the core tests.
+    """Runs started when the session starts, so that they overlap the core tests.
 
-    A lock-step run does not depend on the clock, so the load of the tests beside it cannot
-    change its outcome; each runs in ROS domains of its own (the suite's domain + 50 and on).
+    Each is a lock-step run or a check (mypy) that does not depend on the clock, so the load of
+    the tests beside it cannot change its outcome; each lock-step run is in ROS domains of its
+    own (the suite's domain + 50 and on).
     The first test under test/nodes waits until all of them have ended, so that none of them
     loads a test that runs against the clock.  A fixture takes a run's result with
     :meth:`result`; a run nobody collected a test for is not started.

@@ -9,7 +9,7 @@ import re
 import subprocess
 import sys
 
-from conftest import ROOT
+from conftest import Background, ROOT
 import pytest
 
 BIN = Path(sys.executable).parent
@@ -46,11 +46,28 @@ def test_ruff() -> None:
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-def test_mypy() -> None:
+#: mypy's first run in a fresh clone takes 16-18 s of CPU and does not depend on the clock, so
+#: it starts with the session, beside the core tests (conftest's ``Background``).
+MYPY_ARGS = ['-m', 'mypy', 'rbla_ros']
+Background.add('mypy', 'mypy_run', MYPY_ARGS, 0)
+
+
+@pytest.fixture(scope='module')
+def mypy_run() -> tuple[int, str]:
+    """mypy's exit status and output: the background run's, or a run here if it was not
+    started."""
+    got = Background.result('mypy')
+    if got is not None:
+        return got[0], got[1]
+    done = _run([sys.executable, *MYPY_ARGS])
+    return done.returncode, done.stdout + done.stderr
+
+
+def test_mypy(mypy_run: tuple[int, str]) -> None:
     """One mypy run over the package, with setup.cfg's options: strict everywhere, except that
     the ROS shells (nodes/, apps/) may call rclpy's untyped functions."""
-    done = _run([str(BIN / 'mypy'), 'rbla_ros'])
-    assert done.returncode == 0, done.stdout + done.stderr
+    code, output = mypy_run
+    assert code == 0, output
 
 
 def test_mypy_is_strict_by_configuration() -> None:
