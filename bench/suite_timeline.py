@@ -7,8 +7,9 @@ It runs ``.venv/bin/python -m pytest -q -p no:cacheprovider`` in this checkout, 
 bench/timeline_plugin.py logging each test's start and end (JSON lines, kept in a file it
 names).  It prints:
 
-* the core phase: from the first test to the last test under test/core, and the lock-step runs
-  that start with the session beside it (test/conftest.py's ``Background``), each with its end;
+* the core phase: from the first test to the last test under test/core, and the runs that
+  start with the session beside it (test/conftest.py's ``Background``: the lock-step runs and
+  mypy), each with its end;
 * the node phase: from the first test under test/nodes to the end, one test at a time;
 * the longest tests of each phase.
 

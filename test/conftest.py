@@ -67,7 +67,7 @@ class Background:
     own (the suite's domain + 50 and on).
     The first test under test/nodes waits until all of them have ended, so that none of them
     loads a test that runs against the clock.  A fixture takes a run's result with
-    :meth:`result`; a run nobody collected a test for is not started.
+    :meth:`result`, which runs it in place if nobody collected a test for it at the start.
     """
 
     #: name -> (the fixture that consumes it, the Python arguments, domain offset)
@@ -81,20 +81,26 @@ class Background:
         cls.RUNS[name] = (fixture, args, domain_offset)
 
     @classmethod
+    def _command(cls, name: str, out: Path) -> tuple[list[str], dict[str, str]]:
+        """Run ``name``'s argv writing to ``out``, and its environment (its ROS domain)."""
+        _, args, offset = cls.RUNS[name]
+        domain = (int(os.environ['ROS_DOMAIN_ID']) + offset) % 100
+        return ([sys.executable, *(a.format(out=out) for a in args)],
+                dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+
+    @classmethod
     def start(cls, wanted: set[str]) -> None:
         import subprocess
 
-        domain = int(os.environ['ROS_DOMAIN_ID'])
-        for name, (fixture, args, offset) in cls.RUNS.items():
+        for name, (fixture, _, _) in cls.RUNS.items():
             if fixture not in wanted or name in cls.started:
                 continue
             out = cls.root / name
             out.mkdir(parents=True)
-            env = dict(os.environ, ROS_DOMAIN_ID=str((domain + offset) % 100))
+            argv, env = cls._command(name, out / 'run')
             log = open(out / 'output.txt', 'w', encoding='utf-8')  # noqa: SIM115 (kept open)
-            proc = subprocess.Popen(
-                [sys.executable, *(a.format(out=out / 'run') for a in args)],
-                cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, text=True, env=env)
+            proc = subprocess.Popen(argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                                    text=True, env=env)
             cls.started[name] = (proc, out)
 
     @classmethod
@@ -103,13 +109,19 @@ class Background:
             proc.wait(timeout=900)
 
     @classmethod
-    def result(cls, name: str) -> tuple[int, str, Path] | None:
-        """The run's exit status, output and folder, once it has ended; None if not started."""
-        if name not in cls.started:
-            return None
-        proc, out = cls.started[name]
-        code = proc.wait(timeout=900)
-        return code, (out / 'output.txt').read_text(encoding='utf-8'), out / 'run'
+    def result(cls, name: str, folder: Path) -> tuple[int, str, Path]:
+        """The run's exit status, output and where it wrote: the background run's, once it has
+        ended, or, if it was not started, the same run here, writing under ``folder``."""
+        import subprocess
+
+        if name in cls.started:
+            proc, out = cls.started[name]
+            code = proc.wait(timeout=900)
+            return code, (out / 'output.txt').read_text(encoding='utf-8'), out / 'run'
+        argv, env = cls._command(name, folder / 'run')
+        done = subprocess.run(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True, env=env, timeout=900)
+        return done.returncode, done.stdout, folder / 'run'
 
 
 def pytest_collection_finish(session: pytest.Session) -> None:

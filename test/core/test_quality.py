@@ -46,21 +46,16 @@ def test_ruff() -> None:
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-#: mypy's first run in a fresh clone takes 16-18 s of CPU and does not depend on the clock, so
+#: mypy's first run in a fresh clone takes 13-18 s of CPU and does not depend on the clock, so
 #: it starts with the session, beside the core tests (conftest's ``Background``).
-MYPY_ARGS = ['-m', 'mypy', 'rbla_ros']
-Background.add('mypy', 'mypy_run', MYPY_ARGS, 0)
+Background.add('mypy', 'mypy_run', ['-m', 'mypy', 'rbla_ros'], 0)
 
 
 @pytest.fixture(scope='module')
-def mypy_run() -> tuple[int, str]:
-    """mypy's exit status and output: the background run's, or a run here if it was not
-    started."""
-    got = Background.result('mypy')
-    if got is not None:
-        return got[0], got[1]
-    done = _run([sys.executable, *MYPY_ARGS])
-    return done.returncode, done.stdout + done.stderr
+def mypy_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str]:
+    """mypy's exit status and output."""
+    code, output, _ = Background.result('mypy', tmp_path_factory.mktemp('mypy'))
+    return code, output
 
 
 def test_mypy(mypy_run: tuple[int, str]) -> None:

@@ -49,19 +49,9 @@ Background.add('library', 'library', HIL + LIBRARY_ARGS, 50)
 Background.add('unsafe', 'unsafe_run', HIL + UNSAFE_ARGS, 60)
 
 
-def background_run(name: str, args: list[str], folder: Path) -> tuple[int, str, Path]:
-    """The background run's result, or the same run here if it was not started."""
-    got = Background.result(name)
-    if got is not None:
-        return got
-    out = folder / 'run'
-    done = hil(*(a.format(out=out) for a in args))
-    return done.returncode, done.stdout + done.stderr, out
-
-
 @pytest.fixture(scope='module')
 def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    code, output, out = background_run('library', LIBRARY_ARGS, tmp_path_factory.mktemp('hil'))
+    code, output, out = Background.result('library', tmp_path_factory.mktemp('hil'))
     failed = [line for line in output.splitlines() if ': FAIL ' in line]
     assert code == 0, '\n'.join(failed + [output[-4000:]])
     return out
@@ -69,7 +59,7 @@ def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope='module')
 def unsafe_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, Path]:
-    return background_run('unsafe', UNSAFE_ARGS, tmp_path_factory.mktemp('unsafe'))
+    return Background.result('unsafe', tmp_path_factory.mktemp('unsafe'))
 
 
 def test_the_lockstep_library_passes_with_a_report_per_run(library: Path) -> None:

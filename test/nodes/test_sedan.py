@@ -7,7 +7,6 @@ from pathlib import Path
 import pickle
 import signal
 import subprocess
-import sys
 import time
 
 from conftest import Background, ROOT, spin_until, status_messages
@@ -35,13 +34,7 @@ Background.add('sedan', 'two_runs', [str(SEDAN_RUNS), '{out}'], 70)
 @pytest.fixture(scope='module')
 def two_runs(tmp_path_factory: pytest.TempPathFactory) -> list[object]:
     """sedan_runs.py's two runs: the whole cycle, then its first PREFIX_S."""
-    got = Background.result('sedan')
-    if got is None:
-        out = tmp_path_factory.mktemp('sedan') / 'runs.pickle'
-        done = subprocess.run([sys.executable, str(SEDAN_RUNS), str(out)], capture_output=True,
-                              text=True, timeout=600)
-        got = (done.returncode, done.stdout + done.stderr, out)
-    code, output, out = got
+    code, output, out = Background.result('sedan', tmp_path_factory.mktemp('sedan'))
     assert code == 0, output[-4000:]
     runs: list[object] = pickle.loads(out.read_bytes())
     return runs
