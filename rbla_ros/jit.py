@@ -55,15 +55,12 @@ def source_digest(*funcs: Callable[..., Any]) -> str:
     return digest.hexdigest()[:12]
 
 
-def bound(func: F, callees: dict[str, Callable[..., Any]], suffix: str) -> F:
+def _bound(func: F, callees: dict[str, Callable[..., Any]], suffix: str) -> F:
     """A copy of ``func`` whose globals ``callees`` name other functions, named ``+suffix``.
 
     The copy shares ``func``'s code, module and file (where numba keeps its cache), and sees
     ``func``'s module globals as they are now, with ``callees`` over them.
     """
-    missing = sorted(set(callees) - set(func.__code__.co_names))
-    if missing:
-        raise ValueError(f'{func.__qualname__} does not call {", ".join(missing)}')
     namespace = dict(func.__globals__)
     namespace.update(callees)
     copy = types.FunctionType(func.__code__, namespace, func.__name__, func.__defaults__,
@@ -80,7 +77,7 @@ def _compile(func: Callable[..., Any],
     import numba
 
     if callees:
-        func = bound(func, {name: _compile(callee, ()) for name, callee in callees},
+        func = _bound(func, {name: _compile(callee, ()) for name, callee in callees},
                      'with_' + source_digest(*(callee for _, callee in callees)))
     return numba.njit(cache=True, nogil=True)(func)
 
@@ -92,6 +89,9 @@ def compiled(func: F, **callees: Callable[..., Any]) -> F:
     calls their compiled forms (see the module docstring).  Interpreted, it calls the
     functions its module defines under those names, which must be the same functions.
     """
+    missing = sorted(set(callees) - set(func.__code__.co_names))
+    if missing:
+        raise ValueError(f'{func.__qualname__} does not call {", ".join(missing)}')
     for name, callee in callees.items():
         if func.__globals__.get(name) is not callee:
             raise ValueError(f'{func.__qualname__} calls {name}, which in its module is not '

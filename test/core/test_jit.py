@@ -97,5 +97,5 @@ def test_a_callee_must_be_the_one_the_loop_calls() -> None:
     with pytest.raises(ValueError, match='decide_step, which in its module is not'):
         jit.compiled(cycle_steps, decide_step=initial_state)
     with pytest.raises(ValueError, match='does not call initial_state'):
-        jit.bound(cycle_steps, {'initial_state': initial_state}, 'x')
+        jit.compiled(cycle_steps, initial_state=initial_state)
     assert jit.compiled(cycle_steps, decide_step=decide_step) is not cycle_steps
